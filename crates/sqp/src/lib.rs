@@ -1,1 +1,153 @@
-//! placeholder
+//! A generic sparse SQP for smooth nonlinear programs over zero, nonnegative and second-order
+//! cones, with QPs solved by Clarabel.
+//!
+//! # Problem
+//!
+//! ```text
+//!   minimise   f(x)
+//!   subject to h(x) ∈ K = K_1 × … × K_p,      K_j ∈ { {0}^d, R_+^d, SOC^d }
+//!              l ≤ x ≤ u
+//! ```
+//!
+//! `h` is split into contiguous, named row blocks ([`ConeBlock`]); a second-order cone block of
+//! dimension d means `h_0 ≥ ‖(h_1, …, h_{d-1})‖`. The Lagrangian is `L = f − zᵀh − …` with
+//! `z ∈ K*` (for equality rows z is free), so stationarity reads `∇f − Jᵀz − ν_l + ν_u = 0`.
+//!
+//! # Method
+//!
+//! Each iteration solves the QP
+//!
+//! ```text
+//!   min_Δ  ½ Δᵀ B Δ + ∇fᵀ Δ     s.t.  h(x) + J(x) Δ ∈ K,   l ≤ x + Δ ≤ u
+//! ```
+//!
+//! with Clarabel (`A = −J`, `b = h`, so that Clarabel's slack `s = b − AΔ` is the linearised
+//! constraint value). `B` is a convex model of the Lagrangian Hessian built from small dense
+//! *elements* that the problem supplies ([`HessianElement`]): each element's block, expressed in a
+//! few local coordinates `y = M x_vars`, has its negative eigenvalues clipped, so the sum is
+//! positive semidefinite by construction; a small diagonal regularisation keeps the QP strictly
+//! convex. Rows the problem marks as *screenable* (with a margin) are left out of the QP while
+//! their value exceeds the margin; after every QP all rows are checked at the linearised point,
+//! and violated ones are added and the QP solved again, so no constraint is ever dropped.
+//! Globalisation is a backtracking line search on the ℓ1 exact-penalty merit
+//! `φ(x) = f(x) + ν θ(x)` (θ the ℓ1 norm of the constraint violation), with ν kept above the
+//! multipliers' ∞-norm. An infeasible linearisation switches to an elastic QP in which every
+//! row may be relaxed at an ℓ1 price; a stationary point of the elastic problem with θ > 0 is
+//! reported as [`SqpStatus::LocallyInfeasible`].
+//!
+//! # Convergence
+//!
+//! The solver stops with [`SqpStatus::Converged`] when, at the current iterate and the latest QP
+//! multipliers,
+//! - the primal residual (largest row or bound violation, in the rows' own units) ≤ `tol_primal`;
+//! - the dual residual `‖∇f − Jᵀz − ν‖_∞ / max(1, ‖∇f‖_∞)` ≤ `tol_dual`;
+//! - the complementarity `max_i |z_i h_i|` over inequality rows, scaled like the dual
+//!   residual, ≤ `tol_comp`.
+//!
+//! Outcomes are values ([`SqpStatus`]); `Err` is reserved for bad settings or a problem that
+//! reports inconsistent dimensions.
+
+mod qp;
+mod settings;
+mod solver;
+
+pub use settings::{SqpSettings, SqpSettingsError};
+pub use solver::{solve, IterationLog, KktResiduals, SqpError, SqpResult, SqpStatus, WorstRow};
+
+use nalgebra::DMatrix;
+
+/// The cone of one contiguous block of constraint rows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Cone {
+    /// `h = 0`.
+    Zero,
+    /// `h ≥ 0`, componentwise.
+    Nonnegative,
+    /// `h_0 ≥ ‖h_{1..}‖`, one cone over the whole block.
+    SecondOrder,
+}
+
+/// A named block of constraint rows (a constraint family at one knot, say).
+#[derive(Clone, Debug)]
+pub struct ConeBlock {
+    /// Family name, e.g. `"friction_left"`.
+    pub name: String,
+    /// Where the block applies, e.g. `"k12"`; used in diagnostics as `name@tag`.
+    pub tag: String,
+    pub cone: Cone,
+    /// First row of the block.
+    pub start: usize,
+    /// Number of rows (the cone dimension for a second-order cone).
+    pub len: usize,
+    /// For nonnegative rows: a row whose value exceeds this margin may be left out of the QP
+    /// (it is still checked after every QP). `None`: always in the QP.
+    pub screen_margin: Option<f64>,
+    /// Every row of the block is affine in x (its Jacobian never changes).
+    pub linear: bool,
+}
+
+/// One small dense contribution to the Hessian model: `Bᵉ` in local coordinates
+/// `y = M x[vars]` (M is `local_dim × vars.len()`, constant; `None` means identity).
+#[derive(Clone, Debug)]
+pub struct HessianElement {
+    pub vars: Vec<usize>,
+    pub map: Option<DMatrix<f64>>,
+    /// The problem guarantees that the block is positive semidefinite (e.g. Gauss–Newton):
+    /// no eigenvalue clipping is needed.
+    pub psd: bool,
+}
+
+impl HessianElement {
+    pub fn local_dim(&self) -> usize {
+        self.map.as_ref().map_or(self.vars.len(), |m| m.nrows())
+    }
+}
+
+/// Values of the problem functions at one point.
+#[derive(Clone, Debug, Default)]
+pub struct Evaluation {
+    pub objective: f64,
+    pub gradient: Vec<f64>,
+    /// `h(x)`, one value per row.
+    pub rows: Vec<f64>,
+    /// Jacobian values in the order of [`Nlp::jacobian_structure`].
+    pub jacobian: Vec<f64>,
+}
+
+impl Evaluation {
+    pub fn new(n: usize, m: usize, nnz: usize) -> Self {
+        Evaluation {
+            objective: 0.0,
+            gradient: vec![0.0; n],
+            rows: vec![0.0; m],
+            jacobian: vec![0.0; nnz],
+        }
+    }
+}
+
+/// A smooth nonlinear program. The SQP knows nothing else about it.
+pub trait Nlp {
+    fn num_vars(&self) -> usize;
+    fn num_rows(&self) -> usize;
+    /// Row blocks, contiguous and in row order, covering `0..num_rows()`.
+    fn blocks(&self) -> &[ConeBlock];
+    /// Lower and upper variable bounds (±∞ allowed).
+    fn bounds(&self) -> (&[f64], &[f64]);
+    /// Jacobian sparsity as (row, column) pairs; fixed for the life of the problem.
+    fn jacobian_structure(&self) -> &[(usize, usize)];
+    /// Hessian elements; fixed for the life of the problem.
+    fn hessian_elements(&self) -> &[HessianElement];
+    /// Evaluate objective, gradient, rows and (if `jacobian`) Jacobian values at x.
+    fn evaluate(&self, x: &[f64], jacobian: bool, out: &mut Evaluation);
+    /// Objective only (line search): default evaluates everything.
+    fn objective_and_rows(&self, x: &[f64], out: &mut Evaluation) {
+        self.evaluate(x, false, out)
+    }
+    /// The element blocks of `∇²f − Σ z_i ∇²h_i` at (x, z), each `local_dim × local_dim`
+    /// (symmetric), written into `out` (one matrix per element, pre-sized).
+    fn hessian_blocks(&self, x: &[f64], z: &[f64], out: &mut [DMatrix<f64>]);
+    /// A human name for variable j (diagnostics).
+    fn variable_label(&self, j: usize) -> String {
+        format!("x[{j}]")
+    }
+}

@@ -1,0 +1,208 @@
+//! Solver settings: one struct, presets and validation.
+
+use serde::{Deserialize, Serialize};
+
+/// Every tunable of the SQP. Start from a preset ([`SqpSettings::realtime`],
+/// [`SqpSettings::offline`]) and override fields; [`SqpSettings::validate`] says what is wrong.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SqpSettings {
+    /// SQP iterations (QP solves that produce a step) before `IterationLimit`.
+    pub max_iterations: usize,
+    /// Wall-clock limit in seconds before `TimeLimit` (checked between iterations).
+    pub time_limit_s: f64,
+    /// Largest row or bound violation accepted at convergence, in the rows' units.
+    pub tol_primal: f64,
+    /// Relative dual (stationarity) residual accepted at convergence.
+    pub tol_dual: f64,
+    /// Relative complementarity accepted at convergence.
+    pub tol_comp: f64,
+    /// Diagonal regularisation added to the Hessian model.
+    pub hessian_regularisation: f64,
+    /// Armijo constant of the merit line search.
+    pub armijo: f64,
+    /// Step shrink factor of the backtracking line search.
+    pub backtrack: f64,
+    /// Smallest step length tried before the line search gives up.
+    pub min_step: f64,
+    /// Penalty parameter is kept ≥ `penalty_factor · ‖z‖_∞`.
+    pub penalty_factor: f64,
+    /// Price of one unit of relaxation in the elastic QP, relative to the penalty parameter.
+    pub elastic_price: f64,
+    /// Leave screenable rows far from active out of the QP.
+    pub screening: bool,
+    /// Rounds of "add violated screened rows and re-solve" per iteration.
+    pub max_screen_rounds: usize,
+    /// Clarabel's interior-point iteration limit per QP.
+    pub qp_max_iterations: u32,
+    /// Clarabel's feasibility and gap tolerances.
+    pub qp_tol: f64,
+    /// Print one line per iteration to stderr.
+    pub verbose: bool,
+}
+
+impl Default for SqpSettings {
+    fn default() -> Self {
+        Self::realtime()
+    }
+}
+
+/// A setting out of its range.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("invalid SQP setting `{field}` = {value}: {reason}")]
+pub struct SqpSettingsError {
+    pub field: &'static str,
+    pub value: String,
+    pub reason: &'static str,
+}
+
+impl SqpSettings {
+    /// For receding-horizon cycles: tolerances tight enough for a plan checked at 1e-6,
+    /// a 2 s time limit.
+    pub fn realtime() -> Self {
+        SqpSettings {
+            max_iterations: 100,
+            time_limit_s: 2.0,
+            tol_primal: 1e-7,
+            tol_dual: 1e-5,
+            tol_comp: 1e-5,
+            hessian_regularisation: 1e-7,
+            armijo: 1e-4,
+            backtrack: 0.5,
+            min_step: 1e-6,
+            penalty_factor: 2.0,
+            elastic_price: 10.0,
+            screening: true,
+            max_screen_rounds: 5,
+            qp_max_iterations: 100,
+            qp_tol: 1e-9,
+            verbose: false,
+        }
+    }
+
+    /// For data generation and reference solves: tighter dual tolerance, no practical time limit.
+    pub fn offline() -> Self {
+        SqpSettings {
+            max_iterations: 400,
+            time_limit_s: 120.0,
+            tol_primal: 1e-8,
+            tol_dual: 1e-7,
+            tol_comp: 1e-7,
+            ..Self::realtime()
+        }
+    }
+
+    /// A preset by name (`realtime` or `offline`).
+    pub fn preset(name: &str) -> Option<Self> {
+        match name {
+            "realtime" => Some(Self::realtime()),
+            "offline" => Some(Self::offline()),
+            _ => None,
+        }
+    }
+
+    pub fn validate(&self) -> Result<(), SqpSettingsError> {
+        fn positive(field: &'static str, v: f64) -> Result<(), SqpSettingsError> {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(SqpSettingsError {
+                    field,
+                    value: v.to_string(),
+                    reason: "must be a finite positive number",
+                })
+            }
+        }
+        fn fraction(field: &'static str, v: f64) -> Result<(), SqpSettingsError> {
+            if v > 0.0 && v < 1.0 {
+                Ok(())
+            } else {
+                Err(SqpSettingsError {
+                    field,
+                    value: v.to_string(),
+                    reason: "must lie strictly between 0 and 1",
+                })
+            }
+        }
+        if self.max_iterations == 0 {
+            return Err(SqpSettingsError {
+                field: "max_iterations",
+                value: "0".into(),
+                reason: "must be at least 1",
+            });
+        }
+        positive("time_limit_s", self.time_limit_s)?;
+        positive("tol_primal", self.tol_primal)?;
+        positive("tol_dual", self.tol_dual)?;
+        positive("tol_comp", self.tol_comp)?;
+        positive("qp_tol", self.qp_tol)?;
+        if !(self.hessian_regularisation.is_finite() && self.hessian_regularisation >= 0.0) {
+            return Err(SqpSettingsError {
+                field: "hessian_regularisation",
+                value: self.hessian_regularisation.to_string(),
+                reason: "must be finite and ≥ 0",
+            });
+        }
+        fraction("armijo", self.armijo)?;
+        fraction("backtrack", self.backtrack)?;
+        fraction("min_step", self.min_step)?;
+        if !(self.penalty_factor.is_finite() && self.penalty_factor >= 1.0) {
+            return Err(SqpSettingsError {
+                field: "penalty_factor",
+                value: self.penalty_factor.to_string(),
+                reason: "must be finite and ≥ 1 (the penalty must exceed the multipliers)",
+            });
+        }
+        positive("elastic_price", self.elastic_price)?;
+        if self.qp_max_iterations == 0 {
+            return Err(SqpSettingsError {
+                field: "qp_max_iterations",
+                value: "0".into(),
+                reason: "must be at least 1",
+            });
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn presets_are_valid_and_differ() {
+        SqpSettings::realtime().validate().unwrap();
+        SqpSettings::offline().validate().unwrap();
+        assert!(SqpSettings::offline().tol_dual < SqpSettings::realtime().tol_dual);
+        assert_eq!(SqpSettings::preset("offline"), Some(SqpSettings::offline()));
+        assert_eq!(SqpSettings::preset("fast"), None);
+    }
+
+    #[test]
+    fn validation_names_the_field() {
+        let s = SqpSettings {
+            tol_dual: f64::NAN,
+            ..SqpSettings::realtime()
+        };
+        let e = s.validate().unwrap_err();
+        assert_eq!(e.field, "tol_dual");
+        let s = SqpSettings {
+            backtrack: 1.0,
+            ..SqpSettings::realtime()
+        };
+        assert_eq!(s.validate().unwrap_err().field, "backtrack");
+        let s = SqpSettings {
+            max_iterations: 0,
+            ..SqpSettings::realtime()
+        };
+        assert!(s.validate().unwrap_err().to_string().contains("max_iterations"));
+    }
+
+    #[test]
+    fn settings_parse_from_partial_json() {
+        let s: SqpSettings = serde_json::from_str(r#"{"max_iterations": 7}"#).unwrap();
+        assert_eq!(s.max_iterations, 7);
+        assert_eq!(s.tol_primal, SqpSettings::realtime().tol_primal);
+        assert!(serde_json::from_str::<SqpSettings>(r#"{"max_iteration": 7}"#).is_err());
+    }
+}

@@ -1,0 +1,817 @@
+//! The SQP iteration: Hessian model, screened QP, elastic fallback, merit line search.
+
+use std::time::Instant;
+
+use nalgebra::{DMatrix, SymmetricEigen};
+use serde::Serialize;
+
+use crate::qp::{Qp, QpCone, QpOutcome};
+use crate::{Cone, Evaluation, Nlp, SqpSettings, SqpSettingsError};
+
+/// How a solve ended. Every variant is an outcome, not an error.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SqpStatus {
+    /// KKT residuals within the tolerances.
+    Converged,
+    /// The elastic problem is stationary with a positive violation: no feasible point nearby.
+    LocallyInfeasible,
+    IterationLimit,
+    TimeLimit,
+    /// The merit function could not be decreased along the QP step.
+    LineSearchFailure,
+    /// Clarabel failed on a QP (numerical error, or a QP unbounded even with regularisation).
+    QpFailure,
+}
+
+impl SqpStatus {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            SqpStatus::Converged => "converged",
+            SqpStatus::LocallyInfeasible => "locally_infeasible",
+            SqpStatus::IterationLimit => "iteration_limit",
+            SqpStatus::TimeLimit => "time_limit",
+            SqpStatus::LineSearchFailure => "line_search_failure",
+            SqpStatus::QpFailure => "qp_failure",
+        }
+    }
+}
+
+/// KKT residuals (see the crate docs for their definitions).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct KktResiduals {
+    pub primal: f64,
+    pub dual: f64,
+    pub complementarity: f64,
+}
+
+/// The most violated constraint row at the returned point.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct WorstRow {
+    /// `family@tag[i]`, or `bound:variable`.
+    pub label: String,
+    pub violation: f64,
+}
+
+/// One line of the iteration history.
+#[derive(Clone, Debug, Serialize)]
+pub struct IterationLog {
+    pub iteration: usize,
+    pub objective: f64,
+    pub kkt: KktResiduals,
+    pub step: f64,
+    pub step_norm: f64,
+    pub qp_rows: usize,
+    pub qp_iterations: u32,
+    pub screen_rounds: usize,
+    pub elastic: bool,
+    pub penalty: f64,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct SqpResult {
+    pub status: SqpStatus,
+    pub x: Vec<f64>,
+    /// Multipliers of the constraint rows (Lagrangian `f − zᵀh`).
+    pub z: Vec<f64>,
+    /// Multipliers of the bounds, `ν_u − ν_l` per variable.
+    pub z_bounds: Vec<f64>,
+    pub objective: f64,
+    pub iterations: usize,
+    pub qp_iterations: u64,
+    pub kkt: KktResiduals,
+    pub worst_row: Option<WorstRow>,
+    /// QP size of the last iteration: variables and rows.
+    pub qp_vars: usize,
+    pub qp_rows: usize,
+    pub solve_time_s: f64,
+    pub log: Vec<IterationLog>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum SqpError {
+    #[error(transparent)]
+    Settings(#[from] SqpSettingsError),
+    #[error("problem is inconsistent: {0}")]
+    Problem(String),
+}
+
+struct Structure {
+    n: usize,
+    m: usize,
+    /// per row: its cone kind, screen margin, block index
+    row_cone: Vec<Cone>,
+    row_margin: Vec<Option<f64>>,
+    row_block: Vec<usize>,
+    /// per SOC block: (start, len)
+    soc_blocks: Vec<(usize, usize)>,
+}
+
+fn structure<P: Nlp>(p: &P) -> Result<Structure, SqpError> {
+    let n = p.num_vars();
+    let m = p.num_rows();
+    let mut row_cone = Vec::with_capacity(m);
+    let mut row_margin = Vec::with_capacity(m);
+    let mut row_block = Vec::with_capacity(m);
+    let mut soc_blocks = Vec::new();
+    let mut next = 0;
+    for (bi, b) in p.blocks().iter().enumerate() {
+        if b.start != next {
+            return Err(SqpError::Problem(format!(
+                "block {}@{} starts at row {} but the previous block ends at {}",
+                b.name, b.tag, b.start, next
+            )));
+        }
+        if b.cone == Cone::SecondOrder {
+            if b.len < 2 {
+                return Err(SqpError::Problem(format!(
+                    "second-order cone block {}@{} has dimension {}",
+                    b.name, b.tag, b.len
+                )));
+            }
+            soc_blocks.push((b.start, b.len));
+        }
+        for _ in 0..b.len {
+            row_cone.push(b.cone);
+            row_margin.push(if b.cone == Cone::Nonnegative { b.screen_margin } else { None });
+            row_block.push(bi);
+        }
+        next += b.len;
+    }
+    if next != m {
+        return Err(SqpError::Problem(format!("blocks cover {next} rows, problem has {m}")));
+    }
+    let (lo, hi) = p.bounds();
+    if lo.len() != n || hi.len() != n {
+        return Err(SqpError::Problem("bounds have the wrong length".into()));
+    }
+    for j in 0..n {
+        if lo[j].is_nan() || hi[j].is_nan() || lo[j] > hi[j] {
+            return Err(SqpError::Problem(format!(
+                "bounds of {} are inconsistent: [{}, {}]",
+                p.variable_label(j),
+                lo[j],
+                hi[j]
+            )));
+        }
+    }
+    for &(r, c) in p.jacobian_structure() {
+        if r >= m || c >= n {
+            return Err(SqpError::Problem(format!("Jacobian entry ({r}, {c}) out of range")));
+        }
+    }
+    for e in p.hessian_elements() {
+        if e.vars.iter().any(|&v| v >= n) {
+            return Err(SqpError::Problem("Hessian element variable out of range".into()));
+        }
+        if let Some(mp) = &e.map {
+            if mp.ncols() != e.vars.len() {
+                return Err(SqpError::Problem("Hessian element map has the wrong width".into()));
+            }
+        }
+    }
+    Ok(Structure {
+        n,
+        m,
+        row_cone,
+        row_margin,
+        row_block,
+        soc_blocks,
+    })
+}
+
+/// Row label `family@tag[i]`.
+fn row_label<P: Nlp>(p: &P, st: &Structure, row: usize) -> String {
+    let b = &p.blocks()[st.row_block[row]];
+    if b.len == 1 {
+        format!("{}@{}", b.name, b.tag)
+    } else {
+        format!("{}@{}[{}]", b.name, b.tag, row - b.start)
+    }
+}
+
+/// Violation of each row (≥ 0), the SOC blocks' violation stored in their first row.
+fn violations(st: &Structure, h: &[f64], out: &mut Vec<f64>) {
+    out.clear();
+    out.resize(st.m, 0.0);
+    for i in 0..st.m {
+        out[i] = match st.row_cone[i] {
+            Cone::Zero => h[i].abs(),
+            Cone::Nonnegative => (-h[i]).max(0.0),
+            Cone::SecondOrder => 0.0,
+        };
+    }
+    for &(s, l) in &st.soc_blocks {
+        let tail: f64 = h[s + 1..s + l].iter().map(|v| v * v).sum::<f64>().sqrt();
+        out[s] = (tail - h[s]).max(0.0);
+    }
+}
+
+fn bound_violation(lo: &[f64], hi: &[f64], x: &[f64]) -> (f64, f64, usize) {
+    let (mut sum, mut worst, mut arg) = (0.0, 0.0, usize::MAX);
+    for j in 0..x.len() {
+        let v = (lo[j] - x[j]).max(x[j] - hi[j]).max(0.0);
+        sum += v;
+        if v > worst {
+            worst = v;
+            arg = j;
+        }
+    }
+    (sum, worst, arg)
+}
+
+fn inf_norm(v: &[f64]) -> f64 {
+    v.iter().fold(0.0, |a, b| a.max(b.abs()))
+}
+
+struct Kkt {
+    res: KktResiduals,
+    theta1: f64,
+}
+
+#[allow(clippy::too_many_arguments)]
+fn kkt<P: Nlp>(
+    p: &P,
+    st: &Structure,
+    ev: &Evaluation,
+    x: &[f64],
+    z: &[f64],
+    zb: &[f64],
+    viol: &mut Vec<f64>,
+    scratch: &mut Vec<f64>,
+) -> Kkt {
+    let (lo, hi) = p.bounds();
+    violations(st, &ev.rows, viol);
+    let (bsum, bworst, _) = bound_violation(lo, hi, x);
+    let theta1 = viol.iter().sum::<f64>() + bsum;
+    let primal = inf_norm(viol).max(bworst);
+    // stationarity ∇f − Jᵀz + zb
+    scratch.clear();
+    scratch.extend_from_slice(&ev.gradient);
+    for (k, &(r, c)) in p.jacobian_structure().iter().enumerate() {
+        scratch[c] -= ev.jacobian[k] * z[r];
+    }
+    for j in 0..st.n {
+        scratch[j] += zb[j];
+    }
+    let scale = inf_norm(&ev.gradient).max(1.0);
+    let dual = inf_norm(scratch) / scale;
+    let mut comp: f64 = 0.0;
+    for i in 0..st.m {
+        if st.row_cone[i] == Cone::Nonnegative {
+            comp = comp.max((z[i] * ev.rows[i]).abs());
+        }
+    }
+    for &(s, l) in &st.soc_blocks {
+        let d: f64 = (0..l).map(|k| z[s + k] * ev.rows[s + k]).sum();
+        comp = comp.max(d.abs());
+    }
+    for j in 0..st.n {
+        if zb[j] > 0.0 && hi[j].is_finite() {
+            comp = comp.max(zb[j] * (hi[j] - x[j]));
+        } else if zb[j] < 0.0 && lo[j].is_finite() {
+            comp = comp.max(-zb[j] * (x[j] - lo[j]));
+        }
+    }
+    Kkt {
+        res: KktResiduals {
+            primal,
+            dual,
+            complementarity: comp / scale,
+        },
+        theta1,
+    }
+}
+
+/// Convex Hessian model as upper-triangular triplets.
+struct HessianModel {
+    blocks: Vec<DMatrix<f64>>,
+    rows: Vec<usize>,
+    cols: Vec<usize>,
+    vals: Vec<f64>,
+}
+
+impl HessianModel {
+    fn new<P: Nlp>(p: &P) -> Self {
+        let blocks = p
+            .hessian_elements()
+            .iter()
+            .map(|e| DMatrix::zeros(e.local_dim(), e.local_dim()))
+            .collect();
+        HessianModel {
+            blocks,
+            rows: Vec::new(),
+            cols: Vec::new(),
+            vals: Vec::new(),
+        }
+    }
+
+    fn assemble<P: Nlp>(&mut self, p: &P, x: &[f64], z: &[f64], reg: f64, n: usize) {
+        for b in self.blocks.iter_mut() {
+            b.fill(0.0);
+        }
+        p.hessian_blocks(x, z, &mut self.blocks);
+        self.rows.clear();
+        self.cols.clear();
+        self.vals.clear();
+        for (e, b) in p.hessian_elements().iter().zip(self.blocks.iter()) {
+            let bc = if e.psd { b.clone() } else { clip_psd(b) };
+            let h = match &e.map {
+                Some(m) => m.transpose() * &bc * m,
+                None => bc,
+            };
+            let v = &e.vars;
+            for i in 0..v.len() {
+                for j in i..v.len() {
+                    let val = h[(i, j)];
+                    if val != 0.0 {
+                        self.rows.push(v[i].min(v[j]));
+                        self.cols.push(v[i].max(v[j]));
+                        self.vals.push(val);
+                    }
+                }
+            }
+        }
+        for j in 0..n {
+            self.rows.push(j);
+            self.cols.push(j);
+            self.vals.push(reg);
+        }
+    }
+}
+
+/// The positive part of a symmetric matrix (negative eigenvalues set to zero).
+pub(crate) fn clip_psd(b: &DMatrix<f64>) -> DMatrix<f64> {
+    let sym = (b + b.transpose()) * 0.5;
+    let eig = SymmetricEigen::new(sym.clone());
+    if eig.eigenvalues.iter().all(|&l| l >= 0.0) {
+        return sym;
+    }
+    let mut out = DMatrix::zeros(b.nrows(), b.ncols());
+    for (k, &l) in eig.eigenvalues.iter().enumerate() {
+        if l > 0.0 {
+            let v = eig.eigenvectors.column(k);
+            out += (v * v.transpose()) * l;
+        }
+    }
+    out
+}
+
+/// Which rows go into the QP.
+struct WorkingSet {
+    include: Vec<bool>,
+    bound_lo: Vec<bool>,
+    bound_hi: Vec<bool>,
+}
+
+struct QpStep {
+    dx: Vec<f64>,
+    z: Vec<f64>,
+    zb: Vec<f64>,
+    /// ℓ1 relaxation used by the elastic QP (0 for a normal QP).
+    relaxation: f64,
+    rows: usize,
+    vars: usize,
+    iterations: u32,
+    rounds: usize,
+    elastic: bool,
+}
+
+enum QpResult {
+    Step(QpStep),
+    Infeasible,
+    Failed(String),
+}
+
+#[allow(clippy::too_many_arguments)]
+fn solve_qp<P: Nlp>(
+    p: &P,
+    st: &Structure,
+    ev: &Evaluation,
+    x: &[f64],
+    hm: &HessianModel,
+    ws: &mut WorkingSet,
+    settings: &SqpSettings,
+    elastic_price: Option<f64>,
+    jac_rows: &[Vec<(usize, f64)>],
+) -> QpResult {
+    let (lo, hi) = p.bounds();
+    let n = st.n;
+    let mut total_iters = 0;
+    for round in 0..=settings.max_screen_rounds {
+        // variables: Δ (n), then elastic relaxations
+        let mut qp = Qp::new(n);
+        qp.p_rows.extend_from_slice(&hm.rows);
+        qp.p_cols.extend_from_slice(&hm.cols);
+        qp.p_vals.extend_from_slice(&hm.vals);
+        qp.q.copy_from_slice(&ev.gradient);
+        let mut row_of: Vec<(usize, usize)> = Vec::new(); // (qp row, nlp row)
+        let mut elastic_vars: Vec<usize> = Vec::new();
+        let mut extra = n;
+        let mut new_var = |qp: &mut Qp, extra: &mut usize| {
+            let j = *extra;
+            *extra += 1;
+            qp.q.push(0.0);
+            qp.n += 1;
+            j
+        };
+        // equality rows
+        let mut zero_rows = 0;
+        for i in 0..st.m {
+            if st.row_cone[i] != Cone::Zero {
+                continue;
+            }
+            let entries: Vec<(usize, f64)> = jac_rows[i].iter().map(|&(c, v)| (c, -v)).collect();
+            let r = qp.push_row(entries, ev.rows[i]);
+            if elastic_price.is_some() {
+                let tp = new_var(&mut qp, &mut extra);
+                let tm = new_var(&mut qp, &mut extra);
+                qp.a_rows.extend_from_slice(&[r, r]);
+                qp.a_cols.extend_from_slice(&[tp, tm]);
+                qp.a_vals.extend_from_slice(&[-1.0, 1.0]);
+                elastic_vars.extend_from_slice(&[tp, tm]);
+            }
+            row_of.push((r, i));
+            zero_rows += 1;
+        }
+        qp.push_cone(QpCone::Zero(zero_rows));
+        // nonnegative rows
+        let mut nn_rows = 0;
+        for i in 0..st.m {
+            if st.row_cone[i] != Cone::Nonnegative || !ws.include[i] {
+                continue;
+            }
+            let entries: Vec<(usize, f64)> = jac_rows[i].iter().map(|&(c, v)| (c, -v)).collect();
+            let r = qp.push_row(entries, ev.rows[i]);
+            if elastic_price.is_some() {
+                let t = new_var(&mut qp, &mut extra);
+                qp.a_rows.push(r);
+                qp.a_cols.push(t);
+                qp.a_vals.push(-1.0);
+                elastic_vars.push(t);
+            }
+            row_of.push((r, i));
+            nn_rows += 1;
+        }
+        // bound rows
+        let mut bound_rows: Vec<(usize, usize, bool)> = Vec::new(); // (qp row, var, upper)
+        for j in 0..n {
+            if ws.bound_hi[j] {
+                let r = qp.push_row([(j, 1.0)], hi[j] - x[j]);
+                bound_rows.push((r, j, true));
+                nn_rows += 1;
+            }
+            if ws.bound_lo[j] {
+                let r = qp.push_row([(j, -1.0)], x[j] - lo[j]);
+                bound_rows.push((r, j, false));
+                nn_rows += 1;
+            }
+        }
+        // elastic variables are nonnegative (SOC relaxations are added below, before this
+        // loop runs, so collect those first)
+        let mut soc_specs: Vec<(usize, usize)> = Vec::new();
+        for &(s, l) in &st.soc_blocks {
+            soc_specs.push((s, l));
+        }
+        let mut soc_elastic = Vec::new();
+        if elastic_price.is_some() {
+            for _ in &soc_specs {
+                let t = new_var(&mut qp, &mut extra);
+                soc_elastic.push(t);
+                elastic_vars.push(t);
+            }
+        }
+        for &t in &elastic_vars {
+            qp.push_row([(t, -1.0)], 0.0);
+            nn_rows += 1;
+        }
+        qp.push_cone(QpCone::Nonneg(nn_rows));
+        // second-order cone blocks
+        for (k, &(s, l)) in soc_specs.iter().enumerate() {
+            for i in s..s + l {
+                let entries: Vec<(usize, f64)> =
+                    jac_rows[i].iter().map(|&(c, v)| (c, -v)).collect();
+                let r = qp.push_row(entries, ev.rows[i]);
+                if i == s && elastic_price.is_some() {
+                    qp.a_rows.push(r);
+                    qp.a_cols.push(soc_elastic[k]);
+                    qp.a_vals.push(-1.0);
+                }
+                row_of.push((r, i));
+            }
+            qp.push_cone(QpCone::Soc(l));
+        }
+        if let Some(price) = elastic_price {
+            for &t in &elastic_vars {
+                qp.q[t] = price;
+                qp.p_rows.push(t);
+                qp.p_cols.push(t);
+                qp.p_vals.push(settings.hessian_regularisation.max(1e-9));
+            }
+        }
+        let rows = qp.rows();
+        let vars = qp.n;
+        let sol = qp.solve(settings.qp_max_iterations, settings.qp_tol);
+        total_iters += sol.iterations;
+        match sol.outcome {
+            QpOutcome::Solved => {}
+            QpOutcome::Infeasible => return QpResult::Infeasible,
+            QpOutcome::Unbounded => {
+                return QpResult::Failed(format!("QP unbounded ({})", sol.status_text))
+            }
+            QpOutcome::Failed => return QpResult::Failed(sol.status_text),
+        }
+        let dx: Vec<f64> = sol.x[..n].to_vec();
+        // check every screened row and bound at the linearised point
+        let mut added = false;
+        for i in 0..st.m {
+            if st.row_cone[i] == Cone::Nonnegative && !ws.include[i] {
+                let lin = ev.rows[i] + jac_rows[i].iter().map(|&(c, v)| v * dx[c]).sum::<f64>();
+                if lin < 0.0 {
+                    ws.include[i] = true;
+                    added = true;
+                }
+            }
+        }
+        for j in 0..n {
+            let xn = x[j] + dx[j];
+            if !ws.bound_hi[j] && xn > hi[j] {
+                ws.bound_hi[j] = true;
+                added = true;
+            }
+            if !ws.bound_lo[j] && xn < lo[j] {
+                ws.bound_lo[j] = true;
+                added = true;
+            }
+        }
+        if added && round < settings.max_screen_rounds {
+            continue;
+        }
+        let mut z = vec![0.0; st.m];
+        for &(r, i) in &row_of {
+            z[i] = sol.z[r];
+        }
+        let mut zb = vec![0.0; n];
+        for &(r, j, upper) in &bound_rows {
+            if upper {
+                zb[j] += sol.z[r];
+            } else {
+                zb[j] -= sol.z[r];
+            }
+        }
+        let relaxation = elastic_vars.iter().map(|&t| sol.x[t].max(0.0)).sum();
+        return QpResult::Step(QpStep {
+            dx,
+            z,
+            zb,
+            relaxation,
+            rows,
+            vars,
+            iterations: total_iters,
+            rounds: round,
+            elastic: elastic_price.is_some(),
+        });
+    }
+    QpResult::Failed("screening did not settle".into())
+}
+
+/// Solves the NLP from `x0` (clamped into the bounds), with optional initial multipliers.
+pub fn solve<P: Nlp>(
+    p: &P,
+    x0: &[f64],
+    z0: Option<&[f64]>,
+    settings: &SqpSettings,
+) -> Result<SqpResult, SqpError> {
+    settings.validate()?;
+    let t0 = Instant::now();
+    let st = structure(p)?;
+    let (n, m) = (st.n, st.m);
+    if x0.len() != n {
+        return Err(SqpError::Problem(format!(
+            "initial point has {} values, the problem {} variables",
+            x0.len(),
+            n
+        )));
+    }
+    if x0.iter().any(|v| !v.is_finite()) {
+        return Err(SqpError::Problem("initial point is not finite".into()));
+    }
+    let (lo, hi) = p.bounds();
+    let mut x: Vec<f64> = (0..n).map(|j| x0[j].clamp(lo[j], hi[j])).collect();
+    let mut z = match z0 {
+        Some(z) if z.len() == m && z.iter().all(|v| v.is_finite()) => z.to_vec(),
+        _ => vec![0.0; m],
+    };
+    let mut zb = vec![0.0; n];
+    let nnz = p.jacobian_structure().len();
+    let mut ev = Evaluation::new(n, m, nnz);
+    let mut trial = Evaluation::new(n, m, nnz);
+    p.evaluate(&x, true, &mut ev);
+    if !ev.objective.is_finite() || ev.rows.iter().any(|v| !v.is_finite()) {
+        return Err(SqpError::Problem("problem functions are not finite at the initial point".into()));
+    }
+    let mut hm = HessianModel::new(p);
+    let mut viol = Vec::new();
+    let mut scratch = Vec::new();
+    let mut penalty: f64 = 0.0;
+    let mut log = Vec::new();
+    let mut qp_iterations: u64 = 0;
+    let mut last_rows = 0;
+    let mut last_vars = 0;
+    let mut have_multipliers = z0.is_some();
+    let mut ws = WorkingSet {
+        include: vec![false; m],
+        bound_lo: vec![false; n],
+        bound_hi: vec![false; n],
+    };
+    let mut jac_rows: Vec<Vec<(usize, f64)>> = vec![Vec::new(); m];
+    let mut status = SqpStatus::IterationLimit;
+    let mut iterations = 0;
+    let mut kres;
+    loop {
+        let k = kkt(p, &st, &ev, &x, &z, &zb, &mut viol, &mut scratch);
+        kres = k.res;
+        if have_multipliers
+            && kres.primal <= settings.tol_primal
+            && kres.dual <= settings.tol_dual
+            && kres.complementarity <= settings.tol_comp
+        {
+            status = SqpStatus::Converged;
+            break;
+        }
+        if iterations >= settings.max_iterations {
+            status = SqpStatus::IterationLimit;
+            break;
+        }
+        if t0.elapsed().as_secs_f64() > settings.time_limit_s {
+            status = SqpStatus::TimeLimit;
+            break;
+        }
+        // Jacobian by rows
+        for r in jac_rows.iter_mut() {
+            r.clear();
+        }
+        for (kk, &(r, c)) in p.jacobian_structure().iter().enumerate() {
+            jac_rows[r].push((c, ev.jacobian[kk]));
+        }
+        // working set: rows within their margin, and every row already in it
+        for i in 0..m {
+            if st.row_cone[i] == Cone::Nonnegative {
+                let keep = match st.row_margin[i] {
+                    Some(mg) if settings.screening => ev.rows[i] <= mg,
+                    _ => true,
+                };
+                ws.include[i] |= keep;
+            }
+        }
+        for j in 0..n {
+            let range = hi[j] - lo[j];
+            let margin = if range.is_finite() { 0.25 * range } else { 1.0 };
+            let screen = settings.screening;
+            ws.bound_hi[j] |= hi[j].is_finite() && (!screen || hi[j] - x[j] <= margin);
+            ws.bound_lo[j] |= lo[j].is_finite() && (!screen || x[j] - lo[j] <= margin);
+        }
+        hm.assemble(p, &x, &z, settings.hessian_regularisation, n);
+        let mut step = match solve_qp(p, &st, &ev, &x, &hm, &mut ws, settings, None, &jac_rows) {
+            QpResult::Step(s) => Some(s),
+            QpResult::Infeasible => None,
+            QpResult::Failed(_) => {
+                status = SqpStatus::QpFailure;
+                break;
+            }
+        };
+        if step.is_none() {
+            let price = settings.elastic_price * penalty.max(inf_norm(&ev.gradient)).max(1.0);
+            match solve_qp(p, &st, &ev, &x, &hm, &mut ws, settings, Some(price), &jac_rows) {
+                QpResult::Step(s) => {
+                    penalty = penalty.max(price);
+                    step = Some(s)
+                }
+                _ => {
+                    status = SqpStatus::QpFailure;
+                    break;
+                }
+            }
+        }
+        let Some(step) = step else {
+            status = SqpStatus::QpFailure;
+            break;
+        };
+        qp_iterations += u64::from(step.iterations);
+        last_rows = step.rows;
+        last_vars = step.vars;
+        let zmax = inf_norm(&step.z).max(inf_norm(&step.zb));
+        penalty = penalty.max(settings.penalty_factor * zmax);
+        let step_norm = inf_norm(&step.dx);
+        // merit line search
+        let theta = k.theta1;
+        let phi0 = ev.objective + penalty * theta;
+        let gd: f64 = ev.gradient.iter().zip(&step.dx).map(|(g, d)| g * d).sum();
+        let deriv = gd - penalty * (theta - step.relaxation).max(0.0);
+        let mut alpha = 1.0;
+        let mut xt = vec![0.0; n];
+        let accepted = loop {
+            for j in 0..n {
+                xt[j] = (x[j] + alpha * step.dx[j]).clamp(lo[j], hi[j]);
+            }
+            p.objective_and_rows(&xt, &mut trial);
+            violations(&st, &trial.rows, &mut viol);
+            let (bsum, _, _) = bound_violation(lo, hi, &xt);
+            let phi = trial.objective + penalty * (viol.iter().sum::<f64>() + bsum);
+            let slack = 1e-12 * phi0.abs().max(1.0);
+            if phi.is_finite() && phi <= phi0 + settings.armijo * alpha * deriv.min(0.0) + slack {
+                break true;
+            }
+            alpha *= settings.backtrack;
+            if alpha < settings.min_step {
+                break false;
+            }
+        };
+        iterations += 1;
+        if settings.verbose {
+            eprintln!(
+                "sqp {:3} f {:+.6e} pr {:.1e} du {:.1e} co {:.1e} |dx| {:.1e} a {:.1e} rows {} qpit {} rnd {}{} nu {:.1e}",
+                iterations, ev.objective, kres.primal, kres.dual, kres.complementarity,
+                step_norm, if accepted { alpha } else { 0.0 }, step.rows, step.iterations,
+                step.rounds, if step.elastic { " elastic" } else { "" }, penalty
+            );
+        }
+        log.push(IterationLog {
+            iteration: iterations,
+            objective: ev.objective,
+            kkt: kres,
+            step: if accepted { alpha } else { 0.0 },
+            step_norm,
+            qp_rows: step.rows,
+            qp_iterations: step.iterations,
+            screen_rounds: step.rounds,
+            elastic: step.elastic,
+            penalty,
+        });
+        if !accepted {
+            // a vanishing step at a feasible point is a KKT point up to the QP's accuracy
+            z = step.z;
+            zb = step.zb;
+            have_multipliers = true;
+            let k2 = kkt(p, &st, &ev, &x, &z, &zb, &mut viol, &mut scratch);
+            kres = k2.res;
+            status = if step.elastic && k2.theta1 > settings.tol_primal && step_norm < 1e-9 {
+                SqpStatus::LocallyInfeasible
+            } else if kres.primal <= settings.tol_primal
+                && kres.dual <= settings.tol_dual
+                && kres.complementarity <= settings.tol_comp
+            {
+                SqpStatus::Converged
+            } else {
+                SqpStatus::LineSearchFailure
+            };
+            break;
+        }
+        if step.elastic && step.relaxation > 0.0 && step_norm < 1e-10 {
+            status = SqpStatus::LocallyInfeasible;
+            break;
+        }
+        x.copy_from_slice(&xt);
+        for i in 0..m {
+            z[i] += alpha * (step.z[i] - z[i]);
+        }
+        for j in 0..n {
+            zb[j] += alpha * (step.zb[j] - zb[j]);
+        }
+        have_multipliers = true;
+        p.evaluate(&x, true, &mut ev);
+    }
+    // the most violated row at the returned point
+    violations(&st, &ev.rows, &mut viol);
+    let mut worst: Option<WorstRow> = None;
+    for (i, &v) in viol.iter().enumerate() {
+        if v > 0.0 && worst.as_ref().is_none_or(|w| v > w.violation) {
+            worst = Some(WorstRow {
+                label: row_label(p, &st, i),
+                violation: v,
+            });
+        }
+    }
+    let (_, bworst, barg) = bound_violation(lo, hi, &x);
+    if bworst > 0.0 && worst.as_ref().is_none_or(|w| bworst > w.violation) {
+        worst = Some(WorstRow {
+            label: format!("bound:{}", p.variable_label(barg)),
+            violation: bworst,
+        });
+    }
+    Ok(SqpResult {
+        status,
+        objective: ev.objective,
+        x,
+        z,
+        z_bounds: zb,
+        iterations,
+        qp_iterations,
+        kkt: kres,
+        worst_row: worst,
+        qp_vars: last_vars,
+        qp_rows: last_rows,
+        solve_time_s: t0.elapsed().as_secs_f64(),
+        log,
+    })
+}
