@@ -1,1 +1,166 @@
-fn main() {}
+//! The lgrhp command line: solve planning cycles (and, later, run episodes, train oracles and
+//! serve the planner).
+
+use std::io::Read;
+use std::process::ExitCode;
+
+use lgrhp_ocp::io::CycleProblemJson;
+use lgrhp_ocp::{solve_problem, FrictionModel, SolveOptions};
+use lgrhp_sqp::SqpSettings;
+
+const USAGE: &str = "\
+lgrhp: online multi-contact receding-horizon planning for Talos
+
+USAGE:
+    lgrhp solve PROBLEM.json [OPTIONS]      solve one planning cycle ('-' reads stdin)
+    lgrhp check PROBLEM.json RESULT.json    check a result's plan against its problem
+
+SOLVE OPTIONS:
+    --friction pyramid|cone   friction model (default pyramid, the authors'; cone is exact)
+    --preset realtime|offline solver preset (default realtime)
+    --settings FILE           solver settings JSON (fields of SqpSettings; missing ones default)
+    --out FILE                write the result there instead of stdout
+    --verbose                 one line per SQP iteration on stderr
+    --compact                 print the result on one line
+
+Exit status: 0 for every solver outcome (see the result's \"status\"), 2 for bad input.
+";
+
+fn fail(msg: impl std::fmt::Display) -> ExitCode {
+    eprintln!("lgrhp: {msg}");
+    ExitCode::from(2)
+}
+
+fn read_input(path: &str) -> Result<String, String> {
+    if path == "-" {
+        let mut s = String::new();
+        std::io::stdin()
+            .read_to_string(&mut s)
+            .map_err(|e| format!("cannot read stdin: {e}"))?;
+        Ok(s)
+    } else {
+        std::fs::read_to_string(path).map_err(|e| format!("cannot read {path}: {e}"))
+    }
+}
+
+fn parse_json<T: serde::de::DeserializeOwned>(path: &str, text: &str) -> Result<T, String> {
+    serde_json::from_str(text).map_err(|e| format!("{path}: invalid JSON: {e}"))
+}
+
+fn cmd_solve(args: &[String]) -> ExitCode {
+    let mut input = None;
+    let mut friction = FrictionModel::Pyramid;
+    let mut settings = SqpSettings::realtime();
+    let mut out = None;
+    let mut compact = false;
+    let mut verbose = false;
+    let mut i = 0;
+    while i < args.len() {
+        let a = args[i].as_str();
+        let value = |i: usize| args.get(i + 1).cloned().ok_or(format!("{a} needs a value"));
+        match a {
+            "--friction" => match value(i).and_then(|v| v.parse::<FrictionModel>()) {
+                Ok(f) => friction = f,
+                Err(e) => return fail(e),
+            },
+            "--preset" => match value(i) {
+                Ok(v) => match SqpSettings::preset(&v) {
+                    Some(s) => settings = s,
+                    None => return fail(format!("unknown preset '{v}': expected realtime or offline")),
+                },
+                Err(e) => return fail(e),
+            },
+            "--settings" => {
+                let path = match value(i) {
+                    Ok(v) => v,
+                    Err(e) => return fail(e),
+                };
+                match read_input(&path).and_then(|t| parse_json::<SqpSettings>(&path, &t)) {
+                    Ok(s) => settings = s,
+                    Err(e) => return fail(e),
+                }
+            }
+            "--out" => match value(i) {
+                Ok(v) => out = Some(v),
+                Err(e) => return fail(e),
+            },
+            "--compact" => {
+                compact = true;
+                i += 1;
+                continue;
+            }
+            "--verbose" => {
+                verbose = true;
+                i += 1;
+                continue;
+            }
+            "-h" | "--help" => {
+                print!("{USAGE}");
+                return ExitCode::SUCCESS;
+            }
+            s if s.starts_with("--") => return fail(format!("unknown option {s}\n\n{USAGE}")),
+            s => {
+                if input.is_some() {
+                    return fail(format!("unexpected argument '{s}'"));
+                }
+                input = Some(s.to_string());
+                i += 1;
+                continue;
+            }
+        }
+        i += 2;
+    }
+    let Some(input) = input else {
+        return fail(format!("solve needs a problem file\n\n{USAGE}"));
+    };
+    settings.verbose |= verbose;
+    if let Err(e) = settings.validate() {
+        return fail(e);
+    }
+    let problem: CycleProblemJson = match read_input(&input).and_then(|t| parse_json(&input, &t)) {
+        Ok(p) => p,
+        Err(e) => return fail(e),
+    };
+    let sol = match solve_problem(&problem, &SolveOptions { friction, settings }) {
+        Ok(s) => s,
+        Err(e) => return fail(format!("{input}: {e}")),
+    };
+    let text = if compact {
+        serde_json::to_string(&sol.result)
+    } else {
+        serde_json::to_string_pretty(&sol.result)
+    };
+    let text = match text {
+        Ok(t) => t,
+        Err(e) => return fail(format!("cannot write the result: {e}")),
+    };
+    match out {
+        Some(path) => {
+            if let Err(e) = std::fs::write(&path, text + "\n") {
+                return fail(format!("cannot write {path}: {e}"));
+            }
+        }
+        None => println!("{text}"),
+    }
+    eprintln!(
+        "lgrhp: {} in {} iterations, {:.1} ms, objective {:.6}",
+        sol.result.status, sol.result.iterations, sol.result.solve_ms, sol.result.objective
+    );
+    ExitCode::SUCCESS
+}
+
+fn main() -> ExitCode {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    match args.first().map(String::as_str) {
+        Some("solve") => cmd_solve(&args[1..]),
+        Some("-h") | Some("--help") | None => {
+            print!("{USAGE}");
+            if args.is_empty() {
+                ExitCode::from(2)
+            } else {
+                ExitCode::SUCCESS
+            }
+        }
+        Some(c) => fail(format!("unknown command '{c}'\n\n{USAGE}")),
+    }
+}

@@ -256,6 +256,10 @@ fn kkt<P: Nlp>(
     }
     let scale = inf_norm(&ev.gradient).max(1.0);
     let dual = inf_norm(scratch) / scale;
+    if std::env::var_os("LGRHP_SQP_DEBUG").is_some() {
+        let (j, v) = scratch.iter().enumerate().fold((0, 0.0), |a, (j, v)| if v.abs() > a.1 { (j, v.abs()) } else { a });
+        eprintln!("  dual residual {v:.3e} at {} (scale {scale:.3e})", p.variable_label(j));
+    }
     let mut comp: f64 = 0.0;
     for i in 0..st.m {
         if st.row_cone[i] == Cone::Nonnegative {

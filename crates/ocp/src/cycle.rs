@@ -1,0 +1,854 @@
+//! The centroidal TO of one cycle as an [`Nlp`]: every constraint family as a named block per
+//! knot or step, analytic Jacobians, and Hessian elements for the SQP's convex model.
+//!
+//! All constraint rows are written by one routine, [`CycleNlp::assemble`], which runs in three
+//! modes: recording the block and Jacobian structure once, filling values, or rows only (line
+//! search). Structure and values can therefore never disagree.
+
+use lgrhp_sqp::{Cone, ConeBlock, Evaluation, HessianElement, Nlp};
+use lgrhp_terrain::{Matrix3, Vector3};
+use nalgebra::DMatrix;
+
+use crate::layout::{Contact, FootPos, Layout, FORCE_SCALE};
+use crate::robot::*;
+use crate::spec::{CycleSpec, FrictionModel};
+
+/// Screening margins (row units) below which a row is always in the QP.
+const MARGIN_LENGTH: f64 = 0.05;
+const MARGIN_FORCE: f64 = 100.0;
+const MARGIN_TIME: f64 = 0.2;
+
+fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
+    Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
+}
+
+fn v3(x: &[f64], o: usize) -> Vector3<f64> {
+    Vector3::new(x[o], x[o + 1], x[o + 2])
+}
+
+/// Jacobian sink of the assembly routine.
+enum Jac<'a> {
+    Record(&'a mut Vec<(usize, usize)>),
+    Fill(&'a mut [f64], usize),
+    Skip,
+}
+
+impl Jac<'_> {
+    #[inline]
+    fn put(&mut self, r: usize, c: usize, v: f64) {
+        match self {
+            Jac::Record(s) => s.push((r, c)),
+            Jac::Fill(vals, i) => {
+                vals[*i] = v;
+                *i += 1;
+            }
+            Jac::Skip => {}
+        }
+    }
+    fn on(&self) -> bool {
+        !matches!(self, Jac::Skip)
+    }
+}
+
+/// Row sink: allocates blocks in order and stores values.
+struct Rows<'a> {
+    blocks: Option<&'a mut Vec<ConeBlock>>,
+    values: Option<&'a mut [f64]>,
+    next: usize,
+}
+
+impl Rows<'_> {
+    fn block(
+        &mut self,
+        name: &str,
+        tag: &str,
+        cone: Cone,
+        len: usize,
+        margin: Option<f64>,
+        linear: bool,
+    ) -> usize {
+        let start = self.next;
+        if let Some(b) = self.blocks.as_deref_mut() {
+            b.push(ConeBlock {
+                name: name.to_string(),
+                tag: tag.to_string(),
+                cone,
+                start,
+                len,
+                screen_margin: margin,
+                linear,
+            });
+        }
+        self.next += len;
+        start
+    }
+    #[inline]
+    fn set(&mut self, r: usize, v: f64) {
+        if let Some(vals) = self.values.as_deref_mut() {
+            vals[r] = v;
+        }
+    }
+}
+
+/// What a Hessian element stands for.
+#[derive(Clone, Debug)]
+enum ElementKind {
+    /// Interval k: running cost and the bilinear duration terms of the dynamics.
+    Interval { k: usize, rows: usize },
+    /// (c_k, Σ F) cross term of the angular-momentum-rate definition.
+    ComForce { rate_row: usize },
+    /// (p_j, Σ F of one contact) cross term of the rate definition.
+    FootForce { rate_row: usize },
+    /// Constant diagonal (goal and local-objective costs).
+    Constant(f64),
+}
+
+/// The cycle TO, ready for the SQP.
+pub struct CycleNlp {
+    pub spec: CycleSpec,
+    pub layout: Layout,
+    pub friction: FrictionModel,
+    blocks: Vec<ConeBlock>,
+    jac: Vec<(usize, usize)>,
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+    elements: Vec<HessianElement>,
+    kinds: Vec<ElementKind>,
+    num_rows: usize,
+}
+
+/// Objective split into its terms.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ObjectiveTerms {
+    pub running: f64,
+    pub goal: f64,
+    pub local_objective: f64,
+}
+
+impl ObjectiveTerms {
+    pub fn total(&self) -> f64 {
+        self.running + self.goal + self.local_objective
+    }
+}
+
+impl CycleNlp {
+    pub fn new(spec: CycleSpec, friction: FrictionModel) -> Self {
+        let layout = Layout::new(&spec);
+        let n = layout.num_vars;
+        let mut nlp = CycleNlp {
+            spec,
+            layout,
+            friction,
+            blocks: Vec::new(),
+            jac: Vec::new(),
+            lo: vec![f64::NEG_INFINITY; n],
+            hi: vec![f64::INFINITY; n],
+            elements: Vec::new(),
+            kinds: Vec::new(),
+            num_rows: 0,
+        };
+        nlp.set_bounds();
+        let x = vec![0.5; n];
+        let mut blocks = Vec::new();
+        let mut jac = Vec::new();
+        let rows = nlp.assemble(&x, Some(&mut blocks), None, Jac::Record(&mut jac));
+        nlp.blocks = blocks;
+        nlp.jac = jac;
+        nlp.num_rows = rows;
+        nlp.build_elements();
+        nlp
+    }
+
+    fn set_bounds(&mut self) {
+        let l = &self.layout;
+        let nk = l.num_knots();
+        let fmax = FORCE_MAX * 3f64.sqrt() / FORCE_SCALE;
+        for (k, kn) in l.knots.iter().enumerate() {
+            if k > 0 {
+                for a in 0..3 {
+                    (self.lo[kn.com + a], self.hi[kn.com + a]) = COM_POS_BOUNDS[a];
+                    (self.lo[kn.com_vel + a], self.hi[kn.com_vel + a]) = COM_VEL_BOUNDS[a];
+                    (self.lo[kn.ang_mom + a], self.hi[kn.ang_mom + a]) = (-L_MAX, L_MAX);
+                }
+            }
+            if let Some(r) = kn.ang_mom_rate {
+                for a in 0..3 {
+                    (self.lo[r + a], self.hi[r + a]) = (-LDOT_MAX, LDOT_MAX);
+                }
+            }
+            if let Some(r) = kn.force_sum {
+                // implied by the corner bounds: 8 corners × 400 N per component
+                let smax = 8.0 * FORCE_MAX / FORCE_SCALE;
+                for a in 0..3 {
+                    (self.lo[r + a], self.hi[r + a]) = (-smax, smax);
+                }
+            }
+            for c in &kn.contacts {
+                if let Some(f) = c.force {
+                    for corner in 0..4 {
+                        let o = f + 3 * corner;
+                        // tangential components: implied by the world-frame box bound
+                        (self.lo[o], self.hi[o]) = (-fmax, fmax);
+                        (self.lo[o + 1], self.hi[o + 1]) = (-fmax, fmax);
+                        // unilateral contact f·n ≥ 0
+                        (self.lo[o + 2], self.hi[o + 2]) = (0.0, fmax);
+                    }
+                }
+            }
+            let _ = nk;
+        }
+        for j in 0..3 * l.num_steps() {
+            let (a, b) = match &self.spec.local_objective {
+                Some(lo) => {
+                    let d = lo.durations[j];
+                    (((1.0 - lo.slack) * d).max(TS_MIN), (1.0 + lo.slack) * d)
+                }
+                None => {
+                    if j % 3 == 1 {
+                        SS_DURATION
+                    } else {
+                        DS_DURATION
+                    }
+                }
+            };
+            (self.lo[l.duration(j)], self.hi[l.duration(j)]) = (a, b);
+        }
+        for i in 0..l.num_steps() {
+            for a in 0..3 {
+                (self.lo[l.landing(i) + a], self.hi[l.landing(i) + a]) = CONTACT_BOUNDS[a];
+            }
+        }
+    }
+
+    /// Positions of the 4 corners of a contact and the patch rotation.
+    fn corners(&self, c: &Contact, x: &[f64]) -> ([Vector3<f64>; 4], Matrix3<f64>) {
+        let patch = self.layout.patch(c);
+        let p = self.layout.foot_position(c.pos, x);
+        (patch.foot_corners(&p), patch.rotation())
+    }
+
+    /// World force of one corner.
+    fn world_force(rot: &Matrix3<f64>, x: &[f64], o: usize) -> Vector3<f64> {
+        rot * v3(x, o) * FORCE_SCALE
+    }
+
+    /// Writes all constraint rows at x. Returns the number of rows.
+    fn assemble(
+        &self,
+        x: &[f64],
+        blocks: Option<&mut Vec<ConeBlock>>,
+        values: Option<&mut [f64]>,
+        mut jac: Jac,
+    ) -> usize {
+        let l = &self.layout;
+        let spec = &self.spec;
+        let kin = KinematicModel::talos();
+        let mut rows = Rows {
+            blocks,
+            values,
+            next: 0,
+        };
+        let nk = l.num_knots();
+        let g = Vector3::new(0.0, 0.0, GRAVITY);
+
+        // initial state
+        let k0 = &l.knots[0];
+        let r = rows.block("initial_state", "k0", Cone::Zero, 9, None, true);
+        let init = [spec.com, spec.com_vel, spec.ang_mom];
+        let offs = [k0.com, k0.com_vel, k0.ang_mom];
+        for (q, (&o, target)) in offs.iter().zip(init.iter()).enumerate() {
+            for a in 0..3 {
+                rows.set(r + 3 * q + a, x[o + a] - target[a]);
+                jac.put(r + 3 * q + a, o + a, 1.0);
+            }
+        }
+
+        for (k, kn) in l.knots.iter().enumerate() {
+            let tag = format!("k{k}");
+            let c = v3(x, kn.com);
+            if k + 1 < nk {
+                let nx = &l.knots[k + 1];
+                let dj = l.duration(l.phase_of_interval(k));
+                let d = x[dj];
+                let h = d / KNOTS_PER_PHASE as f64;
+                let v = v3(x, kn.com_vel);
+                let lm = v3(x, kn.ang_mom);
+                let rate_var = kn.ang_mom_rate.unwrap_or(0);
+                let rate = v3(x, rate_var);
+                let sum_var = kn.force_sum.unwrap_or(0);
+                let sum = v3(x, sum_var); // Σ world forces / FORCE_SCALE
+                let mut forces: Vec<(usize, Matrix3<f64>, [Vector3<f64>; 4], [Vector3<f64>; 4])> =
+                    Vec::new();
+                let mut total = Vector3::zeros();
+                for ct in &kn.contacts {
+                    let (pts, rot) = self.corners(ct, x);
+                    let f = ct.force.unwrap_or(0);
+                    let fw = [0, 1, 2, 3].map(|i| Self::world_force(&rot, x, f + 3 * i));
+                    for w in &fw {
+                        total += w;
+                    }
+                    forces.push((f, rot, pts, fw));
+                }
+                let acc = sum * (FORCE_SCALE / MASS) - g;
+                // ΣF variable = Σ R f
+                let r = rows.block("force_sum", &tag, Cone::Zero, 3, None, true);
+                for a in 0..3 {
+                    rows.set(r + a, sum[a] - total[a] / FORCE_SCALE);
+                    if jac.on() {
+                        jac.put(r + a, sum_var + a, 1.0);
+                        for (f, rot, _, _) in &forces {
+                            for i in 0..4 {
+                                for b in 0..3 {
+                                    jac.put(r + a, f + 3 * i + b, -rot[(a, b)]);
+                                }
+                            }
+                        }
+                    }
+                }
+                // c_{k+1} = c_k + h ċ_k
+                let r = rows.block("dynamics_com", &tag, Cone::Zero, 3, None, false);
+                for a in 0..3 {
+                    rows.set(r + a, x[nx.com + a] - c[a] - h * v[a]);
+                    if jac.on() {
+                        jac.put(r + a, nx.com + a, 1.0);
+                        jac.put(r + a, kn.com + a, -1.0);
+                        jac.put(r + a, kn.com_vel + a, -h);
+                        jac.put(r + a, dj, -v[a] / KNOTS_PER_PHASE as f64);
+                    }
+                }
+                // ċ_{k+1} = ċ_k + h (ΣF/m − g)
+                let r = rows.block("dynamics_com_vel", &tag, Cone::Zero, 3, None, false);
+                for a in 0..3 {
+                    rows.set(r + a, x[nx.com_vel + a] - v[a] - h * acc[a]);
+                    if jac.on() {
+                        jac.put(r + a, nx.com_vel + a, 1.0);
+                        jac.put(r + a, kn.com_vel + a, -1.0);
+                        jac.put(r + a, dj, -acc[a] / KNOTS_PER_PHASE as f64);
+                        jac.put(r + a, sum_var + a, -h * FORCE_SCALE / MASS);
+                    }
+                }
+                // L_{k+1} = L_k + h L̇_k
+                let r = rows.block("dynamics_ang_mom", &tag, Cone::Zero, 3, None, false);
+                for a in 0..3 {
+                    rows.set(r + a, x[nx.ang_mom + a] - lm[a] - h * rate[a]);
+                    if jac.on() {
+                        jac.put(r + a, nx.ang_mom + a, 1.0);
+                        jac.put(r + a, kn.ang_mom + a, -1.0);
+                        jac.put(r + a, rate_var + a, -h);
+                        jac.put(r + a, dj, -rate[a] / KNOTS_PER_PHASE as f64);
+                    }
+                }
+                // L̇_k = Σ P_i × F_i − c_k × ΣF
+                let r = rows.block("ang_mom_rate", &tag, Cone::Zero, 3, None, false);
+                let sum_w = sum * FORCE_SCALE;
+                let mut moment = -c.cross(&sum_w);
+                for (_, _, pts, fw) in &forces {
+                    for i in 0..4 {
+                        moment += pts[i].cross(&fw[i]);
+                    }
+                }
+                for a in 0..3 {
+                    rows.set(r + a, rate[a] - moment[a]);
+                }
+                if jac.on() {
+                    let dc = -skew(&sum_w); // ∂(c × S)/∂c
+                    let ds = skew(&c) * FORCE_SCALE; // ∂(c × S)/∂S_var
+                    for a in 0..3 {
+                        jac.put(r + a, rate_var + a, 1.0);
+                        for b in 0..3 {
+                            jac.put(r + a, kn.com + b, dc[(a, b)]);
+                            jac.put(r + a, sum_var + b, ds[(a, b)]);
+                        }
+                    }
+                    for (ct, (f, rot, pts, fw)) in kn.contacts.iter().zip(forces.iter()) {
+                        for i in 0..4 {
+                            let m = -skew(&pts[i]) * rot * FORCE_SCALE;
+                            for a in 0..3 {
+                                for b in 0..3 {
+                                    jac.put(r + a, f + 3 * i + b, m[(a, b)]);
+                                }
+                            }
+                        }
+                        if let FootPos::Landing(j) = ct.pos {
+                            let sc: Vector3<f64> = fw.iter().sum();
+                            let m = skew(&sc);
+                            for a in 0..3 {
+                                for b in 0..3 {
+                                    jac.put(r + a, l.landing(j) + b, m[(a, b)]);
+                                }
+                            }
+                        }
+                    }
+                }
+                // friction and force bounds per contact
+                for (ct, (f, rot, _, fw)) in kn.contacts.iter().zip(forces.iter()) {
+                    let foot = ct.foot.name();
+                    match self.friction {
+                        FrictionModel::Pyramid => {
+                            let r = rows.block(
+                                &format!("friction_{foot}"),
+                                &tag,
+                                Cone::Nonnegative,
+                                16,
+                                None,
+                                true,
+                            );
+                            for i in 0..4 {
+                                let o = f + 3 * i;
+                                let (ft, fb, fn_) = (x[o], x[o + 1], x[o + 2]);
+                                let vals = [
+                                    MU * fn_ - ft,
+                                    MU * fn_ + ft,
+                                    MU * fn_ - fb,
+                                    MU * fn_ + fb,
+                                ];
+                                let coef = [(-1.0, 0.0), (1.0, 0.0), (0.0, -1.0), (0.0, 1.0)];
+                                for q in 0..4 {
+                                    let row = r + 4 * i + q;
+                                    rows.set(row, vals[q] * FORCE_SCALE);
+                                    if coef[q].0 != 0.0 {
+                                        jac.put(row, o, coef[q].0 * FORCE_SCALE);
+                                    }
+                                    if coef[q].1 != 0.0 {
+                                        jac.put(row, o + 1, coef[q].1 * FORCE_SCALE);
+                                    }
+                                    jac.put(row, o + 2, MU * FORCE_SCALE);
+                                }
+                            }
+                        }
+                        FrictionModel::Cone => {
+                            for i in 0..4 {
+                                let o = f + 3 * i;
+                                let r = rows.block(
+                                    &format!("friction_cone_{foot}"),
+                                    &format!("{tag}c{i}"),
+                                    Cone::SecondOrder,
+                                    3,
+                                    None,
+                                    true,
+                                );
+                                rows.set(r, MU * x[o + 2] * FORCE_SCALE);
+                                rows.set(r + 1, x[o] * FORCE_SCALE);
+                                rows.set(r + 2, x[o + 1] * FORCE_SCALE);
+                                jac.put(r, o + 2, MU * FORCE_SCALE);
+                                jac.put(r + 1, o, FORCE_SCALE);
+                                jac.put(r + 2, o + 1, FORCE_SCALE);
+                            }
+                        }
+                    }
+                    let r = rows.block(
+                        &format!("force_bounds_{foot}"),
+                        &tag,
+                        Cone::Nonnegative,
+                        24,
+                        Some(MARGIN_FORCE),
+                        true,
+                    );
+                    for i in 0..4 {
+                        for a in 0..3 {
+                            let row = r + 6 * i + 2 * a;
+                            rows.set(row, FORCE_MAX - fw[i][a]);
+                            rows.set(row + 1, FORCE_MAX + fw[i][a]);
+                            for b in 0..3 {
+                                let dv = rot[(a, b)] * FORCE_SCALE;
+                                jac.put(row, f + 3 * i + b, -dv);
+                                jac.put(row + 1, f + 3 * i + b, dv);
+                            }
+                        }
+                    }
+                }
+            }
+            // CoM kinematics and height relative to every foot in contact (every knot)
+            for ct in &kn.contacts {
+                let foot = ct.foot.name();
+                let patch = l.patch(ct);
+                let rot = patch.rotation();
+                let p = l.foot_position(ct.pos, x);
+                let rel = rot.transpose() * (c - p);
+                let poly = kin.com_polytope(ct.foot);
+                let r = rows.block(
+                    &format!("com_kinematics_{foot}"),
+                    &tag,
+                    Cone::Nonnegative,
+                    poly.rows(),
+                    Some(MARGIN_LENGTH),
+                    true,
+                );
+                for (q, (a, b)) in poly.a.iter().zip(poly.b.iter()).enumerate() {
+                    let av = Vector3::new(a[0], a[1], a[2]);
+                    rows.set(r + q, b - av.dot(&rel));
+                    if jac.on() {
+                        let w = rot * av; // ∂(a·Rᵀ(c−p))/∂c
+                        for d in 0..3 {
+                            jac.put(r + q, kn.com + d, -w[d]);
+                        }
+                        if let FootPos::Landing(j) = ct.pos {
+                            for d in 0..3 {
+                                jac.put(r + q, l.landing(j) + d, w[d]);
+                            }
+                        }
+                    }
+                }
+                let r = rows.block(
+                    &format!("com_height_{foot}"),
+                    &tag,
+                    Cone::Nonnegative,
+                    2,
+                    Some(MARGIN_LENGTH),
+                    true,
+                );
+                let nrm = patch.normal();
+                rows.set(r, rel.z - COM_HEIGHT_MIN);
+                rows.set(r + 1, COM_HEIGHT_MAX - rel.z);
+                for d in 0..3 {
+                    jac.put(r, kn.com + d, nrm[d]);
+                    jac.put(r + 1, kn.com + d, -nrm[d]);
+                }
+                if let FootPos::Landing(j) = ct.pos {
+                    for d in 0..3 {
+                        jac.put(r, l.landing(j) + d, -nrm[d]);
+                        jac.put(r + 1, l.landing(j) + d, nrm[d]);
+                    }
+                }
+            }
+        }
+
+        // per step: reachability between the feet, landing inside its patch
+        for (i, st) in l.steps.iter().enumerate() {
+            let tag = format!("s{i}");
+            let pw = l.foot_position(FootPos::Landing(i), x);
+            let ps = l.foot_position(st.stance, x);
+            let rs = l.patches[st.stance_patch].rotation();
+            let rw = l.patches[st.landing_patch].rotation();
+            let (w, s) = (st.swing, st.swing.other());
+            let r = rows.block("relative_foot", &tag, Cone::Nonnegative, 88, Some(MARGIN_LENGTH), true);
+            // swing foot in the stance foot's frame, then stance foot in the landed foot's frame
+            let dirs = [
+                (kin.foot_polytope(w, s), rs, pw - ps, 1.0),
+                (kin.foot_polytope(s, w), rw, ps - pw, -1.0),
+            ];
+            let mut row = r;
+            for (poly, rot, rel_w, sign) in dirs.iter() {
+                let rel = rot.transpose() * rel_w;
+                for (a, b) in poly.a.iter().zip(poly.b.iter()) {
+                    let av = Vector3::new(a[0], a[1], a[2]);
+                    rows.set(row, b - av.dot(&rel));
+                    if jac.on() {
+                        let g = rot * av * *sign; // ∂(a·Rᵀ(±(p_w − p_s)))/∂p_w
+                        for d in 0..3 {
+                            jac.put(row, l.landing(i) + d, -g[d]);
+                        }
+                        if let FootPos::Landing(j) = st.stance {
+                            for d in 0..3 {
+                                jac.put(row, l.landing(j) + d, g[d]);
+                            }
+                        }
+                    }
+                    row += 1;
+                }
+            }
+            let patch = &l.patches[st.landing_patch];
+            let r = rows.block("landing_on_patch", &tag, Cone::Nonnegative, 16, Some(MARGIN_LENGTH), true);
+            let offs = patch.foot_corner_offsets();
+            let hs = patch.edge_halfspaces();
+            for (ci, o) in offs.iter().enumerate() {
+                for (e, (a, b)) in hs.iter().enumerate() {
+                    let row = r + 4 * ci + e;
+                    rows.set(row, b - a.dot(&(pw + o)));
+                    for d in 0..3 {
+                        jac.put(row, l.landing(i) + d, -a[d]);
+                    }
+                }
+            }
+            let r = rows.block("landing_plane", &tag, Cone::Zero, 1, None, true);
+            let nrm = patch.normal();
+            rows.set(r, nrm.dot(&pw) - patch.plane_offset());
+            for d in 0..3 {
+                jac.put(r, l.landing(i) + d, nrm[d]);
+            }
+        }
+        // level-1 cycle duration Ts3 ≤ 3.3 s; level-2 total time bound
+        let r = rows.block("cycle_duration", "s0", Cone::Nonnegative, 1, Some(MARGIN_TIME), true);
+        let t1: f64 = (0..3).map(|j| x[l.duration(j)]).sum();
+        rows.set(r, TS_MAX_LEVEL1 - t1);
+        for j in 0..3 {
+            jac.put(r, l.duration(j), -1.0);
+        }
+        if l.num_steps() > 1 {
+            let phases2 = 3 * (l.num_steps() - 1);
+            let tmax = 2.2 * (phases2 + 1) as f64;
+            let r = rows.block("level2_duration", "s1", Cone::Nonnegative, 1, Some(MARGIN_TIME), true);
+            let t2: f64 = (3..3 + phases2).map(|j| x[l.duration(j)]).sum();
+            rows.set(r, tmax - t2);
+            for j in 3..3 + phases2 {
+                jac.put(r, l.duration(j), -1.0);
+            }
+        }
+        rows.next
+    }
+
+    /// Objective terms and (optionally) the gradient.
+    pub fn objective(&self, x: &[f64], grad: Option<&mut [f64]>) -> ObjectiveTerms {
+        let l = &self.layout;
+        let nk = l.num_knots();
+        let g = Vector3::new(0.0, 0.0, GRAVITY);
+        let mut grad = grad;
+        if let Some(gr) = grad.as_deref_mut() {
+            gr.fill(0.0);
+        }
+        let mut t = ObjectiveTerms::default();
+        let kpp = KNOTS_PER_PHASE as f64;
+        for (k, kn) in l.knots.iter().enumerate().take(nk - 1) {
+            let dj = l.duration(l.phase_of_interval(k));
+            let h = x[dj] / kpp;
+            let sv = kn.force_sum.unwrap_or(0);
+            let a = v3(x, sv) * (FORCE_SCALE / MASS) - g;
+            let lm = v3(x, kn.ang_mom);
+            let q = a.norm_squared() + lm.norm_squared();
+            t.running += h * q;
+            if let Some(gr) = grad.as_deref_mut() {
+                gr[dj] += q / kpp;
+                for d in 0..3 {
+                    gr[kn.ang_mom + d] += 2.0 * h * lm[d];
+                    gr[sv + d] += 2.0 * h * a[d] * FORCE_SCALE / MASS;
+                }
+            }
+        }
+        let last = &l.knots[nk - 1];
+        match &self.spec.local_objective {
+            None => {
+                let (gx, gy) = (self.spec.goal[0], self.spec.goal[1]);
+                let (ex, ey) = (x[last.com] - gx, x[last.com + 1] - gy);
+                t.goal = GOAL_WEIGHT * (ex * ex + ey * ey);
+                if let Some(gr) = grad.as_deref_mut() {
+                    gr[last.com] += 2.0 * GOAL_WEIGHT * ex;
+                    gr[last.com + 1] += 2.0 * GOAL_WEIGHT * ey;
+                }
+            }
+            Some(lo) => {
+                let pairs = [
+                    (last.com, lo.com),
+                    (last.com_vel, lo.com_vel),
+                    (last.ang_mom, lo.ang_mom),
+                    (l.landing(0), lo.landing),
+                ];
+                for (o, target) in pairs {
+                    for d in 0..3 {
+                        let e = x[o + d] - target[d];
+                        t.local_objective += LOCAL_OBJECTIVE_WEIGHT * e * e;
+                        if let Some(gr) = grad.as_deref_mut() {
+                            gr[o + d] += 2.0 * LOCAL_OBJECTIVE_WEIGHT * e;
+                        }
+                    }
+                }
+            }
+        }
+        t
+    }
+
+    fn build_elements(&mut self) {
+        let l = &self.layout;
+        let nk = l.num_knots();
+        let mut elements = Vec::new();
+        let mut kinds = Vec::new();
+        // rows of each knot's dynamics blocks
+        let row_of = |name: &str, tag: &str| {
+            self.blocks
+                .iter()
+                .find(|b| b.name == name && b.tag == tag)
+                .map(|b| b.start)
+        };
+        for (k, kn) in l.knots.iter().enumerate().take(nk - 1) {
+            let tag = format!("k{k}");
+            let Some(rows) = row_of("dynamics_com", &tag) else {
+                continue;
+            };
+            let rate_row = row_of("ang_mom_rate", &tag).unwrap_or(0);
+            let dj = l.duration(l.phase_of_interval(k));
+            let rate = kn.ang_mom_rate.unwrap_or(0);
+            let sv = kn.force_sum.unwrap_or(0);
+            // local coordinates: d, ċ, A = ΣF/m, L̇, L
+            let mut vars = vec![dj];
+            vars.extend(kn.com_vel..kn.com_vel + 3);
+            vars.extend(sv..sv + 3);
+            vars.extend(rate..rate + 3);
+            vars.extend(kn.ang_mom..kn.ang_mom + 3);
+            let mut m = DMatrix::identity(13, 13);
+            for d in 0..3 {
+                m[(4 + d, 4 + d)] = FORCE_SCALE / MASS;
+            }
+            elements.push(HessianElement {
+                vars,
+                map: Some(m),
+                psd: false,
+            });
+            kinds.push(ElementKind::Interval { k, rows });
+            // (c, S) of the rate definition
+            let mut cvars: Vec<usize> = (kn.com..kn.com + 3).collect();
+            cvars.extend(sv..sv + 3);
+            let mut cm = DMatrix::identity(6, 6);
+            for d in 3..6 {
+                cm[(d, d)] = FORCE_SCALE;
+            }
+            elements.push(HessianElement {
+                vars: cvars,
+                map: Some(cm),
+                psd: false,
+            });
+            kinds.push(ElementKind::ComForce { rate_row });
+            // (p, S_contact) for contacts standing on a landing variable
+            for ct in &kn.contacts {
+                if let (FootPos::Landing(j), Some(f)) = (ct.pos, ct.force) {
+                    let rot = l.patch(ct).rotation();
+                    let mut pv: Vec<usize> = (l.landing(j)..l.landing(j) + 3).collect();
+                    pv.extend(f..f + 12);
+                    let mut pm = DMatrix::zeros(6, 15);
+                    for d in 0..3 {
+                        pm[(d, d)] = 1.0;
+                    }
+                    for i in 0..4 {
+                        for a in 0..3 {
+                            for b in 0..3 {
+                                pm[(3 + a, 3 + 3 * i + b)] = rot[(a, b)] * FORCE_SCALE;
+                            }
+                        }
+                    }
+                    elements.push(HessianElement {
+                        vars: pv,
+                        map: Some(pm),
+                        psd: false,
+                    });
+                    kinds.push(ElementKind::FootForce { rate_row });
+                }
+            }
+        }
+        let last = &l.knots[nk - 1];
+        match &self.spec.local_objective {
+            None => {
+                elements.push(HessianElement {
+                    vars: vec![last.com, last.com + 1],
+                    map: None,
+                    psd: true,
+                });
+                kinds.push(ElementKind::Constant(2.0 * GOAL_WEIGHT));
+            }
+            Some(_) => {
+                let mut vars: Vec<usize> = Vec::new();
+                for o in [last.com, last.com_vel, last.ang_mom, l.landing(0)] {
+                    vars.extend(o..o + 3);
+                }
+                elements.push(HessianElement {
+                    vars,
+                    map: None,
+                    psd: true,
+                });
+                kinds.push(ElementKind::Constant(2.0 * LOCAL_OBJECTIVE_WEIGHT));
+            }
+        }
+        self.elements = elements;
+        self.kinds = kinds;
+    }
+
+    /// Human name of a row block family at a row, e.g. `com_kinematics_left@k12[3]`.
+    pub fn row_label(&self, row: usize) -> String {
+        match self.blocks.iter().find(|b| row >= b.start && row < b.start + b.len) {
+            Some(b) if b.len == 1 => format!("{}@{}", b.name, b.tag),
+            Some(b) => format!("{}@{}[{}]", b.name, b.tag, row - b.start),
+            None => format!("row {row}"),
+        }
+    }
+}
+
+impl Nlp for CycleNlp {
+    fn num_vars(&self) -> usize {
+        self.layout.num_vars
+    }
+    fn num_rows(&self) -> usize {
+        self.num_rows
+    }
+    fn blocks(&self) -> &[ConeBlock] {
+        &self.blocks
+    }
+    fn bounds(&self) -> (&[f64], &[f64]) {
+        (&self.lo, &self.hi)
+    }
+    fn jacobian_structure(&self) -> &[(usize, usize)] {
+        &self.jac
+    }
+    fn hessian_elements(&self) -> &[HessianElement] {
+        &self.elements
+    }
+    fn evaluate(&self, x: &[f64], jacobian: bool, out: &mut Evaluation) {
+        let t = self.objective(x, Some(&mut out.gradient));
+        out.objective = t.total();
+        let jac = if jacobian {
+            Jac::Fill(&mut out.jacobian, 0)
+        } else {
+            Jac::Skip
+        };
+        self.assemble(x, None, Some(&mut out.rows), jac);
+    }
+    fn objective_and_rows(&self, x: &[f64], out: &mut Evaluation) {
+        out.objective = self.objective(x, None).total();
+        self.assemble(x, None, Some(&mut out.rows), Jac::Skip);
+    }
+    fn hessian_blocks(&self, x: &[f64], z: &[f64], out: &mut [DMatrix<f64>]) {
+        let l = &self.layout;
+        let g = Vector3::new(0.0, 0.0, GRAVITY);
+        let kpp = KNOTS_PER_PHASE as f64;
+        for ((kind, el), b) in self.kinds.iter().zip(&self.elements).zip(out.iter_mut()) {
+            match kind {
+                ElementKind::Interval { k, rows } => {
+                    let kn = &l.knots[*k];
+                    let d = x[el.vars[0]];
+                    let acc = v3(x, el.vars[4]) * (FORCE_SCALE / MASS);
+                    let a = acc - g;
+                    let lm = v3(x, kn.ang_mom);
+                    // rows: com (3), com_vel (3), ang_mom (3), in this order
+                    let (zc, zv, zl) = (v3(z, *rows), v3(z, rows + 3), v3(z, rows + 6));
+                    for i in 0..3 {
+                        b[(4 + i, 4 + i)] = d / 4.0; // ∂²(h‖a‖²)/∂A²
+                        b[(10 + i, 10 + i)] = d / 4.0; // ∂²(h‖L‖²)/∂L²
+                        let dv = zc[i] / kpp;
+                        let da = a[i] / 4.0 + zv[i] / kpp;
+                        let dr = zl[i] / kpp;
+                        let dl = lm[i] / 4.0;
+                        for (col, val) in [(1 + i, dv), (4 + i, da), (7 + i, dr), (10 + i, dl)] {
+                            b[(0, col)] = val;
+                            b[(col, 0)] = val;
+                        }
+                    }
+                }
+                ElementKind::ComForce { rate_row } => {
+                    // −z·(c × S): cross block +[z]×
+                    let zr = v3(z, *rate_row);
+                    let s = skew(&zr);
+                    for a in 0..3 {
+                        for c in 0..3 {
+                            b[(a, 3 + c)] = s[(a, c)];
+                            b[(3 + c, a)] = s[(a, c)];
+                        }
+                    }
+                }
+                ElementKind::FootForce { rate_row } => {
+                    // +z·(p × S_c): cross block −[z]×
+                    let zr = v3(z, *rate_row);
+                    let s = -skew(&zr);
+                    for a in 0..3 {
+                        for c in 0..3 {
+                            b[(a, 3 + c)] = s[(a, c)];
+                            b[(3 + c, a)] = s[(a, c)];
+                        }
+                    }
+                }
+                ElementKind::Constant(w) => {
+                    b.fill_with_identity();
+                    *b *= *w;
+                }
+            }
+        }
+    }
+    fn variable_label(&self, j: usize) -> String {
+        self.layout.label(j)
+    }
+}

@@ -1,0 +1,128 @@
+//! The cycle-problem and result formats read and written by `lgrhp solve`
+//! (field names are a contract, see `docs/formats.md`).
+
+use serde::{Deserialize, Serialize};
+
+pub type Vec3 = [f64; 3];
+
+/// Initial centroidal state, world frame, SI units.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StateJson {
+    pub com: Vec3,
+    pub com_vel: Vec3,
+    pub ang_mom: Vec3,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FeetJson {
+    pub left: Vec3,
+    pub right: Vec3,
+}
+
+/// Targets of the local objective (LG-RHP), world frame.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LocalObjectiveJson {
+    pub com: Vec3,
+    pub com_vel: Vec3,
+    pub ang_mom: Vec3,
+    pub landing: Vec3,
+    /// Predicted phase durations (pre-swing DS, swing, landing DS).
+    pub durations: Vec3,
+    /// ε: each duration stays within (1 ± ε)·predicted. Default 0.15 (the authors' code).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub slack: Option<f64>,
+}
+
+/// One planning cycle. Patches are 4 vertices p1 (x+,y+), p2 (x−,y+), p3 (x−,y−), p4 (x+,y−).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CycleProblemJson {
+    pub left_patch: Vec<Vec<f64>>,
+    pub right_patch: Vec<Vec<f64>>,
+    pub horizon: Vec<Vec<Vec<f64>>>,
+    pub state: StateJson,
+    pub feet: FeetJson,
+    pub swing: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub goal: Option<[f64; 2]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub local_objective: Option<LocalObjectiveJson>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub warm_start: Option<PlanJson>,
+}
+
+/// Corner forces of both feet at one knot: front-left, front-right, rear-left, rear-right.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ForcesJson {
+    pub left: Vec<Vec3>,
+    pub right: Vec<Vec3>,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct KnotJson {
+    pub com: Vec3,
+    pub com_vel: Vec3,
+    pub ang_mom: Vec3,
+    pub forces: ForcesJson,
+}
+
+/// A plan: 3n phase durations, n landings, 24n+1 knots.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PlanJson {
+    pub durations: Vec<f64>,
+    pub landings: Vec<Vec3>,
+    pub knots: Vec<KnotJson>,
+}
+
+/// KKT residuals of the returned point.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct KktJson {
+    pub primal: f64,
+    pub dual: f64,
+    pub complementarity: f64,
+}
+
+/// The most violated constraint at the returned point (`family@knot`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct WorstConstraintJson {
+    pub name: String,
+    pub violation: f64,
+}
+
+/// What `lgrhp solve` prints.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CycleResultJson {
+    pub status: String,
+    pub objective: f64,
+    pub iterations: usize,
+    pub solve_ms: f64,
+    pub plan: PlanJson,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub objective_terms: Option<ObjectiveTermsJson>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kkt: Option<KktJson>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub worst_constraint: Option<WorstConstraintJson>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub solver: Option<SolverInfoJson>,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ObjectiveTermsJson {
+    pub running: f64,
+    pub goal: f64,
+    pub local_objective: f64,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SolverInfoJson {
+    pub name: String,
+    pub friction: String,
+    pub qp_iterations: u64,
+    pub qp_vars: usize,
+    pub qp_rows: usize,
+    pub nlp_vars: usize,
+    pub nlp_rows: usize,
+    pub warm_started: bool,
+}
