@@ -17,6 +17,8 @@ use crate::spec::{CycleSpec, FrictionModel};
 const MARGIN_LENGTH: f64 = 0.05;
 const MARGIN_FORCE: f64 = 100.0;
 const MARGIN_TIME: f64 = 0.2;
+/// Clipping scale of the duration coordinate in the interval Hessian elements.
+pub const DURATION_CLIP_SCALE: f64 = 0.1;
 
 fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
@@ -115,6 +117,7 @@ pub struct CycleNlp {
     elements: Vec<HessianElement>,
     kinds: Vec<ElementKind>,
     num_rows: usize,
+    prox: Vec<f64>,
 }
 
 /// Objective split into its terms.
@@ -132,7 +135,18 @@ impl ObjectiveTerms {
 }
 
 impl CycleNlp {
+    /// The problem with the default Hessian model (no moment cross curvature, see
+    /// [`CycleNlp::with_hessian_model`]).
     pub fn new(spec: CycleSpec, friction: FrictionModel) -> Self {
+        Self::with_hessian_model(spec, friction, false)
+    }
+
+    /// `moment_curvature`: include the (indefinite) curvature of the cross products
+    /// `(P_i − c) × F_i` in the Hessian model. Clipped to PSD it overestimates the curvature
+    /// along centre-of-pressure shifts and slows the SQP down (seed0_n1: 28 iterations without,
+    /// over 100 with), so it is off by default; the derivative tests turn it on to check that
+    /// the model is the exact Lagrangian Hessian before clipping.
+    pub fn with_hessian_model(spec: CycleSpec, friction: FrictionModel, moment_curvature: bool) -> Self {
         let layout = Layout::new(&spec);
         let n = layout.num_vars;
         let mut nlp = CycleNlp {
@@ -146,7 +160,10 @@ impl CycleNlp {
             elements: Vec::new(),
             kinds: Vec::new(),
             num_rows: 0,
+            prox: Vec::new(),
         };
+        nlp.prox = vec![1.0; n];
+
         nlp.set_bounds();
         let x = vec![0.5; n];
         let mut blocks = Vec::new();
@@ -155,7 +172,7 @@ impl CycleNlp {
         nlp.blocks = blocks;
         nlp.jac = jac;
         nlp.num_rows = rows;
-        nlp.build_elements();
+        nlp.build_elements(moment_curvature);
         nlp
     }
 
@@ -646,7 +663,7 @@ impl CycleNlp {
         t
     }
 
-    fn build_elements(&mut self) {
+    fn build_elements(&mut self, moment_curvature: bool) {
         let l = &self.layout;
         let nk = l.num_knots();
         let mut elements = Vec::new();
@@ -677,12 +694,19 @@ impl CycleNlp {
             for d in 0..3 {
                 m[(4 + d, 4 + d)] = FORCE_SCALE / MASS;
             }
+            // durations usually sit on a bound: let them take the clipped curvature
+            let mut scale = vec![1.0; 13];
+            scale[0] = DURATION_CLIP_SCALE;
             elements.push(HessianElement {
                 vars,
                 map: Some(m),
                 psd: false,
+                clip_scale: Some(scale),
             });
             kinds.push(ElementKind::Interval { k, rows });
+            if !moment_curvature {
+                continue;
+            }
             // (c, S) of the rate definition
             let mut cvars: Vec<usize> = (kn.com..kn.com + 3).collect();
             cvars.extend(sv..sv + 3);
@@ -694,6 +718,7 @@ impl CycleNlp {
                 vars: cvars,
                 map: Some(cm),
                 psd: false,
+                clip_scale: None,
             });
             kinds.push(ElementKind::ComForce { rate_row });
             // (p, S_contact) for contacts standing on a landing variable
@@ -716,8 +741,7 @@ impl CycleNlp {
                     elements.push(HessianElement {
                         vars: pv,
                         map: Some(pm),
-                        psd: false,
-                    });
+                        psd: false, clip_scale: None });
                     kinds.push(ElementKind::FootForce { rate_row });
                 }
             }
@@ -728,8 +752,7 @@ impl CycleNlp {
                 elements.push(HessianElement {
                     vars: vec![last.com, last.com + 1],
                     map: None,
-                    psd: true,
-                });
+                    psd: true, clip_scale: None });
                 kinds.push(ElementKind::Constant(2.0 * GOAL_WEIGHT));
             }
             Some(_) => {
@@ -740,8 +763,7 @@ impl CycleNlp {
                 elements.push(HessianElement {
                     vars,
                     map: None,
-                    psd: true,
-                });
+                    psd: true, clip_scale: None });
                 kinds.push(ElementKind::Constant(2.0 * LOCAL_OBJECTIVE_WEIGHT));
             }
         }
@@ -850,5 +872,8 @@ impl Nlp for CycleNlp {
     }
     fn variable_label(&self, j: usize) -> String {
         self.layout.label(j)
+    }
+    fn proximal_weights(&self) -> Option<&[f64]> {
+        Some(&self.prox)
     }
 }

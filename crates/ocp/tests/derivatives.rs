@@ -31,7 +31,7 @@ fn eval(nlp: &CycleNlp, x: &[f64]) -> Evaluation {
 
 fn check(problem: &str, friction: FrictionModel) {
     let spec = CycleSpec::from_json(&case(problem)).unwrap();
-    let nlp = CycleNlp::new(spec, friction);
+    let nlp = CycleNlp::with_hessian_model(spec, friction, true);
     let n = nlp.num_vars();
     let m = nlp.num_rows();
     let mut rng = ChaCha8Rng::seed_from_u64(7);

@@ -95,6 +95,11 @@ pub struct HessianElement {
     /// The problem guarantees that the block is positive semidefinite (e.g. Gauss–Newton):
     /// no eigenvalue clipping is needed.
     pub psd: bool,
+    /// Where the curvature added by clipping should go: the block is clipped as
+    /// `S⁻¹ (S B S)⁺ S⁻¹` with `S = diag(clip_scale)`. A coordinate with a small scale takes
+    /// most of the added curvature (e.g. a variable usually held by an active bound).
+    /// `None`: plain clipping.
+    pub clip_scale: Option<Vec<f64>>,
 }
 
 impl HessianElement {
@@ -146,6 +151,12 @@ pub trait Nlp {
     /// The element blocks of `∇²f − Σ z_i ∇²h_i` at (x, z), each `local_dim × local_dim`
     /// (symmetric), written into `out` (one matrix per element, pre-sized).
     fn hessian_blocks(&self, x: &[f64], z: &[f64], out: &mut [DMatrix<f64>]);
+    /// Relative weight of each variable in the proximal regularisation `σ w_j Δ_j²` of the QP
+    /// (σ = `SqpSettings::hessian_regularisation`). Large weights steady variables along
+    /// which the problem is flat (redundant contact forces, say). `None`: all 1.
+    fn proximal_weights(&self) -> Option<&[f64]> {
+        None
+    }
     /// A human name for variable j (diagnostics).
     fn variable_label(&self, j: usize) -> String {
         format!("x[{j}]")

@@ -23,6 +23,9 @@ pub struct SqpSettings {
     pub armijo: f64,
     /// Step shrink factor of the backtracking line search.
     pub backtrack: f64,
+    /// Merit values the line search compares against (1: monotone; more tolerates the
+    /// temporary merit increases of full steps near a solution, the Maratos effect).
+    pub nonmonotone_window: usize,
     /// Smallest step length tried before the line search gives up.
     pub min_step: f64,
     /// Penalty parameter is kept ≥ `penalty_factor · ‖z‖_∞`.
@@ -66,9 +69,10 @@ impl SqpSettings {
             tol_primal: 1e-7,
             tol_dual: 1e-5,
             tol_comp: 1e-5,
-            hessian_regularisation: 1e-7,
+            hessian_regularisation: 1e-4,
             armijo: 1e-4,
             backtrack: 0.5,
+            nonmonotone_window: 4,
             min_step: 1e-6,
             penalty_factor: 2.0,
             elastic_price: 10.0,

@@ -319,7 +319,18 @@ impl HessianModel {
         self.cols.clear();
         self.vals.clear();
         for (e, b) in p.hessian_elements().iter().zip(self.blocks.iter()) {
-            let bc = if e.psd { b.clone() } else { clip_psd(b) };
+            let bc = if e.psd {
+                b.clone()
+            } else if let Some(sc) = &e.clip_scale {
+                let sd = DMatrix::from_diagonal(&nalgebra::DVector::from_column_slice(sc));
+                let si = DMatrix::from_diagonal(&nalgebra::DVector::from_iterator(
+                    sc.len(),
+                    sc.iter().map(|v| 1.0 / v),
+                ));
+                &si * clip_psd(&(&sd * b * &sd)) * &si
+            } else {
+                clip_psd(b)
+            };
             let h = match &e.map {
                 Some(m) => m.transpose() * &bc * m,
                 None => bc,
@@ -336,10 +347,11 @@ impl HessianModel {
                 }
             }
         }
+        let w = p.proximal_weights();
         for j in 0..n {
             self.rows.push(j);
             self.cols.push(j);
-            self.vals.push(reg);
+            self.vals.push(reg * w.map_or(1.0, |w| w[j]));
         }
     }
 }
@@ -618,6 +630,7 @@ pub fn solve<P: Nlp>(
     let mut viol = Vec::new();
     let mut scratch = Vec::new();
     let mut penalty: f64 = 0.0;
+    let mut history: Vec<(f64, f64)> = Vec::new();
     let mut log = Vec::new();
     let mut qp_iterations: u64 = 0;
     let mut last_rows = 0;
@@ -705,11 +718,32 @@ pub fn solve<P: Nlp>(
         last_rows = step.rows;
         last_vars = step.vars;
         let zmax = inf_norm(&step.z).max(inf_norm(&step.zb));
-        penalty = penalty.max(settings.penalty_factor * zmax);
+        // the penalty follows the multipliers (a stale, huge penalty makes the merit reject
+        // good steps); the nonmonotone reference below keeps the method globally safe
+        penalty = if step.elastic {
+            penalty.max(settings.penalty_factor * zmax)
+        } else {
+            (settings.penalty_factor * zmax).max(1e-3 * penalty).max(1e-8)
+        };
         let step_norm = inf_norm(&step.dx);
+        if std::env::var_os("LGRHP_SQP_DEBUG").is_some() {
+            let mut idx: Vec<usize> = (0..n).collect();
+            idx.sort_by(|a, b| step.dx[*b].abs().total_cmp(&step.dx[*a].abs()));
+            let top: Vec<String> = idx[..4].iter().map(|&j| format!("{}={:.2e}", p.variable_label(j), step.dx[j])).collect();
+            eprintln!("  largest steps: {}", top.join(", "));
+        }
         // merit line search
         let theta = k.theta1;
-        let phi0 = ev.objective + penalty * theta;
+        let phi_now = ev.objective + penalty * theta;
+        // nonmonotone reference: the worst merit of the last few accepted points
+        history.push((ev.objective, theta));
+        if history.len() > settings.nonmonotone_window.max(1) {
+            history.remove(0);
+        }
+        let phi0 = history
+            .iter()
+            .map(|(f, t)| f + penalty * t)
+            .fold(phi_now, f64::max);
         let gd: f64 = ev.gradient.iter().zip(&step.dx).map(|(g, d)| g * d).sum();
         let deriv = gd - penalty * (theta - step.relaxation).max(0.0);
         let mut alpha = 1.0;

@@ -17,7 +17,7 @@ impl Hs071 {
             lo: vec![1.0; 4],
             hi: vec![5.0; 4],
             jac: (0..2).flat_map(|r| (0..4).map(move |c| (r, c))).collect(),
-            el: vec![HessianElement { vars: vec![0, 1, 2, 3], map: None, psd: false }],
+            el: vec![HessianElement { vars: vec![0, 1, 2, 3], map: None, psd: false, clip_scale: None }],
         }
     }
 }
@@ -123,7 +123,7 @@ fn disc(infeasible: bool) -> Disc {
         lo: vec![f64::NEG_INFINITY; 2],
         hi: vec![f64::INFINITY; 2],
         jac,
-        el: vec![HessianElement { vars: vec![0, 1], map: None, psd: false }],
+        el: vec![HessianElement { vars: vec![0, 1], map: None, psd: false, clip_scale: None }],
         infeasible,
     }
 }
