@@ -106,6 +106,8 @@ impl Qp {
             .tol_gap_abs(tol)
             .tol_gap_rel(tol)
             .presolve_enable(false)
+            .iterative_refinement_max_iter(std::env::var("LGRHP_EXP_IR").ok().and_then(|v| v.parse().ok()).unwrap_or(10))
+            .iterative_refinement_reltol(std::env::var("LGRHP_EXP_IRTOL").ok().and_then(|v| v.parse().ok()).unwrap_or(1e-13))
             .build();
         let settings = match settings {
             Ok(s) => s,

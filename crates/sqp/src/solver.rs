@@ -527,6 +527,14 @@ fn solve_qp<P: Nlp>(
         }
         let rows = qp.rows();
         let vars = qp.n;
+        if std::env::var_os("LGRHP_SQP_DEBUG").is_some() {
+            let mut counts: std::collections::BTreeMap<String, usize> = Default::default();
+            for &(_, i) in &row_of {
+                *counts.entry(p.blocks()[st.row_block[i]].name.clone()).or_default() += 1;
+            }
+            counts.insert("bounds".into(), bound_rows.len());
+            eprintln!("  qp rows: {counts:?}");
+        }
         let sol = qp.solve(settings.qp_max_iterations, settings.qp_tol);
         total_iters += sol.iterations;
         match sol.outcome {
