@@ -66,7 +66,11 @@ fn cmd_solve(args: &[String]) -> ExitCode {
             "--preset" => match value(i) {
                 Ok(v) => match SqpSettings::preset(&v) {
                     Some(s) => settings = s,
-                    None => return fail(format!("unknown preset '{v}': expected realtime or offline")),
+                    None => {
+                        return fail(format!(
+                            "unknown preset '{v}': expected realtime or offline"
+                        ))
+                    }
                 },
                 Err(e) => return fail(e),
             },

@@ -28,6 +28,10 @@ fn v3(x: &[f64], o: usize) -> Vector3<f64> {
     Vector3::new(x[o], x[o + 1], x[o + 2])
 }
 
+/// Per contact at a knot: first force variable, patch rotation, corner positions and world
+/// corner forces.
+type ContactForces = (usize, Matrix3<f64>, [Vector3<f64>; 4], [Vector3<f64>; 4]);
+
 /// Jacobian sink of the assembly routine.
 enum Jac<'a> {
     Record(&'a mut Vec<(usize, usize)>),
@@ -300,8 +304,7 @@ impl CycleNlp {
                 let rate = v3(x, rate_var);
                 let sum_var = kn.force_sum.unwrap_or(0);
                 let sum = v3(x, sum_var); // Σ world forces / FORCE_SCALE
-                let mut forces: Vec<(usize, Matrix3<f64>, [Vector3<f64>; 4], [Vector3<f64>; 4])> =
-                    Vec::new();
+                let mut forces: Vec<ContactForces> = Vec::new();
                 let mut total = Vector3::zeros();
                 for ct in &kn.contacts {
                     let (pts, rot) = self.corners(ct, x);
@@ -419,12 +422,8 @@ impl CycleNlp {
                             for i in 0..4 {
                                 let o = f + 3 * i;
                                 let (ft, fb, fn_) = (x[o], x[o + 1], x[o + 2]);
-                                let vals = [
-                                    MU * fn_ - ft,
-                                    MU * fn_ + ft,
-                                    MU * fn_ - fb,
-                                    MU * fn_ + fb,
-                                ];
+                                let vals =
+                                    [MU * fn_ - ft, MU * fn_ + ft, MU * fn_ - fb, MU * fn_ + fb];
                                 let coef = [(-1.0, 0.0), (1.0, 0.0), (0.0, -1.0), (0.0, 1.0)];
                                 for q in 0..4 {
                                     let row = r + 4 * i + q;
@@ -544,7 +543,14 @@ impl CycleNlp {
             let rs = l.patches[st.stance_patch].rotation();
             let rw = l.patches[st.landing_patch].rotation();
             let (w, s) = (st.swing, st.swing.other());
-            let r = rows.block("relative_foot", &tag, Cone::Nonnegative, 88, Some(MARGIN_LENGTH), true);
+            let r = rows.block(
+                "relative_foot",
+                &tag,
+                Cone::Nonnegative,
+                88,
+                Some(MARGIN_LENGTH),
+                true,
+            );
             // swing foot in the stance foot's frame, then stance foot in the landed foot's frame
             let dirs = [
                 (kin.foot_polytope(w, s), rs, pw - ps, 1.0),
@@ -571,7 +577,14 @@ impl CycleNlp {
                 }
             }
             let patch = &l.patches[st.landing_patch];
-            let r = rows.block("landing_on_patch", &tag, Cone::Nonnegative, 16, Some(MARGIN_LENGTH), true);
+            let r = rows.block(
+                "landing_on_patch",
+                &tag,
+                Cone::Nonnegative,
+                16,
+                Some(MARGIN_LENGTH),
+                true,
+            );
             let offs = patch.foot_corner_offsets();
             let hs = patch.edge_halfspaces();
             for (ci, o) in offs.iter().enumerate() {
@@ -591,7 +604,14 @@ impl CycleNlp {
             }
         }
         // level-1 cycle duration Ts3 ≤ 3.3 s; level-2 total time bound
-        let r = rows.block("cycle_duration", "s0", Cone::Nonnegative, 1, Some(MARGIN_TIME), true);
+        let r = rows.block(
+            "cycle_duration",
+            "s0",
+            Cone::Nonnegative,
+            1,
+            Some(MARGIN_TIME),
+            true,
+        );
         let t1: f64 = (0..3).map(|j| x[l.duration(j)]).sum();
         rows.set(r, TS_MAX_LEVEL1 - t1);
         for j in 0..3 {
@@ -600,7 +620,14 @@ impl CycleNlp {
         if l.num_steps() > 1 {
             let phases2 = 3 * (l.num_steps() - 1);
             let tmax = 2.2 * (phases2 + 1) as f64;
-            let r = rows.block("level2_duration", "s1", Cone::Nonnegative, 1, Some(MARGIN_TIME), true);
+            let r = rows.block(
+                "level2_duration",
+                "s1",
+                Cone::Nonnegative,
+                1,
+                Some(MARGIN_TIME),
+                true,
+            );
             let t2: f64 = (3..3 + phases2).map(|j| x[l.duration(j)]).sum();
             rows.set(r, tmax - t2);
             for j in 3..3 + phases2 {
@@ -747,7 +774,9 @@ impl CycleNlp {
                     elements.push(HessianElement {
                         vars: pv,
                         map: Some(pm),
-                        psd: false, clip_scale: None });
+                        psd: false,
+                        clip_scale: None,
+                    });
                     kinds.push(ElementKind::FootForce { rate_row });
                 }
             }
@@ -758,7 +787,9 @@ impl CycleNlp {
                 elements.push(HessianElement {
                     vars: vec![last.com, last.com + 1],
                     map: None,
-                    psd: true, clip_scale: None });
+                    psd: true,
+                    clip_scale: None,
+                });
                 kinds.push(ElementKind::Constant(2.0 * GOAL_WEIGHT));
             }
             Some(_) => {
@@ -769,7 +800,9 @@ impl CycleNlp {
                 elements.push(HessianElement {
                     vars,
                     map: None,
-                    psd: true, clip_scale: None });
+                    psd: true,
+                    clip_scale: None,
+                });
                 kinds.push(ElementKind::Constant(2.0 * LOCAL_OBJECTIVE_WEIGHT));
             }
         }
@@ -779,7 +812,11 @@ impl CycleNlp {
 
     /// Human name of a row block family at a row, e.g. `com_kinematics_left@k12[3]`.
     pub fn row_label(&self, row: usize) -> String {
-        match self.blocks.iter().find(|b| row >= b.start && row < b.start + b.len) {
+        match self
+            .blocks
+            .iter()
+            .find(|b| row >= b.start && row < b.start + b.len)
+        {
             Some(b) if b.len == 1 => format!("{}@{}", b.name, b.tag),
             Some(b) => format!("{}@{}[{}]", b.name, b.tag, row - b.start),
             None => format!("row {row}"),
@@ -842,7 +879,8 @@ impl Nlp for CycleNlp {
                         let dr = zl[i] / kpp;
                         let dl = lm[i] / 4.0;
                         if self.exact_hessian {
-                            for (col, val) in [(1 + i, dv), (4 + i, da), (7 + i, dr), (10 + i, dl)] {
+                            for (col, val) in [(1 + i, dv), (4 + i, da), (7 + i, dr), (10 + i, dl)]
+                            {
                                 b[(0, col)] = val;
                                 b[(col, 0)] = val;
                             }

@@ -83,7 +83,9 @@ impl Layout {
             Foot::Right => 1,
         };
         let mut steps = Vec::with_capacity(n);
-        let mut schedule: Vec<(usize, usize, Vec<(Foot, FootPos, usize)>)> = Vec::new();
+        // per knot: step, phase, feet in contact (foot, position, patch)
+        type KnotContacts = (usize, usize, Vec<(Foot, FootPos, usize)>);
+        let mut schedule: Vec<KnotContacts> = Vec::new();
         for i in 0..n {
             let w = spec.swing_of_step(i);
             let s = w.other();

@@ -105,7 +105,11 @@ pub fn cold_guess(nlp: &CycleNlp) -> Vec<f64> {
         } else {
             Vector3::zeros()
         };
-        let v = Vector3::new(v.x.clamp(0.0, 1.0), v.y.clamp(-1.0, 1.0), v.z.clamp(-1.0, 1.0));
+        let v = Vector3::new(
+            v.x.clamp(0.0, 1.0),
+            v.y.clamp(-1.0, 1.0),
+            v.z.clamp(-1.0, 1.0),
+        );
         x[kn.com_vel..kn.com_vel + 3].copy_from_slice(v.as_slice());
         if k == 0 {
             x[kn.ang_mom..kn.ang_mom + 3].copy_from_slice(spec.ang_mom.as_slice());
@@ -147,7 +151,9 @@ fn fill_rates(nlp: &CycleNlp, x: &mut [f64]) {
             let rot = patch.rotation();
             let pts = patch.foot_corners(&l.foot_position(ct.pos, x));
             for (i, pt) in pts.iter().enumerate() {
-                let fw = rot * Vector3::new(x[f + 3 * i], x[f + 3 * i + 1], x[f + 3 * i + 2]) * FORCE_SCALE;
+                let fw = rot
+                    * Vector3::new(x[f + 3 * i], x[f + 3 * i + 1], x[f + 3 * i + 2])
+                    * FORCE_SCALE;
                 m += (pt - c).cross(&fw);
                 total += fw;
             }
@@ -244,7 +250,11 @@ pub fn plan_from_x(layout: &Layout, x: &[f64]) -> PlanJson {
         .collect();
     let mut knots: Vec<KnotJson> = Vec::with_capacity(nk);
     for (k, kn) in layout.knots.iter().enumerate() {
-        let src = if k + 1 < nk { kn } else { &layout.knots[nk - 2] };
+        let src = if k + 1 < nk {
+            kn
+        } else {
+            &layout.knots[nk - 2]
+        };
         let mut forces = ForcesJson {
             left: vec![[0.0; 3]; 4],
             right: vec![[0.0; 3]; 4],
@@ -257,7 +267,9 @@ pub fn plan_from_x(layout: &Layout, x: &[f64]) -> PlanJson {
                 Foot::Right => &mut forces.right,
             };
             for (i, o) in out.iter_mut().enumerate() {
-                let fw = rot * Vector3::new(x[f + 3 * i], x[f + 3 * i + 1], x[f + 3 * i + 2]) * FORCE_SCALE;
+                let fw = rot
+                    * Vector3::new(x[f + 3 * i], x[f + 3 * i + 1], x[f + 3 * i + 2])
+                    * FORCE_SCALE;
                 *o = arr(&fw);
             }
         }
@@ -348,4 +360,3 @@ pub fn solve_nlp(
     };
     Ok(CycleSolution { result, terms, sqp })
 }
-

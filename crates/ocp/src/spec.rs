@@ -39,7 +39,9 @@ impl std::str::FromStr for FrictionModel {
         match s {
             "pyramid" => Ok(FrictionModel::Pyramid),
             "cone" => Ok(FrictionModel::Cone),
-            _ => Err(format!("unknown friction model '{s}': expected \"pyramid\" or \"cone\"")),
+            _ => Err(format!(
+                "unknown friction model '{s}': expected \"pyramid\" or \"cone\""
+            )),
         }
     }
 }
@@ -205,7 +207,7 @@ impl CycleSpec {
 
     /// The foot that swings in step i (feet alternate).
     pub fn swing_of_step(&self, i: usize) -> Foot {
-        if i % 2 == 0 {
+        if i.is_multiple_of(2) {
             self.swing
         } else {
             self.swing.other()

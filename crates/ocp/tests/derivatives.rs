@@ -20,11 +20,17 @@ fn case(name: &str) -> CycleProblemJson {
 /// A random point near a plausible plan: the cold guess, perturbed.
 fn point(nlp: &CycleNlp, rng: &mut ChaCha8Rng) -> Vec<f64> {
     let x0 = lgrhp_ocp::solve::cold_guess(nlp);
-    x0.iter().map(|v| v + rng.gen_range(-0.05..0.05) * (1.0 + v.abs())).collect()
+    x0.iter()
+        .map(|v| v + rng.gen_range(-0.05..0.05) * (1.0 + v.abs()))
+        .collect()
 }
 
 fn eval(nlp: &CycleNlp, x: &[f64]) -> Evaluation {
-    let mut ev = Evaluation::new(nlp.num_vars(), nlp.num_rows(), nlp.jacobian_structure().len());
+    let mut ev = Evaluation::new(
+        nlp.num_vars(),
+        nlp.num_rows(),
+        nlp.jacobian_structure().len(),
+    );
     nlp.evaluate(x, true, &mut ev);
     ev
 }
@@ -70,11 +76,17 @@ fn check(problem: &str, friction: FrictionModel) {
             *w = w.max(e);
         }
     }
-    assert!(grad_err < 1e-6, "{problem}: objective gradient error {grad_err:.3e}");
+    assert!(
+        grad_err < 1e-6,
+        "{problem}: objective gradient error {grad_err:.3e}"
+    );
     // every family was exercised and is right
     assert!(worst.len() >= 12, "families: {:?}", worst.keys());
     for (f, e) in &worst {
-        assert!(*e < 1e-6, "{problem} {friction:?}: Jacobian of {f} off by {e:.3e}");
+        assert!(
+            *e < 1e-6,
+            "{problem} {friction:?}: Jacobian of {f} off by {e:.3e}"
+        );
     }
 
     // Hessian of the Lagrangian f − zᵀh with random multipliers
@@ -88,8 +100,10 @@ fn check(problem: &str, friction: FrictionModel) {
         g
     };
     let els = nlp.hessian_elements();
-    let mut blocks: Vec<DMatrix<f64>> =
-        els.iter().map(|e| DMatrix::zeros(e.local_dim(), e.local_dim())).collect();
+    let mut blocks: Vec<DMatrix<f64>> = els
+        .iter()
+        .map(|e| DMatrix::zeros(e.local_dim(), e.local_dim()))
+        .collect();
     nlp.hessian_blocks(&x, &z, &mut blocks);
     let mut h = DMatrix::<f64>::zeros(n, n);
     for (e, b) in els.iter().zip(&blocks) {
@@ -121,7 +135,10 @@ fn check(problem: &str, friction: FrictionModel) {
             }
         }
     }
-    assert!(herr < 1e-5, "{problem}: Hessian model off by {herr:.3e} at {where_}");
+    assert!(
+        herr < 1e-5,
+        "{problem}: Hessian model off by {herr:.3e} at {where_}"
+    );
 }
 
 #[test]

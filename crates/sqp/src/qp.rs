@@ -85,7 +85,7 @@ impl Qp {
         }
     }
 
-    pub fn solve(self, max_iter: u32, tol: f64) -> QpSolution {
+    pub fn solve(self, max_iter: u32, tol: f64, refinement: u32) -> QpSolution {
         let m = self.b.len();
         let p = CscMatrix::new_from_triplets(self.n, self.n, self.p_rows, self.p_cols, self.p_vals);
         let a = CscMatrix::new_from_triplets(m, self.n, self.a_rows, self.a_cols, self.a_vals);
@@ -106,8 +106,7 @@ impl Qp {
             .tol_gap_abs(tol)
             .tol_gap_rel(tol)
             .presolve_enable(false)
-            .iterative_refinement_max_iter(std::env::var("LGRHP_EXP_IR").ok().and_then(|v| v.parse().ok()).unwrap_or(10))
-            .iterative_refinement_reltol(std::env::var("LGRHP_EXP_IRTOL").ok().and_then(|v| v.parse().ok()).unwrap_or(1e-13))
+            .iterative_refinement_max_iter(refinement)
             .build();
         let settings = match settings {
             Ok(s) => s,

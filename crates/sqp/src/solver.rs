@@ -85,6 +85,8 @@ pub struct SqpResult {
     pub qp_vars: usize,
     pub qp_rows: usize,
     pub solve_time_s: f64,
+    /// Clarabel's account of a failed QP (with `QpFailure`).
+    pub qp_message: Option<String>,
     pub log: Vec<IterationLog>,
 }
 
@@ -133,13 +135,19 @@ fn structure<P: Nlp>(p: &P) -> Result<Structure, SqpError> {
         }
         for _ in 0..b.len {
             row_cone.push(b.cone);
-            row_margin.push(if b.cone == Cone::Nonnegative { b.screen_margin } else { None });
+            row_margin.push(if b.cone == Cone::Nonnegative {
+                b.screen_margin
+            } else {
+                None
+            });
             row_block.push(bi);
         }
         next += b.len;
     }
     if next != m {
-        return Err(SqpError::Problem(format!("blocks cover {next} rows, problem has {m}")));
+        return Err(SqpError::Problem(format!(
+            "blocks cover {next} rows, problem has {m}"
+        )));
     }
     let (lo, hi) = p.bounds();
     if lo.len() != n || hi.len() != n {
@@ -157,16 +165,22 @@ fn structure<P: Nlp>(p: &P) -> Result<Structure, SqpError> {
     }
     for &(r, c) in p.jacobian_structure() {
         if r >= m || c >= n {
-            return Err(SqpError::Problem(format!("Jacobian entry ({r}, {c}) out of range")));
+            return Err(SqpError::Problem(format!(
+                "Jacobian entry ({r}, {c}) out of range"
+            )));
         }
     }
     for e in p.hessian_elements() {
         if e.vars.iter().any(|&v| v >= n) {
-            return Err(SqpError::Problem("Hessian element variable out of range".into()));
+            return Err(SqpError::Problem(
+                "Hessian element variable out of range".into(),
+            ));
         }
         if let Some(mp) = &e.map {
             if mp.ncols() != e.vars.len() {
-                return Err(SqpError::Problem("Hessian element map has the wrong width".into()));
+                return Err(SqpError::Problem(
+                    "Hessian element map has the wrong width".into(),
+                ));
             }
         }
     }
@@ -257,8 +271,15 @@ fn kkt<P: Nlp>(
     let scale = inf_norm(&ev.gradient).max(1.0);
     let dual = inf_norm(scratch) / scale;
     if std::env::var_os("LGRHP_SQP_DEBUG").is_some() {
-        let (j, v) = scratch.iter().enumerate().fold((0, 0.0), |a, (j, v)| if v.abs() > a.1 { (j, v.abs()) } else { a });
-        eprintln!("  dual residual {v:.3e} at {} (scale {scale:.3e})", p.variable_label(j));
+        let (j, v) =
+            scratch.iter().enumerate().fold(
+                (0, 0.0),
+                |a, (j, v)| if v.abs() > a.1 { (j, v.abs()) } else { a },
+            );
+        eprintln!(
+            "  dual residual {v:.3e} at {} (scale {scale:.3e})",
+            p.variable_label(j)
+        );
     }
     let mut comp: f64 = 0.0;
     for i in 0..st.m {
@@ -424,7 +445,7 @@ fn solve_qp<P: Nlp>(
         let mut row_of: Vec<(usize, usize)> = Vec::new(); // (qp row, nlp row)
         let mut elastic_vars: Vec<usize> = Vec::new();
         let mut extra = n;
-        let mut new_var = |qp: &mut Qp, extra: &mut usize| {
+        let new_var = |qp: &mut Qp, extra: &mut usize| {
             let j = *extra;
             *extra += 1;
             qp.q.push(0.0);
@@ -530,12 +551,18 @@ fn solve_qp<P: Nlp>(
         if std::env::var_os("LGRHP_SQP_DEBUG").is_some() {
             let mut counts: std::collections::BTreeMap<String, usize> = Default::default();
             for &(_, i) in &row_of {
-                *counts.entry(p.blocks()[st.row_block[i]].name.clone()).or_default() += 1;
+                *counts
+                    .entry(p.blocks()[st.row_block[i]].name.clone())
+                    .or_default() += 1;
             }
             counts.insert("bounds".into(), bound_rows.len());
             eprintln!("  qp rows: {counts:?}");
         }
-        let sol = qp.solve(settings.qp_max_iterations, settings.qp_tol);
+        let sol = qp.solve(
+            settings.qp_max_iterations,
+            settings.qp_tol,
+            settings.qp_refinement_steps,
+        );
         total_iters += sol.iterations;
         match sol.outcome {
             QpOutcome::Solved => {}
@@ -632,7 +659,9 @@ pub fn solve<P: Nlp>(
     let mut trial = Evaluation::new(n, m, nnz);
     p.evaluate(&x, true, &mut ev);
     if !ev.objective.is_finite() || ev.rows.iter().any(|v| !v.is_finite()) {
-        return Err(SqpError::Problem("problem functions are not finite at the initial point".into()));
+        return Err(SqpError::Problem(
+            "problem functions are not finite at the initial point".into(),
+        ));
     }
     let mut hm = HessianModel::new(p);
     let mut viol = Vec::new();
@@ -650,7 +679,8 @@ pub fn solve<P: Nlp>(
         bound_hi: vec![false; n],
     };
     let mut jac_rows: Vec<Vec<(usize, f64)>> = vec![Vec::new(); m];
-    let mut status = SqpStatus::IterationLimit;
+    let mut qp_message: Option<String> = None;
+    let status;
     let mut iterations = 0;
     let mut kres;
     loop {
@@ -700,19 +730,36 @@ pub fn solve<P: Nlp>(
         let mut step = match solve_qp(p, &st, &ev, &x, &hm, &mut ws, settings, None, &jac_rows) {
             QpResult::Step(s) => Some(s),
             QpResult::Infeasible => None,
-            QpResult::Failed(_) => {
+            QpResult::Failed(msg) => {
+                qp_message = Some(msg);
                 status = SqpStatus::QpFailure;
                 break;
             }
         };
         if step.is_none() {
             let price = settings.elastic_price * penalty.max(inf_norm(&ev.gradient)).max(1.0);
-            match solve_qp(p, &st, &ev, &x, &hm, &mut ws, settings, Some(price), &jac_rows) {
+            match solve_qp(
+                p,
+                &st,
+                &ev,
+                &x,
+                &hm,
+                &mut ws,
+                settings,
+                Some(price),
+                &jac_rows,
+            ) {
                 QpResult::Step(s) => {
                     penalty = penalty.max(price);
                     step = Some(s)
                 }
-                _ => {
+                QpResult::Failed(msg) => {
+                    qp_message = Some(msg);
+                    status = SqpStatus::QpFailure;
+                    break;
+                }
+                QpResult::Infeasible => {
+                    qp_message = Some("elastic QP reported infeasible".into());
                     status = SqpStatus::QpFailure;
                     break;
                 }
@@ -731,13 +778,18 @@ pub fn solve<P: Nlp>(
         penalty = if step.elastic {
             penalty.max(settings.penalty_factor * zmax)
         } else {
-            (settings.penalty_factor * zmax).max(1e-3 * penalty).max(1e-8)
+            (settings.penalty_factor * zmax)
+                .max(1e-3 * penalty)
+                .max(1e-8)
         };
         let step_norm = inf_norm(&step.dx);
         if std::env::var_os("LGRHP_SQP_DEBUG").is_some() {
             let mut idx: Vec<usize> = (0..n).collect();
             idx.sort_by(|a, b| step.dx[*b].abs().total_cmp(&step.dx[*a].abs()));
-            let top: Vec<String> = idx[..4].iter().map(|&j| format!("{}={:.2e}", p.variable_label(j), step.dx[j])).collect();
+            let top: Vec<String> = idx[..4]
+                .iter()
+                .map(|&j| format!("{}={:.2e}", p.variable_label(j), step.dx[j]))
+                .collect();
             eprintln!("  largest steps: {}", top.join(", "));
         }
         // merit line search
@@ -798,7 +850,6 @@ pub fn solve<P: Nlp>(
             // a vanishing step at a feasible point is a KKT point up to the QP's accuracy
             z = step.z;
             zb = step.zb;
-            have_multipliers = true;
             let k2 = kkt(p, &st, &ev, &x, &z, &zb, &mut viol, &mut scratch);
             kres = k2.res;
             status = if step.elastic && k2.theta1 > settings.tol_primal && step_norm < 1e-9 {
@@ -858,6 +909,7 @@ pub fn solve<P: Nlp>(
         qp_vars: last_vars,
         qp_rows: last_rows,
         solve_time_s: t0.elapsed().as_secs_f64(),
+        qp_message,
         log,
     })
 }

@@ -4,31 +4,65 @@ use lgrhp_sqp::{solve, Cone, ConeBlock, Evaluation, HessianElement, Nlp, SqpSett
 use nalgebra::DMatrix;
 
 fn block(name: &str, cone: Cone, start: usize, len: usize) -> ConeBlock {
-    ConeBlock { name: name.into(), tag: "t".into(), cone, start, len, screen_margin: None, linear: false }
+    ConeBlock {
+        name: name.into(),
+        tag: "t".into(),
+        cone,
+        start,
+        len,
+        screen_margin: None,
+        linear: false,
+    }
 }
 
 /// Hock–Schittkowski 71: min x1 x4 (x1+x2+x3) + x3, x1x2x3x4 ≥ 25, Σx² = 40, 1 ≤ x ≤ 5.
-struct Hs071 { blocks: Vec<ConeBlock>, lo: Vec<f64>, hi: Vec<f64>, jac: Vec<(usize, usize)>, el: Vec<HessianElement> }
+struct Hs071 {
+    blocks: Vec<ConeBlock>,
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+    jac: Vec<(usize, usize)>,
+    el: Vec<HessianElement>,
+}
 
 impl Hs071 {
     fn new() -> Self {
         Hs071 {
-            blocks: vec![block("product", Cone::Nonnegative, 0, 1), block("sphere", Cone::Zero, 1, 1)],
+            blocks: vec![
+                block("product", Cone::Nonnegative, 0, 1),
+                block("sphere", Cone::Zero, 1, 1),
+            ],
             lo: vec![1.0; 4],
             hi: vec![5.0; 4],
             jac: (0..2).flat_map(|r| (0..4).map(move |c| (r, c))).collect(),
-            el: vec![HessianElement { vars: vec![0, 1, 2, 3], map: None, psd: false, clip_scale: None }],
+            el: vec![HessianElement {
+                vars: vec![0, 1, 2, 3],
+                map: None,
+                psd: false,
+                clip_scale: None,
+            }],
         }
     }
 }
 
 impl Nlp for Hs071 {
-    fn num_vars(&self) -> usize { 4 }
-    fn num_rows(&self) -> usize { 2 }
-    fn blocks(&self) -> &[ConeBlock] { &self.blocks }
-    fn bounds(&self) -> (&[f64], &[f64]) { (&self.lo, &self.hi) }
-    fn jacobian_structure(&self) -> &[(usize, usize)] { &self.jac }
-    fn hessian_elements(&self) -> &[HessianElement] { &self.el }
+    fn num_vars(&self) -> usize {
+        4
+    }
+    fn num_rows(&self) -> usize {
+        2
+    }
+    fn blocks(&self) -> &[ConeBlock] {
+        &self.blocks
+    }
+    fn bounds(&self) -> (&[f64], &[f64]) {
+        (&self.lo, &self.hi)
+    }
+    fn jacobian_structure(&self) -> &[(usize, usize)] {
+        &self.jac
+    }
+    fn hessian_elements(&self) -> &[HessianElement] {
+        &self.el
+    }
     fn evaluate(&self, x: &[f64], jacobian: bool, out: &mut Evaluation) {
         let (a, b, c, d) = (x[0], x[1], x[2], x[3]);
         out.objective = a * d * (a + b + c) + c;
@@ -36,23 +70,64 @@ impl Nlp for Hs071 {
         out.rows[0] = a * b * c * d - 25.0;
         out.rows[1] = a * a + b * b + c * c + d * d - 40.0;
         if jacobian {
-            out.jacobian = vec![b * c * d, a * c * d, a * b * d, a * b * c, 2.0 * a, 2.0 * b, 2.0 * c, 2.0 * d];
+            out.jacobian = vec![
+                b * c * d,
+                a * c * d,
+                a * b * d,
+                a * b * c,
+                2.0 * a,
+                2.0 * b,
+                2.0 * c,
+                2.0 * d,
+            ];
         }
     }
     fn hessian_blocks(&self, x: &[f64], z: &[f64], out: &mut [DMatrix<f64>]) {
         let (a, b, c, d) = (x[0], x[1], x[2], x[3]);
-        let mut h = DMatrix::from_row_slice(4, 4, &[
-            2.0 * d, d, d, 2.0 * a + b + c,
-            d, 0.0, 0.0, a,
-            d, 0.0, 0.0, a,
-            2.0 * a + b + c, a, a, 0.0,
-        ]);
-        let hp = DMatrix::from_row_slice(4, 4, &[
-            0.0, c * d, b * d, b * c,
-            c * d, 0.0, a * d, a * c,
-            b * d, a * d, 0.0, a * b,
-            b * c, a * c, a * b, 0.0,
-        ]);
+        let mut h = DMatrix::from_row_slice(
+            4,
+            4,
+            &[
+                2.0 * d,
+                d,
+                d,
+                2.0 * a + b + c,
+                d,
+                0.0,
+                0.0,
+                a,
+                d,
+                0.0,
+                0.0,
+                a,
+                2.0 * a + b + c,
+                a,
+                a,
+                0.0,
+            ],
+        );
+        let hp = DMatrix::from_row_slice(
+            4,
+            4,
+            &[
+                0.0,
+                c * d,
+                b * d,
+                b * c,
+                c * d,
+                0.0,
+                a * d,
+                a * c,
+                b * d,
+                a * d,
+                0.0,
+                a * b,
+                b * c,
+                a * c,
+                a * b,
+                0.0,
+            ],
+        );
         h -= hp * z[0];
         h -= DMatrix::identity(4, 4) * (2.0 * z[1]);
         out[0].copy_from(&h);
@@ -64,7 +139,11 @@ fn hs071_reaches_the_known_optimum() {
     let p = Hs071::new();
     let r = solve(&p, &[1.0, 5.0, 5.0, 1.0], None, &SqpSettings::offline()).unwrap();
     assert_eq!(r.status, SqpStatus::Converged, "{:?}", r.log.last());
-    assert!((r.objective - 17.014_017_3).abs() < 1e-5, "objective {}", r.objective);
+    assert!(
+        (r.objective - 17.014_017_3).abs() < 1e-5,
+        "objective {}",
+        r.objective
+    );
     let xs = [1.0, 4.742_999_6, 3.821_149_9, 1.379_408_3];
     for (a, b) in r.x.iter().zip(xs) {
         assert!((a - b).abs() < 1e-4, "x = {:?}", r.x);
@@ -76,15 +155,34 @@ fn hs071_reaches_the_known_optimum() {
 }
 
 /// min (x−3)² + (y−4)² s.t. (2, x, y) ∈ SOC: projection onto a disc of radius 2.
-struct Disc { blocks: Vec<ConeBlock>, lo: Vec<f64>, hi: Vec<f64>, jac: Vec<(usize, usize)>, el: Vec<HessianElement>, infeasible: bool }
+struct Disc {
+    blocks: Vec<ConeBlock>,
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+    jac: Vec<(usize, usize)>,
+    el: Vec<HessianElement>,
+    infeasible: bool,
+}
 
 impl Nlp for Disc {
-    fn num_vars(&self) -> usize { 2 }
-    fn num_rows(&self) -> usize { self.blocks.iter().map(|b| b.len).sum() }
-    fn blocks(&self) -> &[ConeBlock] { &self.blocks }
-    fn bounds(&self) -> (&[f64], &[f64]) { (&self.lo, &self.hi) }
-    fn jacobian_structure(&self) -> &[(usize, usize)] { &self.jac }
-    fn hessian_elements(&self) -> &[HessianElement] { &self.el }
+    fn num_vars(&self) -> usize {
+        2
+    }
+    fn num_rows(&self) -> usize {
+        self.blocks.iter().map(|b| b.len).sum()
+    }
+    fn blocks(&self) -> &[ConeBlock] {
+        &self.blocks
+    }
+    fn bounds(&self) -> (&[f64], &[f64]) {
+        (&self.lo, &self.hi)
+    }
+    fn jacobian_structure(&self) -> &[(usize, usize)] {
+        &self.jac
+    }
+    fn hessian_elements(&self) -> &[HessianElement] {
+        &self.el
+    }
     fn evaluate(&self, x: &[f64], jacobian: bool, out: &mut Evaluation) {
         out.objective = (x[0] - 3.0).powi(2) + (x[1] - 4.0).powi(2);
         out.gradient = vec![2.0 * (x[0] - 3.0), 2.0 * (x[1] - 4.0)];
@@ -123,7 +221,12 @@ fn disc(infeasible: bool) -> Disc {
         lo: vec![f64::NEG_INFINITY; 2],
         hi: vec![f64::INFINITY; 2],
         jac,
-        el: vec![HessianElement { vars: vec![0, 1], map: None, psd: false, clip_scale: None }],
+        el: vec![HessianElement {
+            vars: vec![0, 1],
+            map: None,
+            psd: false,
+            clip_scale: None,
+        }],
         infeasible,
     }
 }
@@ -132,7 +235,11 @@ fn disc(infeasible: bool) -> Disc {
 fn second_order_cone_projection() {
     let r = solve(&disc(false), &[0.0, 0.0], None, &SqpSettings::offline()).unwrap();
     assert_eq!(r.status, SqpStatus::Converged);
-    assert!((r.x[0] - 1.2).abs() < 1e-6 && (r.x[1] - 1.6).abs() < 1e-6, "{:?}", r.x);
+    assert!(
+        (r.x[0] - 1.2).abs() < 1e-6 && (r.x[1] - 1.6).abs() < 1e-6,
+        "{:?}",
+        r.x
+    );
     assert!((r.objective - 9.0).abs() < 1e-5);
 }
 
@@ -149,8 +256,17 @@ fn infeasible_problem_is_a_status_not_an_error() {
 fn bad_inputs_are_errors() {
     let p = Hs071::new();
     assert!(solve(&p, &[1.0, 2.0], None, &SqpSettings::realtime()).is_err());
-    assert!(solve(&p, &[f64::NAN, 2.0, 2.0, 2.0], None, &SqpSettings::realtime()).is_err());
-    let bad = SqpSettings { tol_primal: -1.0, ..SqpSettings::realtime() };
+    assert!(solve(
+        &p,
+        &[f64::NAN, 2.0, 2.0, 2.0],
+        None,
+        &SqpSettings::realtime()
+    )
+    .is_err());
+    let bad = SqpSettings {
+        tol_primal: -1.0,
+        ..SqpSettings::realtime()
+    };
     assert!(solve(&p, &[1.0, 5.0, 5.0, 1.0], None, &bad).is_err());
 }
 
