@@ -13,7 +13,8 @@ lgrhp: online multi-contact receding-horizon planning for Talos
 
 USAGE:
     lgrhp solve PROBLEM.json [OPTIONS]      solve one planning cycle ('-' reads stdin)
-    lgrhp check PROBLEM.json RESULT.json    check a result's plan against its problem
+    lgrhp check PROBLEM.json RESULT.json [--tol 1e-6]
+                                            check a plan against its problem (exit 1 if violated)
 
 SOLVE OPTIONS:
     --friction pyramid|cone   friction model (default pyramid, the authors'; cone is exact)
@@ -44,7 +45,69 @@ fn read_input(path: &str) -> Result<String, String> {
 }
 
 fn parse_json<T: serde::de::DeserializeOwned>(path: &str, text: &str) -> Result<T, String> {
-    serde_json::from_str(text).map_err(|e| format!("{path}: invalid JSON: {e}"))
+    serde_json::from_str(text).map_err(|e| {
+        let hint = if text.contains("NaN") || text.contains("Infinity") {
+            " (NaN and Infinity are not JSON numbers)"
+        } else {
+            ""
+        };
+        format!("{path}: invalid JSON: {e}{hint}")
+    })
+}
+
+/// `lgrhp check PROBLEM RESULT [--tol T]`: our own checker; exit 0 if the plan passes.
+fn cmd_check(args: &[String]) -> ExitCode {
+    let mut files = Vec::new();
+    let mut tol = 1e-6;
+    let mut i = 0;
+    while i < args.len() {
+        match args[i].as_str() {
+            "--tol" => match args.get(i + 1).map(|v| v.parse::<f64>()) {
+                Some(Ok(t)) if t.is_finite() && t >= 0.0 => {
+                    tol = t;
+                    i += 1;
+                }
+                _ => return fail("--tol needs a finite non-negative number"),
+            },
+            s if s.starts_with("--") => return fail(format!("unknown option {s}")),
+            s => files.push(s.to_string()),
+        }
+        i += 1;
+    }
+    if files.len() != 2 {
+        return fail("check needs PROBLEM.json and RESULT.json");
+    }
+    let problem: CycleProblemJson =
+        match read_input(&files[0]).and_then(|t| parse_json(&files[0], &t)) {
+            Ok(p) => p,
+            Err(e) => return fail(e),
+        };
+    let result: serde_json::Value =
+        match read_input(&files[1]).and_then(|t| parse_json(&files[1], &t)) {
+            Ok(v) => v,
+            Err(e) => return fail(e),
+        };
+    let plan: lgrhp_ocp::io::PlanJson =
+        match result.get("plan").cloned().map(serde_json::from_value) {
+            Some(Ok(p)) => p,
+            Some(Err(e)) => return fail(format!("{}: plan: {e}", files[1])),
+            None => return fail(format!("{}: no \"plan\" field", files[1])),
+        };
+    match lgrhp_ocp::check::check_plan(&problem, &plan) {
+        Ok(report) => {
+            print!("{}", lgrhp_ocp::check::format_report(&report));
+            if report.passes(tol) {
+                ExitCode::SUCCESS
+            } else {
+                eprintln!(
+                    "lgrhp: plan violates its constraints by {:.3e} (tolerance {tol:e})",
+                    report.max_violation
+                );
+                ExitCode::from(1)
+            }
+        }
+        Err(e) => fail(format!("{}: {e}", files[1])),
+    }
 }
 
 fn cmd_solve(args: &[String]) -> ExitCode {
@@ -80,7 +143,10 @@ fn cmd_solve(args: &[String]) -> ExitCode {
                     Err(e) => return fail(e),
                 };
                 match read_input(&path).and_then(|t| parse_json::<SqpSettings>(&path, &t)) {
-                    Ok(s) => settings = s,
+                    Ok(s) => match s.validate() {
+                        Ok(()) => settings = s,
+                        Err(e) => return fail(format!("{path}: {e}")),
+                    },
                     Err(e) => return fail(e),
                 }
             }
@@ -102,7 +168,9 @@ fn cmd_solve(args: &[String]) -> ExitCode {
                 print!("{USAGE}");
                 return ExitCode::SUCCESS;
             }
-            s if s.starts_with("--") => return fail(format!("unknown option {s}\n\n{USAGE}")),
+            s if s.starts_with("--") => {
+                return fail(format!("unknown option {s} (see lgrhp solve --help)"))
+            }
             s => {
                 if input.is_some() {
                     return fail(format!("unexpected argument '{s}'"));
@@ -115,7 +183,7 @@ fn cmd_solve(args: &[String]) -> ExitCode {
         i += 2;
     }
     let Some(input) = input else {
-        return fail(format!("solve needs a problem file\n\n{USAGE}"));
+        return fail("solve needs a problem file (see lgrhp --help)");
     };
     settings.verbose |= verbose;
     if let Err(e) = settings.validate() {
@@ -157,14 +225,15 @@ fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
     match args.first().map(String::as_str) {
         Some("solve") => cmd_solve(&args[1..]),
-        Some("-h") | Some("--help") | None => {
+        Some("-h") | Some("--help") => {
             print!("{USAGE}");
-            if args.is_empty() {
-                ExitCode::from(2)
-            } else {
-                ExitCode::SUCCESS
-            }
+            ExitCode::SUCCESS
         }
-        Some(c) => fail(format!("unknown command '{c}'\n\n{USAGE}")),
+        None => {
+            eprint!("{USAGE}");
+            ExitCode::from(2)
+        }
+        Some("check") => cmd_check(&args[1..]),
+        Some(c) => fail(format!("unknown command '{c}' (see lgrhp --help)")),
     }
 }

@@ -217,8 +217,10 @@ impl CycleNlp {
                         // tangential components: implied by the world-frame box bound
                         (self.lo[o], self.hi[o]) = (-fmax, fmax);
                         (self.lo[o + 1], self.hi[o + 1]) = (-fmax, fmax);
-                        // unilateral contact f·n ≥ 0
-                        (self.lo[o + 2], self.hi[o + 2]) = (0.0, fmax);
+                        // unilateral contact f·n ≥ 0 is implied by the friction rows
+                        // (pyramid: the sum of a ± pair; cone: h_0 ≥ ‖…‖ ≥ 0), so the
+                        // normal component gets only the implied box
+                        (self.lo[o + 2], self.hi[o + 2]) = (-fmax, fmax);
                     }
                 }
             }

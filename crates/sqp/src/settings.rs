@@ -40,6 +40,9 @@ pub struct SqpSettings {
     pub qp_max_iterations: u32,
     /// Clarabel's feasibility and gap tolerances.
     pub qp_tol: f64,
+    /// Loosen the QP tolerance far from a solution (to 1 % of the KKT residual, within
+    /// [`qp_tol`, 1e-6]).
+    pub qp_tol_adaptive: bool,
     /// Clarabel's iterative-refinement steps per linear solve (its default is 10; the QPs
     /// here are well enough conditioned that 2 lose nothing and save a fifth of the time).
     pub qp_refinement_steps: u32,
@@ -63,13 +66,13 @@ pub struct SqpSettingsError {
 }
 
 impl SqpSettings {
-    /// For receding-horizon cycles: tolerances tight enough for a plan checked at 1e-6,
-    /// a 2 s time limit.
+    /// For receding-horizon cycles: tolerances tight enough for a plan checked at 1e-6
+    /// (rows are in their own units: metres, m/s, newtons), a 10 s time limit.
     pub fn realtime() -> Self {
         SqpSettings {
             max_iterations: 100,
-            time_limit_s: 2.0,
-            tol_primal: 1e-7,
+            time_limit_s: 10.0,
+            tol_primal: 5e-7,
             tol_dual: 1e-5,
             tol_comp: 1e-5,
             hessian_regularisation: 1e-4,
@@ -84,6 +87,7 @@ impl SqpSettings {
             qp_max_iterations: 100,
             qp_tol: 1e-9,
             qp_refinement_steps: 2,
+            qp_tol_adaptive: true,
             verbose: false,
         }
     }
@@ -93,7 +97,8 @@ impl SqpSettings {
         SqpSettings {
             max_iterations: 400,
             time_limit_s: 120.0,
-            tol_primal: 1e-8,
+            tol_primal: 2e-7,
+            qp_tol: 1e-10,
             tol_dual: 1e-7,
             tol_comp: 1e-7,
             ..Self::realtime()

@@ -431,6 +431,7 @@ fn solve_qp<P: Nlp>(
     settings: &SqpSettings,
     elastic_price: Option<f64>,
     jac_rows: &[Vec<(usize, f64)>],
+    qp_tol: f64,
 ) -> QpResult {
     let (lo, hi) = p.bounds();
     let n = st.n;
@@ -727,7 +728,13 @@ pub fn solve<P: Nlp>(
             ws.bound_lo[j] |= lo[j].is_finite() && (!screen || x[j] - lo[j] <= margin);
         }
         hm.assemble(p, &x, &z, settings.hessian_regularisation, n);
-        let mut step = match solve_qp(p, &st, &ev, &x, &hm, &mut ws, settings, None, &jac_rows) {
+        // inexact QPs far from a solution: the QP tolerance follows the KKT residuals
+        let qp_tol = if settings.qp_tol_adaptive {
+            (0.01 * kres.primal.max(kres.dual)).clamp(settings.qp_tol, 1e-6)
+        } else {
+            settings.qp_tol
+        };
+        let mut step = match solve_qp(p, &st, &ev, &x, &hm, &mut ws, settings, None, &jac_rows, qp_tol) {
             QpResult::Step(s) => Some(s),
             QpResult::Infeasible => None,
             QpResult::Failed(msg) => {
@@ -748,6 +755,7 @@ pub fn solve<P: Nlp>(
                 settings,
                 Some(price),
                 &jac_rows,
+                qp_tol,
             ) {
                 QpResult::Step(s) => {
                     penalty = penalty.max(price);

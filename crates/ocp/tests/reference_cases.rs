@@ -1,0 +1,228 @@
+//! End-to-end solves of the reference cycles `seed0_n{1,2,4}`: cold starts with the default
+//! options against the IPOPT objectives, the exact friction cone against the pyramid, and a warm
+//! start from a solved plan after a small change of the initial state.
+//!
+//! Every solve is checked by the project's own checker (`lgrhp_ocp::check`) at 1e-6. The solves
+//! run one at a time (see [`serial`]): the realtime preset has a wall-clock limit, and parallel
+//! test threads would compete for the same cores.
+
+use std::path::{Path, PathBuf};
+use std::sync::{Mutex, MutexGuard};
+
+use lgrhp_ocp::check::{check_plan, format_report, CheckReport};
+use lgrhp_ocp::io::CycleProblemJson;
+use lgrhp_ocp::{solve_problem, CycleSolution, FrictionModel, SolveOptions};
+
+/// Violation tolerance of every checker pass.
+const CHECK_TOL: f64 = 1e-6;
+/// Relative agreement of the checker's recomputed objective with the reported one.
+const OBJECTIVE_REL_TOL: f64 = 1e-9;
+/// How much the cone objective may exceed the pyramid one (relative): "a few per cent".
+const CONE_MAX_EXCESS: f64 = 0.03;
+
+/// Held while solving, so that solves do not run concurrently.
+fn serial() -> MutexGuard<'static, ()> {
+    static LOCK: Mutex<()> = Mutex::new(());
+    LOCK.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
+/// `shared/reference/cases`: beside the workspace, else from `LGRHP_SHARED` (the shared
+/// directory).
+fn cases_dir() -> PathBuf {
+    let mut tried =
+        vec![Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/reference/cases")];
+    if let Ok(shared) = std::env::var("LGRHP_SHARED") {
+        tried.push(PathBuf::from(shared).join("reference/cases"));
+    }
+    tried
+        .iter()
+        .find(|d| d.join("seed0_n1.ipopt.json").is_file())
+        .cloned()
+        .unwrap_or_else(|| {
+            panic!("IPOPT reference cases not found; tried {tried:?} (set LGRHP_SHARED to the shared directory)")
+        })
+}
+
+fn read_json(path: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(path)
+        .unwrap_or_else(|e| panic!("cannot read {}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{} is not JSON: {e}", path.display()))
+}
+
+/// The example problem `examples/seed0_n{n}.problem.json`.
+fn problem(n: usize) -> CycleProblemJson {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../examples")
+        .join(format!("seed0_n{n}.problem.json"));
+    serde_json::from_value(read_json(&path))
+        .unwrap_or_else(|e| panic!("{} is not a cycle problem: {e}", path.display()))
+}
+
+/// The IPOPT objective of `seed0_n{n}`, read from the raw JSON (the files are not complete
+/// `CycleResultJson`s: they lack `solve_ms`).
+fn ipopt_objective(n: usize) -> f64 {
+    let path = cases_dir().join(format!("seed0_n{n}.ipopt.json"));
+    let v = read_json(&path);
+    assert_eq!(
+        v["status"],
+        "converged",
+        "{}: IPOPT did not converge",
+        path.display()
+    );
+    v["objective"]
+        .as_f64()
+        .unwrap_or_else(|| panic!("{} has no numeric objective", path.display()))
+}
+
+fn solve(p: &CycleProblemJson, friction: FrictionModel) -> CycleSolution {
+    let opts = SolveOptions {
+        friction,
+        ..SolveOptions::default()
+    };
+    let _guard = serial();
+    let sol = solve_problem(p, &opts).expect("the problem is valid");
+    let r = &sol.result;
+    println!(
+        "{} friction: {} in {} iterations, {:.1} ms, objective {:.9}",
+        friction.name(),
+        r.status,
+        r.iterations,
+        r.solve_ms,
+        r.objective
+    );
+    sol
+}
+
+/// Asserts the solve converged, runs the checker on its plan, asserts it passes at
+/// [`CHECK_TOL`] and recomputes the reported objective.
+fn assert_converged_and_checked(
+    tag: &str,
+    p: &CycleProblemJson,
+    sol: &CycleSolution,
+) -> CheckReport {
+    let r = &sol.result;
+    assert_eq!(
+        r.status, "converged",
+        "{tag}: status {} after {} iterations ({:.1} ms), worst constraint {:?}, kkt {:?}",
+        r.status, r.iterations, r.solve_ms, r.worst_constraint, r.kkt
+    );
+    let report =
+        check_plan(p, &r.plan).unwrap_or_else(|e| panic!("{tag}: plan cannot be checked: {e}"));
+    println!("{tag}:\n{}", format_report(&report));
+    assert!(
+        report.passes(CHECK_TOL),
+        "{tag}: checker fails at {CHECK_TOL:e}: worst {:?} at {:?}",
+        report.worst(),
+        report
+            .worst()
+            .and_then(|(family, _)| report.locations.get(family))
+    );
+    let rel = (report.objective - r.objective).abs() / r.objective.abs().max(1e-300);
+    assert!(
+        rel <= OBJECTIVE_REL_TOL,
+        "{tag}: checker objective {:.12} differs from the reported {:.12} (relative {rel:.2e})",
+        report.objective,
+        r.objective
+    );
+    report
+}
+
+/// Cold start, default options: converged, checked, no worse than IPOPT by more than `rel_slack`.
+fn cold_case(n: usize, rel_slack: f64) {
+    let tag = format!("seed0_n{n}");
+    let p = problem(n);
+    assert!(
+        p.warm_start.is_none(),
+        "{tag}: the example problem must be a cold start"
+    );
+    let sol = solve(&p, FrictionModel::Pyramid);
+    assert_converged_and_checked(&tag, &p, &sol);
+    let ipopt = ipopt_objective(n);
+    let ours = sol.result.objective;
+    println!(
+        "{tag}: objective {ours:.9}, IPOPT {ipopt:.9}, ratio {:.6}",
+        ours / ipopt
+    );
+    assert!(
+        ours <= ipopt * (1.0 + rel_slack),
+        "{tag}: objective {ours:.9} exceeds IPOPT's {ipopt:.9} by more than {:.1} %",
+        rel_slack * 100.0
+    );
+}
+
+#[test]
+fn seed0_n1_cold_matches_ipopt() {
+    cold_case(1, 0.005);
+}
+
+#[test]
+fn seed0_n2_cold_matches_ipopt() {
+    cold_case(2, 0.005);
+}
+
+/// IPOPT's n4 solution violates the relative-foot constraints of steps 3 and 4 (see the cases'
+/// README), so a correct solution may differ more: 1 %.
+#[test]
+fn seed0_n4_cold_matches_ipopt() {
+    cold_case(4, 0.01);
+}
+
+/// The exact cone lies inside the pyramid: its plan passes the pyramid checker, and its
+/// objective is no lower and only slightly higher.
+fn cone_case(n: usize) {
+    let tag = format!("seed0_n{n} cone");
+    let p = problem(n);
+    let pyramid = solve(&p, FrictionModel::Pyramid);
+    assert_converged_and_checked(&format!("seed0_n{n} pyramid"), &p, &pyramid);
+    let cone = solve(&p, FrictionModel::Cone);
+    assert_converged_and_checked(&tag, &p, &cone);
+    let (oc, op) = (cone.result.objective, pyramid.result.objective);
+    println!(
+        "{tag}: objective {oc:.9}, pyramid {op:.9}, ratio {:.6}",
+        oc / op
+    );
+    assert!(
+        oc >= op - 1e-6,
+        "{tag}: objective {oc:.9} is below the pyramid's {op:.9}, but the cone is tighter"
+    );
+    assert!(
+        oc <= op * (1.0 + CONE_MAX_EXCESS),
+        "{tag}: objective {oc:.9} exceeds the pyramid's {op:.9} by more than {:.0} %",
+        CONE_MAX_EXCESS * 100.0
+    );
+}
+
+#[test]
+fn seed0_n1_cone_inside_pyramid() {
+    cone_case(1);
+}
+
+#[test]
+fn seed0_n2_cone_inside_pyramid() {
+    cone_case(2);
+}
+
+/// Solve n2, push the initial forward velocity by 3 cm/s and solve again from the first plan: it
+/// converges, faster than the cold solve, to a plan that passes the checker.
+#[test]
+fn seed0_n2_warm_start_after_state_change() {
+    let mut p = problem(2);
+    let cold = solve(&p, FrictionModel::Pyramid);
+    assert_converged_and_checked("seed0_n2 cold", &p, &cold);
+
+    p.state.com_vel[0] += 0.03;
+    p.warm_start = Some(cold.result.plan.clone());
+    let warm = solve(&p, FrictionModel::Pyramid);
+    assert!(
+        warm.result.solver.as_ref().is_some_and(|s| s.warm_started),
+        "the second solve should report a warm start: {:?}",
+        warm.result.solver
+    );
+    assert_converged_and_checked("seed0_n2 warm (com_vel.x + 0.03)", &p, &warm);
+    assert!(
+        warm.result.iterations < cold.result.iterations,
+        "warm start took {} iterations, the cold solve {}",
+        warm.result.iterations,
+        cold.result.iterations
+    );
+}
