@@ -19,6 +19,10 @@ pub struct SqpSettings {
     pub tol_comp: f64,
     /// Diagonal regularisation added to the Hessian model.
     pub hessian_regularisation: f64,
+    /// Multiply the proximal term by 10 after an iteration whose step was cut below 1/2
+    /// (the model missed curvature: the next QP then stays closer), halve it after a full
+    /// step, never below `hessian_regularisation`.
+    pub adaptive_proximal: bool,
     /// Armijo constant of the merit line search.
     pub armijo: f64,
     /// Step shrink factor of the backtracking line search.
@@ -76,9 +80,10 @@ impl SqpSettings {
             tol_dual: 1e-5,
             tol_comp: 1e-5,
             hessian_regularisation: 1e-4,
+            adaptive_proximal: true,
             armijo: 1e-4,
             backtrack: 0.5,
-            nonmonotone_window: 4,
+            nonmonotone_window: 1,
             min_step: 1e-6,
             penalty_factor: 2.0,
             elastic_price: 10.0,

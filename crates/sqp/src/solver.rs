@@ -668,6 +668,9 @@ pub fn solve<P: Nlp>(
     let mut viol = Vec::new();
     let mut scratch = Vec::new();
     let mut penalty: f64 = 0.0;
+    // adaptive proximal term: grows when the line search has to cut the step (the model
+    // underestimates the curvature), shrinks back after full steps
+    let mut prox = settings.hessian_regularisation;
     let mut history: Vec<(f64, f64)> = Vec::new();
     let mut log = Vec::new();
     let mut qp_iterations: u64 = 0;
@@ -727,7 +730,7 @@ pub fn solve<P: Nlp>(
             ws.bound_hi[j] |= hi[j].is_finite() && (!screen || hi[j] - x[j] <= margin);
             ws.bound_lo[j] |= lo[j].is_finite() && (!screen || x[j] - lo[j] <= margin);
         }
-        hm.assemble(p, &x, &z, settings.hessian_regularisation, n);
+        hm.assemble(p, &x, &z, prox, n);
         // inexact QPs far from a solution: the QP tolerance follows the KKT residuals
         let qp_tol = if settings.qp_tol_adaptive {
             (0.01 * kres.primal.max(kres.dual)).clamp(settings.qp_tol, 1e-6)
@@ -834,6 +837,15 @@ pub fn solve<P: Nlp>(
             }
         };
         iterations += 1;
+        if settings.adaptive_proximal {
+            prox = if accepted && alpha >= 1.0 {
+                (prox * 0.5).max(settings.hessian_regularisation)
+            } else if accepted && alpha >= 0.5 {
+                prox
+            } else {
+                (prox * 10.0).min(settings.hessian_regularisation * 1e6)
+            };
+        }
         if settings.verbose {
             eprintln!(
                 "sqp {:3} f {:+.6e} pr {:.1e} du {:.1e} co {:.1e} |dx| {:.1e} a {:.1e} rows {} qpit {} rnd {}{} nu {:.1e}",
