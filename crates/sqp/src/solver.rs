@@ -841,9 +841,9 @@ pub fn solve<P: Nlp>(
             prox = if accepted && alpha >= 1.0 {
                 (prox * 0.5).max(settings.hessian_regularisation)
             } else if accepted && alpha >= 0.5 {
-                prox
+                (prox * 3.0).min(settings.hessian_regularisation * 1e2)
             } else {
-                (prox * 10.0).min(settings.hessian_regularisation * 1e6)
+                (prox * 10.0).min(settings.hessian_regularisation * 1e2)
             };
         }
         if settings.verbose {
