@@ -16,13 +16,23 @@ fn main() {
     let seed: u64 = args.first().and_then(|v| v.parse().ok()).unwrap_or(0);
     let cycles: usize = args.get(1).and_then(|v| v.parse().ok()).unwrap_or(6);
     let n: usize = args.get(2).and_then(|v| v.parse().ok()).unwrap_or(4);
-    let out = args.get(3).cloned().unwrap_or_else(|| "/tmp/rollout".into());
+    let out = args
+        .get(3)
+        .cloned()
+        .unwrap_or_else(|| "/tmp/rollout".into());
     std::fs::create_dir_all(&out).expect("output folder");
     let terrain = lgrhp_terrain::generate::moderate(seed, cycles + n + 2);
     let mut left_patch = terrain.left_start.clone();
     let mut right_patch = terrain.right_start.clone();
-    let mut feet = FeetJson { left: [0.0, 0.1, 0.0], right: [0.0, -0.1, 0.0] };
-    let mut state = StateJson { com: [0.0, 0.0, 0.75], com_vel: [0.0; 3], ang_mom: [0.0; 3] };
+    let mut feet = FeetJson {
+        left: [0.0, 0.1, 0.0],
+        right: [0.0, -0.1, 0.0],
+    };
+    let mut state = StateJson {
+        com: [0.0, 0.0, 0.75],
+        com_vel: [0.0; 3],
+        ang_mom: [0.0; 3],
+    };
     let mut swing = "left".to_string();
     let opts = SolveOptions::default();
     for r in 0..cycles {
@@ -38,13 +48,19 @@ fn main() {
             warm_start: None,
         };
         let path = format!("{out}/s{seed}_r{r}_n{n}.problem.json");
-        std::fs::write(&path, serde_json::to_string_pretty(&problem).expect("json")).expect("write");
+        std::fs::write(&path, serde_json::to_string_pretty(&problem).expect("json"))
+            .expect("write");
         let sol = solve_problem(&problem, &opts).expect("valid problem");
         let res = &sol.result;
         println!(
             "cycle {r}: {} in {} it, {:.0} ms, objective {:.3}, worst {:?}",
-            res.status, res.iterations, res.solve_ms, res.objective,
-            res.worst_constraint.as_ref().map(|w| (&w.name, w.violation))
+            res.status,
+            res.iterations,
+            res.solve_ms,
+            res.objective,
+            res.worst_constraint
+                .as_ref()
+                .map(|w| (&w.name, w.violation))
         );
         std::fs::write(
             format!("{out}/s{seed}_r{r}_n{n}.result.json"),
@@ -55,7 +71,11 @@ fn main() {
             break;
         }
         let k = &res.plan.knots[24];
-        state = StateJson { com: k.com, com_vel: k.com_vel, ang_mom: k.ang_mom };
+        state = StateJson {
+            com: k.com,
+            com_vel: k.com_vel,
+            ang_mom: k.ang_mom,
+        };
         let landing = res.plan.landings[0];
         if swing == "left" {
             feet.left = landing;

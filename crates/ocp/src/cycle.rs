@@ -155,7 +155,7 @@ impl CycleNlp {
     /// needs 28 SQP iterations and the Gauss–Newton model 5 (seed0_n2: 62 against 11). The
     /// derivative tests use `exact = true` to check that the elements are the exact Hessian.
     pub fn with_hessian_model(spec: CycleSpec, friction: FrictionModel, exact: bool) -> Self {
-        let moment_curvature = exact || std::env::var_os("LGRHP_EXP_MOM").is_some();
+        let moment_curvature = exact;
         let layout = Layout::new(&spec);
         let n = layout.num_vars;
         let mut nlp = CycleNlp {
@@ -173,12 +173,6 @@ impl CycleNlp {
             exact_hessian: exact,
         };
         nlp.prox = vec![1.0; n];
-        let pw: f64 = std::env::var("LGRHP_EXP_PW").ok().and_then(|v| v.parse().ok()).unwrap_or(1.0);
-        for i in 0..nlp.layout.num_steps() {
-            for a in 0..3 {
-                nlp.prox[nlp.layout.landing(i) + a] = pw;
-            }
-        }
 
         nlp.set_bounds();
         let x = vec![0.5; n];
@@ -741,7 +735,7 @@ impl CycleNlp {
             elements.push(HessianElement {
                 vars,
                 map: Some(m),
-                psd: false,
+                psd: !moment_curvature,
                 clip_scale: Some(scale),
             });
             kinds.push(ElementKind::Interval { k, rows });

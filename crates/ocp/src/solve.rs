@@ -299,7 +299,7 @@ pub fn solve_problem(
         message: e.to_string(),
     })?;
     let t0 = Instant::now();
-    let nlp = CycleNlp::with_hessian_model(spec, opts.friction, std::env::var_os("LGRHP_EXP_EXACT").is_some());
+    let nlp = CycleNlp::new(spec, opts.friction);
     let (x0, warm) = match &problem.warm_start {
         Some(plan) => (guess_from_plan(&nlp, plan)?, true),
         None => (cold_guess(&nlp), false),

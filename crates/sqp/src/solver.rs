@@ -561,7 +561,7 @@ fn solve_qp<P: Nlp>(
         }
         let sol = qp.solve(
             settings.qp_max_iterations,
-            settings.qp_tol,
+            qp_tol,
             settings.qp_refinement_steps,
         );
         total_iters += sol.iterations;
@@ -737,7 +737,9 @@ pub fn solve<P: Nlp>(
         } else {
             settings.qp_tol
         };
-        let mut step = match solve_qp(p, &st, &ev, &x, &hm, &mut ws, settings, None, &jac_rows, qp_tol) {
+        let mut step = match solve_qp(
+            p, &st, &ev, &x, &hm, &mut ws, settings, None, &jac_rows, qp_tol,
+        ) {
             QpResult::Step(s) => Some(s),
             QpResult::Infeasible => None,
             QpResult::Failed(msg) => {
