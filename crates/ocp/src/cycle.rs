@@ -812,6 +812,56 @@ impl CycleNlp {
         self.kinds = kinds;
     }
 
+    /// Re-integrates the dynamics from the given initial state with the forces, durations and
+    /// landings of x, and sets every ΣF and L̇ to the sum and moment of the forces: all
+    /// equality rows then hold exactly (inequalities on the states may move slightly).
+    pub fn rollout(&self, x: &mut [f64]) {
+        let l = &self.layout;
+        let nk = l.num_knots();
+        let g = Vector3::new(0.0, 0.0, GRAVITY);
+        let k0 = &l.knots[0];
+        for a in 0..3 {
+            x[k0.com + a] = self.spec.com[a];
+            x[k0.com_vel + a] = self.spec.com_vel[a];
+            x[k0.ang_mom + a] = self.spec.ang_mom[a];
+        }
+        for k in 0..nk - 1 {
+            let kn = &l.knots[k];
+            let nx = &l.knots[k + 1];
+            let c = v3(x, kn.com);
+            let v = v3(x, kn.com_vel);
+            let lm = v3(x, kn.ang_mom);
+            let mut total = Vector3::zeros();
+            let mut moment = Vector3::zeros();
+            for ct in &kn.contacts {
+                let (pts, rot) = self.corners(ct, x);
+                let f = ct.force.unwrap_or(0);
+                for (i, pt) in pts.iter().enumerate() {
+                    let fw = Self::world_force(&rot, x, f + 3 * i);
+                    total += fw;
+                    moment += (pt - c).cross(&fw);
+                }
+            }
+            let h = x[l.duration(l.phase_of_interval(k))] / KNOTS_PER_PHASE as f64;
+            if let Some(sv) = kn.force_sum {
+                for a in 0..3 {
+                    x[sv + a] = total[a] / FORCE_SCALE;
+                }
+            }
+            if let Some(rv) = kn.ang_mom_rate {
+                for a in 0..3 {
+                    x[rv + a] = moment[a];
+                }
+            }
+            let acc = total / MASS - g;
+            for a in 0..3 {
+                x[nx.com + a] = c[a] + h * v[a];
+                x[nx.com_vel + a] = v[a] + h * acc[a];
+                x[nx.ang_mom + a] = lm[a] + h * moment[a];
+            }
+        }
+    }
+
     /// Human name of a row block family at a row, e.g. `com_kinematics_left@k12[3]`.
     pub fn row_label(&self, row: usize) -> String {
         match self
@@ -923,5 +973,9 @@ impl Nlp for CycleNlp {
     }
     fn proximal_weights(&self) -> Option<&[f64]> {
         Some(&self.prox)
+    }
+    fn correct(&self, x: &mut [f64]) -> bool {
+        self.rollout(x);
+        true
     }
 }

@@ -157,6 +157,12 @@ pub trait Nlp {
     fn proximal_weights(&self) -> Option<&[f64]> {
         None
     }
+    /// Optionally improve a trial point in place (a cheap problem-specific correction, such as
+    /// re-integrating dynamics so that the equality rows hold exactly). The line search keeps
+    /// the corrected point when its merit is lower. Returns whether anything was done.
+    fn correct(&self, _x: &mut [f64]) -> bool {
+        false
+    }
     /// A human name for variable j (diagnostics).
     fn variable_label(&self, j: usize) -> String {
         format!("x[{j}]")

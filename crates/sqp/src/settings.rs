@@ -23,6 +23,8 @@ pub struct SqpSettings {
     /// (the model missed curvature: the next QP then stays closer), halve it after a full
     /// step, never below `hessian_regularisation`.
     pub adaptive_proximal: bool,
+    /// Try the problem's correction ([`crate::Nlp::correct`]) of every trial point.
+    pub corrections: bool,
     /// Armijo constant of the merit line search.
     pub armijo: f64,
     /// Step shrink factor of the backtracking line search.
@@ -81,6 +83,7 @@ impl SqpSettings {
             tol_comp: 1e-5,
             hessian_regularisation: 1e-4,
             adaptive_proximal: true,
+            corrections: true,
             armijo: 1e-4,
             backtrack: 0.5,
             nonmonotone_window: 1,

@@ -821,23 +821,56 @@ pub fn solve<P: Nlp>(
         let deriv = gd - penalty * (theta - step.relaxation).max(0.0);
         let mut alpha = 1.0;
         let mut xt = vec![0.0; n];
+        let mut xc = vec![0.0; n];
+        let mut corrected_used = false;
         let accepted = loop {
             for j in 0..n {
                 xt[j] = (x[j] + alpha * step.dx[j]).clamp(lo[j], hi[j]);
             }
-            p.objective_and_rows(&xt, &mut trial);
-            violations(&st, &trial.rows, &mut viol);
-            let (bsum, _, _) = bound_violation(lo, hi, &xt);
-            let phi = trial.objective + penalty * (viol.iter().sum::<f64>() + bsum);
+            // merit, and the largest violation of a non-equality row or bound
+            let merit = |pt: &[f64], ev: &mut Evaluation, viol: &mut Vec<f64>| {
+                p.objective_and_rows(pt, ev);
+                violations(&st, &ev.rows, viol);
+                let (bsum, bworst, _) = bound_violation(lo, hi, pt);
+                let ineq = (0..st.m)
+                    .filter(|&i| st.row_cone[i] != Cone::Zero)
+                    .fold(bworst, |a, i| a.max(viol[i]));
+                (
+                    ev.objective + penalty * (viol.iter().sum::<f64>() + bsum),
+                    ineq,
+                )
+            };
+            let (phi, ineq_t) = merit(&xt, &mut trial, &mut viol);
             let slack = 1e-12 * phi0.abs().max(1.0);
-            if phi.is_finite() && phi <= phi0 + settings.armijo * alpha * deriv.min(0.0) + slack {
+            let armijo_ok = |phi: f64| {
+                phi.is_finite() && phi <= phi0 + settings.armijo * alpha * deriv.min(0.0) + slack
+            };
+            if armijo_ok(phi) {
                 break true;
+            }
+            // a rejected full step gets one second chance: the problem's own correction of
+            // the trial point (e.g. re-integrating the dynamics), if it then passes the test
+            // without worsening the inequality rows
+            if settings.corrections && alpha == 1.0 {
+                xc.copy_from_slice(&xt);
+                if p.correct(&mut xc) {
+                    for j in 0..n {
+                        xc[j] = xc[j].clamp(lo[j], hi[j]);
+                    }
+                    let (phic, ineq_c) = merit(&xc, &mut trial, &mut viol);
+                    if armijo_ok(phic) && ineq_c <= ineq_t.max(0.1 * settings.tol_primal) {
+                        xt.copy_from_slice(&xc);
+                        corrected_used = true;
+                        break true;
+                    }
+                }
             }
             alpha *= settings.backtrack;
             if alpha < settings.min_step {
                 break false;
             }
         };
+        let _ = corrected_used;
         iterations += 1;
         if settings.adaptive_proximal {
             prox = if accepted && alpha >= 1.0 {
