@@ -50,7 +50,7 @@ pub struct SqpSettings {
     /// [`qp_tol`, 1e-6]).
     pub qp_tol_adaptive: bool,
     /// Clarabel's iterative-refinement steps per linear solve (its default is 10; the QPs
-    /// here are well enough conditioned that 2 lose nothing and save a fifth of the time).
+    /// here are well enough conditioned that 1 loses nothing: same SQP and IPM iteration counts).
     pub qp_refinement_steps: u32,
     /// Print one line per iteration to stderr.
     pub verbose: bool,
@@ -94,7 +94,7 @@ impl SqpSettings {
             max_screen_rounds: 5,
             qp_max_iterations: 100,
             qp_tol: 1e-9,
-            qp_refinement_steps: 2,
+            qp_refinement_steps: 1,
             qp_tol_adaptive: true,
             verbose: false,
         }

@@ -432,6 +432,7 @@ fn solve_qp<P: Nlp>(
     elastic_price: Option<f64>,
     jac_rows: &[Vec<(usize, f64)>],
     qp_tol: f64,
+    feasibility_only: bool,
 ) -> QpResult {
     let (lo, hi) = p.bounds();
     let n = st.n;
@@ -442,7 +443,11 @@ fn solve_qp<P: Nlp>(
         qp.p_rows.extend_from_slice(&hm.rows);
         qp.p_cols.extend_from_slice(&hm.cols);
         qp.p_vals.extend_from_slice(&hm.vals);
-        qp.q.copy_from_slice(&ev.gradient);
+        if feasibility_only {
+            qp.q.fill(0.0); // the smallest step (in the model's metric) back onto the rows
+        } else {
+            qp.q.copy_from_slice(&ev.gradient);
+        }
         let mut row_of: Vec<(usize, usize)> = Vec::new(); // (qp row, nlp row)
         let mut elastic_vars: Vec<usize> = Vec::new();
         let mut extra = n;
@@ -690,13 +695,48 @@ pub fn solve<P: Nlp>(
     loop {
         let k = kkt(p, &st, &ev, &x, &z, &zb, &mut viol, &mut scratch);
         kres = k.res;
-        if have_multipliers
-            && kres.primal <= settings.tol_primal
-            && kres.dual <= settings.tol_dual
-            && kres.complementarity <= settings.tol_comp
-        {
+        let optimal = |r: &KktResiduals| {
+            r.dual <= settings.tol_dual && r.complementarity <= settings.tol_comp
+        };
+        if have_multipliers && kres.primal <= settings.tol_primal && optimal(&kres) {
             status = SqpStatus::Converged;
             break;
+        }
+        // stationary, and feasible to within the QPs' accuracy: one feasibility step (the QP
+        // with a zero gradient at the current linearisation) and accept the polished point if it
+        // meets every tolerance with the current multipliers
+        if have_multipliers && optimal(&kres) && kres.primal <= 1e3 * settings.tol_primal {
+            for r in jac_rows.iter_mut() {
+                r.clear();
+            }
+            for (kk, &(r, c)) in p.jacobian_structure().iter().enumerate() {
+                jac_rows[r].push((c, ev.jacobian[kk]));
+            }
+            hm.assemble(p, &x, &z, prox, n);
+            let tight = settings.qp_tol;
+            if let QpResult::Step(s) = solve_qp(
+                p, &st, &ev, &x, &hm, &mut ws, settings, None, &jac_rows, tight, true,
+            ) {
+                qp_iterations += u64::from(s.iterations);
+                let xc: Vec<f64> = (0..n)
+                    .map(|j| (x[j] + s.dx[j]).clamp(lo[j], hi[j]))
+                    .collect();
+                p.evaluate(&xc, true, &mut trial);
+                let kc = kkt(p, &st, &trial, &xc, &z, &zb, &mut viol, &mut scratch);
+                if std::env::var_os("LGRHP_SQP_DEBUG").is_some() {
+                    eprintln!(
+                        "  polish: primal {:.2e} dual {:.2e}",
+                        kc.res.primal, kc.res.dual
+                    );
+                }
+                if kc.res.primal <= settings.tol_primal && optimal(&kc.res) {
+                    x = xc;
+                    std::mem::swap(&mut ev, &mut trial);
+                    kres = kc.res;
+                    status = SqpStatus::Converged;
+                    break;
+                }
+            }
         }
         if iterations >= settings.max_iterations {
             status = SqpStatus::IterationLimit;
@@ -738,7 +778,7 @@ pub fn solve<P: Nlp>(
             settings.qp_tol
         };
         let mut step = match solve_qp(
-            p, &st, &ev, &x, &hm, &mut ws, settings, None, &jac_rows, qp_tol,
+            p, &st, &ev, &x, &hm, &mut ws, settings, None, &jac_rows, qp_tol, false,
         ) {
             QpResult::Step(s) => Some(s),
             QpResult::Infeasible => None,
@@ -761,6 +801,7 @@ pub fn solve<P: Nlp>(
                 Some(price),
                 &jac_rows,
                 qp_tol,
+                false,
             ) {
                 QpResult::Step(s) => {
                     penalty = penalty.max(price);

@@ -494,5 +494,7 @@ pub fn tilted_patch(
     }
 }
 
+pub mod generate;
+
 #[cfg(test)]
 mod tests;
