@@ -889,6 +889,18 @@ pub fn solve<P: Nlp>(
             if armijo_ok(phi) {
                 break true;
             }
+            // a rejected full step that lands on a KKT point (with the QP's multipliers) is
+            // taken: the merit's verdict does not matter at a solution
+            if alpha == 1.0 && kres.primal <= 1e3 * settings.tol_primal {
+                p.evaluate(&xt, true, &mut trial);
+                let kt = kkt(p, &st, &trial, &xt, &step.z, &step.zb, &mut viol, &mut scratch);
+                if kt.res.primal <= settings.tol_primal
+                    && kt.res.dual <= settings.tol_dual
+                    && kt.res.complementarity <= settings.tol_comp
+                {
+                    break true;
+                }
+            }
             // a rejected full step gets one second chance: the problem's own correction of
             // the trial point (e.g. re-integrating the dynamics), if it then passes the test
             // without worsening the inequality rows
