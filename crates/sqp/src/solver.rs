@@ -893,7 +893,16 @@ pub fn solve<P: Nlp>(
             // taken: the merit's verdict does not matter at a solution
             if alpha == 1.0 && kres.primal <= 1e3 * settings.tol_primal {
                 p.evaluate(&xt, true, &mut trial);
-                let kt = kkt(p, &st, &trial, &xt, &step.z, &step.zb, &mut viol, &mut scratch);
+                let kt = kkt(
+                    p,
+                    &st,
+                    &trial,
+                    &xt,
+                    &step.z,
+                    &step.zb,
+                    &mut viol,
+                    &mut scratch,
+                );
                 if kt.res.primal <= settings.tol_primal
                     && kt.res.dual <= settings.tol_dual
                     && kt.res.complementarity <= settings.tol_comp
