@@ -123,6 +123,7 @@ pub struct CycleNlp {
     num_rows: usize,
     prox: Vec<f64>,
     exact_hessian: bool,
+    friction_margin: Option<f64>,
 }
 
 /// Objective split into its terms.
@@ -144,6 +145,23 @@ impl CycleNlp {
     /// [`CycleNlp::with_hessian_model`]).
     pub fn new(spec: CycleSpec, friction: FrictionModel) -> Self {
         Self::with_hessian_model(spec, friction, false)
+    }
+
+    /// The same problem with the pyramid friction rows screenable: rows whose value (in N)
+    /// exceeds `margin` are left out of the QP until a step would violate them. Worth it from a
+    /// warm start (n = 1: 37 → 27 ms, n = 2: 101 → 84 ms on the bench cases); from a cold start
+    /// it costs more screening rounds than it saves (n = 2: 989 → 1155 ms), see docs/solver.md.
+    pub fn with_friction_screening(mut self, margin: f64) -> Self {
+        self.friction_margin = Some(margin);
+        let x = vec![0.5; self.layout.num_vars];
+        let mut blocks = Vec::new();
+        let mut jac = Vec::new();
+        self.num_rows = self.assemble(&x, Some(&mut blocks), None, Jac::Record(&mut jac));
+        self.blocks = blocks;
+        self.jac = jac;
+        let exact = self.exact_hessian;
+        self.build_elements(exact);
+        self
     }
 
     /// `exact`: the Hessian elements carry the whole Lagrangian Hessian (the bilinear duration
@@ -171,6 +189,7 @@ impl CycleNlp {
             num_rows: 0,
             prox: Vec::new(),
             exact_hessian: exact,
+            friction_margin: None,
         };
         nlp.prox = vec![1.0; n];
 
@@ -418,7 +437,7 @@ impl CycleNlp {
                                 &tag,
                                 Cone::Nonnegative,
                                 16,
-                                None,
+                                self.friction_margin,
                                 true,
                             );
                             for i in 0..4 {

@@ -11,6 +11,9 @@ use crate::layout::{Layout, FORCE_SCALE};
 use crate::robot::*;
 use crate::spec::{CycleSpec, FrictionModel, ProblemError};
 
+/// Screening margin (N) of the friction rows when a warm start is given.
+pub const WARM_FRICTION_MARGIN: f64 = 30.0;
+
 /// How to solve a cycle.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct SolveOptions {
@@ -299,7 +302,10 @@ pub fn solve_problem(
         message: e.to_string(),
     })?;
     let t0 = Instant::now();
-    let nlp = CycleNlp::new(spec, opts.friction);
+    let mut nlp = CycleNlp::new(spec, opts.friction);
+    if problem.warm_start.is_some() {
+        nlp = nlp.with_friction_screening(WARM_FRICTION_MARGIN);
+    }
     let (x0, warm) = match &problem.warm_start {
         Some(plan) => (guess_from_plan(&nlp, plan)?, true),
         None => (cold_guess(&nlp), false),
