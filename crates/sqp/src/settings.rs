@@ -25,6 +25,9 @@ pub struct SqpSettings {
     pub adaptive_proximal: bool,
     /// Try the problem's correction ([`crate::Nlp::correct`]) of every trial point.
     pub corrections: bool,
+    /// Near feasibility (ℓ1 violation below 1 % of `tol_primal` per row), accept steps that
+    /// decrease the objective enough and keep the violation that small, whatever the merit.
+    pub ftype_steps: bool,
     /// Armijo constant of the merit line search.
     pub armijo: f64,
     /// Step shrink factor of the backtracking line search.
@@ -84,6 +87,7 @@ impl SqpSettings {
             hessian_regularisation: 1e-4,
             adaptive_proximal: true,
             corrections: true,
+            ftype_steps: true,
             armijo: 1e-4,
             backtrack: 0.5,
             nonmonotone_window: 1,

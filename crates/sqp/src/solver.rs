@@ -886,7 +886,23 @@ pub fn solve<P: Nlp>(
             let armijo_ok = |phi: f64| {
                 phi.is_finite() && phi <= phi0 + settings.armijo * alpha * deriv.min(0.0) + slack
             };
-            if armijo_ok(phi) {
+            // near feasibility, an f-type step (a filter method's switching condition): accept a
+            // sufficient decrease of f itself while the violation stays tiny, against the
+            // Maratos effect that makes the ℓ1 merit reject good steps at a feasible point
+            let ftype = settings.ftype_steps
+                && theta <= 1e-2 * settings.tol_primal * (st.m as f64)
+                && gd < 0.0
+                && {
+                    let theta_t = phi - trial.objective;
+                    let theta_t = if penalty > 0.0 {
+                        theta_t / penalty
+                    } else {
+                        0.0
+                    };
+                    theta_t <= (st.m as f64) * settings.tol_primal * 1e-2
+                        && trial.objective <= ev.objective + settings.armijo * alpha * gd
+                };
+            if armijo_ok(phi) || ftype {
                 break true;
             }
             // a rejected full step that lands on a KKT point (with the QP's multipliers) is
