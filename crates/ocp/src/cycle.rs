@@ -207,7 +207,6 @@ impl CycleNlp {
 
     fn set_bounds(&mut self) {
         let l = &self.layout;
-        let nk = l.num_knots();
         let fmax = FORCE_MAX * 3f64.sqrt() / FORCE_SCALE;
         for (k, kn) in l.knots.iter().enumerate() {
             if k > 0 {
@@ -243,7 +242,6 @@ impl CycleNlp {
                     }
                 }
             }
-            let _ = nk;
         }
         for j in 0..3 * l.num_steps() {
             let (a, b) = match &self.spec.local_objective {

@@ -863,7 +863,6 @@ pub fn solve<P: Nlp>(
         let mut alpha = 1.0;
         let mut xt = vec![0.0; n];
         let mut xc = vec![0.0; n];
-        let mut corrected_used = false;
         let accepted = loop {
             for j in 0..n {
                 xt[j] = (x[j] + alpha * step.dx[j]).clamp(lo[j], hi[j]);
@@ -938,7 +937,6 @@ pub fn solve<P: Nlp>(
                     let (phic, ineq_c) = merit(&xc, &mut trial, &mut viol);
                     if armijo_ok(phic) && ineq_c <= ineq_t.max(0.1 * settings.tol_primal) {
                         xt.copy_from_slice(&xc);
-                        corrected_used = true;
                         break true;
                     }
                 }
@@ -948,7 +946,6 @@ pub fn solve<P: Nlp>(
                 break false;
             }
         };
-        let _ = corrected_used;
         iterations += 1;
         if settings.adaptive_proximal {
             prox = if accepted && alpha >= 1.0 {
