@@ -96,6 +96,40 @@ impl Rows<'_> {
     }
 }
 
+/// One interval of forward Euler, `h = d / 8`.
+struct EulerStep<'a> {
+    h: f64,
+    duration: usize,
+    x: &'a [f64],
+}
+
+impl EulerStep<'_> {
+    /// The block `z_{k+1} − z_k − h·r = 0` where the rate `r = coef·y + const` (value given),
+    /// for the 3-vectors at variables (`next`, `cur`) and the rate variable `y`.
+    #[allow(clippy::too_many_arguments)]
+    fn block(
+        &self,
+        rows: &mut Rows,
+        jac: &mut Jac,
+        name: &str,
+        tag: &str,
+        (next, cur): (usize, usize),
+        (y, coef): (usize, f64),
+        rate: &Vector3<f64>,
+    ) {
+        let r = rows.block(name, tag, Cone::Zero, 3, None, false);
+        for a in 0..3 {
+            rows.set(r + a, self.x[next + a] - self.x[cur + a] - self.h * rate[a]);
+            if jac.on() {
+                jac.put(r + a, next + a, 1.0);
+                jac.put(r + a, cur + a, -1.0);
+                jac.put(r + a, y + a, -self.h * coef);
+                jac.put(r + a, self.duration, -rate[a] / KNOTS_PER_PHASE as f64);
+            }
+        }
+    }
+}
+
 /// What a Hessian element stands for.
 #[derive(Clone, Debug)]
 enum ElementKind {
@@ -318,7 +352,6 @@ impl CycleNlp {
                 let d = x[dj];
                 let h = d / KNOTS_PER_PHASE as f64;
                 let v = v3(x, kn.com_vel);
-                let lm = v3(x, kn.ang_mom);
                 let rate_var = kn.ang_mom_rate.unwrap_or(0);
                 let rate = v3(x, rate_var);
                 let sum_var = kn.force_sum.unwrap_or(0);
@@ -350,39 +383,35 @@ impl CycleNlp {
                         }
                     }
                 }
-                // c_{k+1} = c_k + h ċ_k
-                let r = rows.block("dynamics_com", &tag, Cone::Zero, 3, None, false);
-                for a in 0..3 {
-                    rows.set(r + a, x[nx.com + a] - c[a] - h * v[a]);
-                    if jac.on() {
-                        jac.put(r + a, nx.com + a, 1.0);
-                        jac.put(r + a, kn.com + a, -1.0);
-                        jac.put(r + a, kn.com_vel + a, -h);
-                        jac.put(r + a, dj, -v[a] / KNOTS_PER_PHASE as f64);
-                    }
-                }
-                // ċ_{k+1} = ċ_k + h (ΣF/m − g)
-                let r = rows.block("dynamics_com_vel", &tag, Cone::Zero, 3, None, false);
-                for a in 0..3 {
-                    rows.set(r + a, x[nx.com_vel + a] - v[a] - h * acc[a]);
-                    if jac.on() {
-                        jac.put(r + a, nx.com_vel + a, 1.0);
-                        jac.put(r + a, kn.com_vel + a, -1.0);
-                        jac.put(r + a, dj, -acc[a] / KNOTS_PER_PHASE as f64);
-                        jac.put(r + a, sum_var + a, -h * FORCE_SCALE / MASS);
-                    }
-                }
-                // L_{k+1} = L_k + h L̇_k
-                let r = rows.block("dynamics_ang_mom", &tag, Cone::Zero, 3, None, false);
-                for a in 0..3 {
-                    rows.set(r + a, x[nx.ang_mom + a] - lm[a] - h * rate[a]);
-                    if jac.on() {
-                        jac.put(r + a, nx.ang_mom + a, 1.0);
-                        jac.put(r + a, kn.ang_mom + a, -1.0);
-                        jac.put(r + a, rate_var + a, -h);
-                        jac.put(r + a, dj, -rate[a] / KNOTS_PER_PHASE as f64);
-                    }
-                }
+                // c_{k+1} = c_k + h ċ_k;  ċ_{k+1} = ċ_k + h (ΣF/m − g);  L_{k+1} = L_k + h L̇_k
+                let step = EulerStep { h, duration: dj, x };
+                step.block(
+                    &mut rows,
+                    &mut jac,
+                    "dynamics_com",
+                    &tag,
+                    (nx.com, kn.com),
+                    (kn.com_vel, 1.0),
+                    &v,
+                );
+                step.block(
+                    &mut rows,
+                    &mut jac,
+                    "dynamics_com_vel",
+                    &tag,
+                    (nx.com_vel, kn.com_vel),
+                    (sum_var, FORCE_SCALE / MASS),
+                    &acc,
+                );
+                step.block(
+                    &mut rows,
+                    &mut jac,
+                    "dynamics_ang_mom",
+                    &tag,
+                    (nx.ang_mom, kn.ang_mom),
+                    (rate_var, 1.0),
+                    &rate,
+                );
                 // L̇_k = Σ P_i × F_i − c_k × ΣF
                 let r = rows.block("ang_mom_rate", &tag, Cone::Zero, 3, None, false);
                 let sum_w = sum * FORCE_SCALE;
