@@ -22,6 +22,7 @@ SOLVE OPTIONS:
     --settings FILE           solver settings JSON (fields of SqpSettings; missing ones default)
     --out FILE                write the result there instead of stdout
     --verbose                 one line per SQP iteration on stderr
+    --exact-hessian           exact Lagrangian Hessian, clipped to PSD (default: Gauss-Newton)
     --compact                 print the result on one line
 
 Exit status: 0 for every solver outcome (see the result's \"status\"), 2 for bad input.
@@ -117,6 +118,7 @@ fn cmd_solve(args: &[String]) -> ExitCode {
     let mut out = None;
     let mut compact = false;
     let mut verbose = false;
+    let mut exact_hessian = false;
     let mut i = 0;
     while i < args.len() {
         let a = args[i].as_str();
@@ -164,6 +166,11 @@ fn cmd_solve(args: &[String]) -> ExitCode {
                 i += 1;
                 continue;
             }
+            "--exact-hessian" => {
+                exact_hessian = true;
+                i += 1;
+                continue;
+            }
             "-h" | "--help" => {
                 print!("{USAGE}");
                 return ExitCode::SUCCESS;
@@ -193,7 +200,14 @@ fn cmd_solve(args: &[String]) -> ExitCode {
         Ok(p) => p,
         Err(e) => return fail(e),
     };
-    let sol = match solve_problem(&problem, &SolveOptions { friction, settings }) {
+    let sol = match solve_problem(
+        &problem,
+        &SolveOptions {
+            friction,
+            settings,
+            exact_hessian,
+        },
+    ) {
         Ok(s) => s,
         Err(e) => return fail(format!("{input}: {e}")),
     };

@@ -71,7 +71,6 @@ impl Rows<'_> {
         cone: Cone,
         len: usize,
         margin: Option<f64>,
-        linear: bool,
     ) -> usize {
         let start = self.next;
         if let Some(b) = self.blocks.as_deref_mut() {
@@ -82,7 +81,6 @@ impl Rows<'_> {
                 start,
                 len,
                 screen_margin: margin,
-                linear,
             });
         }
         self.next += len;
@@ -117,7 +115,7 @@ impl EulerStep<'_> {
         (y, coef): (usize, f64),
         rate: &Vector3<f64>,
     ) {
-        let r = rows.block(name, tag, Cone::Zero, 3, None, false);
+        let r = rows.block(name, tag, Cone::Zero, 3, None);
         for a in 0..3 {
             rows.set(r + a, self.x[next + a] - self.x[cur + a] - self.h * rate[a]);
             if jac.on() {
@@ -155,7 +153,6 @@ pub struct CycleNlp {
     elements: Vec<HessianElement>,
     kinds: Vec<ElementKind>,
     num_rows: usize,
-    prox: Vec<f64>,
     exact_hessian: bool,
     friction_margin: Option<f64>,
 }
@@ -175,27 +172,15 @@ impl ObjectiveTerms {
 }
 
 impl CycleNlp {
-    /// The problem with the default, Gauss–Newton Hessian model (see
-    /// [`CycleNlp::with_hessian_model`]).
+    /// The problem with the default, Gauss–Newton Hessian model and every friction row in
+    /// the QP (see [`CycleNlp::with_options`]).
     pub fn new(spec: CycleSpec, friction: FrictionModel) -> Self {
-        Self::with_hessian_model(spec, friction, false)
+        Self::with_options(spec, friction, false, None)
     }
 
-    /// The same problem with the pyramid friction rows screenable: rows whose value (in N)
-    /// exceeds `margin` are left out of the QP until a step would violate them. Worth it from a
-    /// warm start (n = 1: 37 → 27 ms, n = 2: 101 → 84 ms on the bench cases); from a cold start
-    /// it costs more screening rounds than it saves (n = 2: 989 → 1155 ms), see docs/solver.md.
-    pub fn with_friction_screening(mut self, margin: f64) -> Self {
-        self.friction_margin = Some(margin);
-        let x = vec![0.5; self.layout.num_vars];
-        let mut blocks = Vec::new();
-        let mut jac = Vec::new();
-        self.num_rows = self.assemble(&x, Some(&mut blocks), None, Jac::Record(&mut jac));
-        self.blocks = blocks;
-        self.jac = jac;
-        let exact = self.exact_hessian;
-        self.build_elements(exact);
-        self
+    /// [`CycleNlp::with_options`] without friction screening.
+    pub fn with_hessian_model(spec: CycleSpec, friction: FrictionModel, exact: bool) -> Self {
+        Self::with_options(spec, friction, exact, None)
     }
 
     /// `exact`: the Hessian elements carry the whole Lagrangian Hessian (the bilinear duration
@@ -203,11 +188,19 @@ impl CycleNlp {
     /// the SQP clips to PSD. By default (`false`) they carry only the cost curvature
     /// (`d/4` on ΣF/m and on L per interval, the goal or local-objective weights), which is
     /// PSD as it stands. Clipping the indefinite terms overestimates the curvature along
-    /// time-scaling and centre-of-pressure directions: on seed0_n1 the clipped exact model
-    /// needs 28 SQP iterations and the Gauss–Newton model 5 (seed0_n2: 62 against 11). The
-    /// derivative tests use `exact = true` to check that the elements are the exact Hessian.
-    pub fn with_hessian_model(spec: CycleSpec, friction: FrictionModel, exact: bool) -> Self {
-        let moment_curvature = exact;
+    /// time-scaling and centre-of-pressure directions and needed several times more SQP
+    /// iterations on the reference cases when this was chosen (docs/solver.md). The derivative
+    /// tests use `exact = true` to check that the elements are the exact Hessian.
+    ///
+    /// `friction_margin`: make the pyramid friction rows screenable, rows whose value (in N)
+    /// exceeds the margin staying out of the QP until a step would violate them. Worth it from
+    /// a warm start; from a cold start it costs more screening rounds than it saves.
+    pub fn with_options(
+        spec: CycleSpec,
+        friction: FrictionModel,
+        exact: bool,
+        friction_margin: Option<f64>,
+    ) -> Self {
         let layout = Layout::new(&spec);
         let n = layout.num_vars;
         let mut nlp = CycleNlp {
@@ -221,12 +214,9 @@ impl CycleNlp {
             elements: Vec::new(),
             kinds: Vec::new(),
             num_rows: 0,
-            prox: Vec::new(),
             exact_hessian: exact,
-            friction_margin: None,
+            friction_margin,
         };
-        nlp.prox = vec![1.0; n];
-
         nlp.set_bounds();
         let x = vec![0.5; n];
         let mut blocks = Vec::new();
@@ -235,7 +225,7 @@ impl CycleNlp {
         nlp.blocks = blocks;
         nlp.jac = jac;
         nlp.num_rows = rows;
-        nlp.build_elements(moment_curvature);
+        nlp.build_elements(exact);
         nlp
     }
 
@@ -333,7 +323,7 @@ impl CycleNlp {
 
         // initial state
         let k0 = &l.knots[0];
-        let r = rows.block("initial_state", "k0", Cone::Zero, 9, None, true);
+        let r = rows.block("initial_state", "k0", Cone::Zero, 9, None);
         let init = [spec.com, spec.com_vel, spec.ang_mom];
         let offs = [k0.com, k0.com_vel, k0.ang_mom];
         for (q, (&o, target)) in offs.iter().zip(init.iter()).enumerate() {
@@ -369,7 +359,7 @@ impl CycleNlp {
                 }
                 let acc = sum * (FORCE_SCALE / MASS) - g;
                 // ΣF variable = Σ R f
-                let r = rows.block("force_sum", &tag, Cone::Zero, 3, None, true);
+                let r = rows.block("force_sum", &tag, Cone::Zero, 3, None);
                 for a in 0..3 {
                     rows.set(r + a, sum[a] - total[a] / FORCE_SCALE);
                     if jac.on() {
@@ -413,7 +403,7 @@ impl CycleNlp {
                     &rate,
                 );
                 // L̇_k = Σ P_i × F_i − c_k × ΣF
-                let r = rows.block("ang_mom_rate", &tag, Cone::Zero, 3, None, false);
+                let r = rows.block("ang_mom_rate", &tag, Cone::Zero, 3, None);
                 let sum_w = sum * FORCE_SCALE;
                 let mut moment = -c.cross(&sum_w);
                 for (_, _, pts, fw) in &forces {
@@ -465,7 +455,6 @@ impl CycleNlp {
                                 Cone::Nonnegative,
                                 16,
                                 self.friction_margin,
-                                true,
                             );
                             for i in 0..4 {
                                 let o = f + 3 * i;
@@ -495,7 +484,6 @@ impl CycleNlp {
                                     Cone::SecondOrder,
                                     3,
                                     None,
-                                    true,
                                 );
                                 rows.set(r, MU * x[o + 2] * FORCE_SCALE);
                                 rows.set(r + 1, x[o] * FORCE_SCALE);
@@ -512,7 +500,6 @@ impl CycleNlp {
                         Cone::Nonnegative,
                         24,
                         Some(MARGIN_FORCE),
-                        true,
                     );
                     for i in 0..4 {
                         for a in 0..3 {
@@ -542,7 +529,6 @@ impl CycleNlp {
                     Cone::Nonnegative,
                     poly.rows(),
                     Some(MARGIN_LENGTH),
-                    true,
                 );
                 for (q, (a, b)) in poly.a.iter().zip(poly.b.iter()).enumerate() {
                     let av = Vector3::new(a[0], a[1], a[2]);
@@ -565,7 +551,6 @@ impl CycleNlp {
                     Cone::Nonnegative,
                     2,
                     Some(MARGIN_LENGTH),
-                    true,
                 );
                 let nrm = patch.normal();
                 rows.set(r, rel.z - COM_HEIGHT_MIN);
@@ -597,7 +582,6 @@ impl CycleNlp {
                 Cone::Nonnegative,
                 88,
                 Some(MARGIN_LENGTH),
-                true,
             );
             // swing foot in the stance foot's frame, then stance foot in the landed foot's frame
             let dirs = [
@@ -631,7 +615,6 @@ impl CycleNlp {
                 Cone::Nonnegative,
                 16,
                 Some(MARGIN_LENGTH),
-                true,
             );
             let offs = patch.foot_corner_offsets();
             let hs = patch.edge_halfspaces();
@@ -644,7 +627,7 @@ impl CycleNlp {
                     }
                 }
             }
-            let r = rows.block("landing_plane", &tag, Cone::Zero, 1, None, true);
+            let r = rows.block("landing_plane", &tag, Cone::Zero, 1, None);
             let nrm = patch.normal();
             rows.set(r, nrm.dot(&pw) - patch.plane_offset());
             for d in 0..3 {
@@ -658,7 +641,6 @@ impl CycleNlp {
             Cone::Nonnegative,
             1,
             Some(MARGIN_TIME),
-            true,
         );
         let t1: f64 = (0..3).map(|j| x[l.duration(j)]).sum();
         rows.set(r, TS_MAX_LEVEL1 - t1);
@@ -674,7 +656,6 @@ impl CycleNlp {
                 Cone::Nonnegative,
                 1,
                 Some(MARGIN_TIME),
-                true,
             );
             let t2: f64 = (3..3 + phases2).map(|j| x[l.duration(j)]).sum();
             rows.set(r, tmax - t2);
@@ -858,6 +839,24 @@ impl CycleNlp {
         self.kinds = kinds;
     }
 
+    /// Sum of the world-frame corner forces at knot k and their moment about the CoM there.
+    pub fn knot_wrench(&self, k: usize, x: &[f64]) -> (Vector3<f64>, Vector3<f64>) {
+        let kn = &self.layout.knots[k];
+        let c = v3(x, kn.com);
+        let mut total = Vector3::zeros();
+        let mut moment = Vector3::zeros();
+        for ct in &kn.contacts {
+            let Some(f) = ct.force else { continue };
+            let (pts, rot) = self.corners(ct, x);
+            for (i, pt) in pts.iter().enumerate() {
+                let fw = Self::world_force(&rot, x, f + 3 * i);
+                total += fw;
+                moment += (pt - c).cross(&fw);
+            }
+        }
+        (total, moment)
+    }
+
     /// Re-integrates the dynamics from the given initial state with the forces, durations and
     /// landings of x, and sets every ΣF and L̇ to the sum and moment of the forces: all
     /// equality rows then hold exactly (inequalities on the states may move slightly).
@@ -877,17 +876,7 @@ impl CycleNlp {
             let c = v3(x, kn.com);
             let v = v3(x, kn.com_vel);
             let lm = v3(x, kn.ang_mom);
-            let mut total = Vector3::zeros();
-            let mut moment = Vector3::zeros();
-            for ct in &kn.contacts {
-                let (pts, rot) = self.corners(ct, x);
-                let f = ct.force.unwrap_or(0);
-                for (i, pt) in pts.iter().enumerate() {
-                    let fw = Self::world_force(&rot, x, f + 3 * i);
-                    total += fw;
-                    moment += (pt - c).cross(&fw);
-                }
-            }
+            let (total, moment) = self.knot_wrench(k, x);
             let h = x[l.duration(l.phase_of_interval(k))] / KNOTS_PER_PHASE as f64;
             if let Some(sv) = kn.force_sum {
                 for a in 0..3 {
@@ -1016,9 +1005,6 @@ impl Nlp for CycleNlp {
     }
     fn variable_label(&self, j: usize) -> String {
         self.layout.label(j)
-    }
-    fn proximal_weights(&self) -> Option<&[f64]> {
-        Some(&self.prox)
     }
     fn correct(&self, x: &mut [f64]) -> bool {
         self.rollout(x);

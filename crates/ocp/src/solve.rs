@@ -3,7 +3,7 @@
 use std::time::Instant;
 
 use lgrhp_sqp::{SqpResult, SqpSettings, SqpStatus};
-use lgrhp_terrain::{Patch, Vector3};
+use lgrhp_terrain::{Patch, Vector3, FOOT_HALF_LENGTH, FOOT_HALF_WIDTH};
 
 use crate::cycle::{CycleNlp, ObjectiveTerms};
 use crate::io::*;
@@ -19,6 +19,9 @@ pub const WARM_FRICTION_MARGIN: f64 = 30.0;
 pub struct SolveOptions {
     pub friction: FrictionModel,
     pub settings: SqpSettings,
+    /// Use the exact (clipped) Hessian model instead of Gauss–Newton (see
+    /// [`CycleNlp::with_options`]); for comparisons, slower in practice.
+    pub exact_hessian: bool,
 }
 
 /// A solved cycle with everything the caller may want beyond the JSON result.
@@ -49,8 +52,6 @@ fn landing_guess(patch: &Patch, foot: Foot) -> Vector3<f64> {
     let my = ((FOOT_HALF_WIDTH + 0.02) / ly).min(0.5);
     patch.from_alpha([a[0].clamp(mx, 1.0 - mx), a[1].clamp(my, 1.0 - my)])
 }
-
-use lgrhp_terrain::{FOOT_HALF_LENGTH, FOOT_HALF_WIDTH};
 
 /// A deterministic cold-start guess: plausible landings, a CoM that shifts over the stance foot
 /// during swing at a nominal height, static forces shared by the corners in contact.
@@ -142,32 +143,14 @@ fn nlp_bounds(nlp: &CycleNlp) -> (Vec<f64>, Vec<f64>) {
 
 /// Sets every L̇_k and ΣF_k to the moment and sum of the forces at x (their rows then hold).
 fn fill_rates(nlp: &CycleNlp, x: &mut [f64]) {
-    let l = &nlp.layout;
-    for kn in &l.knots {
-        let Some(r) = kn.ang_mom_rate else { continue };
-        let c = Vector3::new(x[kn.com], x[kn.com + 1], x[kn.com + 2]);
-        let mut m = Vector3::zeros();
-        let mut total = Vector3::zeros();
-        for ct in &kn.contacts {
-            let Some(f) = ct.force else { continue };
-            let patch = l.patch(ct);
-            let rot = patch.rotation();
-            let pts = patch.foot_corners(&l.foot_position(ct.pos, x));
-            for (i, pt) in pts.iter().enumerate() {
-                let fw = rot
-                    * Vector3::new(x[f + 3 * i], x[f + 3 * i + 1], x[f + 3 * i + 2])
-                    * FORCE_SCALE;
-                m += (pt - c).cross(&fw);
-                total += fw;
-            }
-        }
+    for (k, kn) in nlp.layout.knots.iter().enumerate() {
+        let (Some(r), Some(s)) = (kn.ang_mom_rate, kn.force_sum) else {
+            continue;
+        };
+        let (total, moment) = nlp.knot_wrench(k, x);
         for a in 0..3 {
-            x[r + a] = m[a].clamp(-LDOT_MAX, LDOT_MAX);
-        }
-        if let Some(s) = kn.force_sum {
-            for a in 0..3 {
-                x[s + a] = total[a] / FORCE_SCALE;
-            }
+            x[r + a] = moment[a].clamp(-LDOT_MAX, LDOT_MAX);
+            x[s + a] = total[a] / FORCE_SCALE;
         }
     }
 }
@@ -302,10 +285,8 @@ pub fn solve_problem(
         message: e.to_string(),
     })?;
     let t0 = Instant::now();
-    let mut nlp = CycleNlp::new(spec, opts.friction);
-    if problem.warm_start.is_some() {
-        nlp = nlp.with_friction_screening(WARM_FRICTION_MARGIN);
-    }
+    let margin = problem.warm_start.as_ref().map(|_| WARM_FRICTION_MARGIN);
+    let nlp = CycleNlp::with_options(spec, opts.friction, opts.exact_hessian, margin);
     let (x0, warm) = match &problem.warm_start {
         Some(plan) => (guess_from_plan(&nlp, plan)?, true),
         None => (cold_guess(&nlp), false),

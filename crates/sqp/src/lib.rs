@@ -82,8 +82,6 @@ pub struct ConeBlock {
     /// For nonnegative rows: a row whose value exceeds this margin may be left out of the QP
     /// (it is still checked after every QP). `None`: always in the QP.
     pub screen_margin: Option<f64>,
-    /// Every row of the block is affine in x (its Jacobian never changes).
-    pub linear: bool,
 }
 
 /// One small dense contribution to the Hessian model: `Bᵉ` in local coordinates
@@ -151,12 +149,6 @@ pub trait Nlp {
     /// The element blocks of `∇²f − Σ z_i ∇²h_i` at (x, z), each `local_dim × local_dim`
     /// (symmetric), written into `out` (one matrix per element, pre-sized).
     fn hessian_blocks(&self, x: &[f64], z: &[f64], out: &mut [DMatrix<f64>]);
-    /// Relative weight of each variable in the proximal regularisation `σ w_j Δ_j²` of the QP
-    /// (σ = `SqpSettings::hessian_regularisation`). Large weights steady variables along
-    /// which the problem is flat (redundant contact forces, say). `None`: all 1.
-    fn proximal_weights(&self) -> Option<&[f64]> {
-        None
-    }
     /// Optionally improve a trial point in place (a cheap problem-specific correction, such as
     /// re-integrating dynamics so that the equality rows hold exactly). The line search keeps
     /// the corrected point when its merit is lower. Returns whether anything was done.

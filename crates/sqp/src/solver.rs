@@ -368,11 +368,10 @@ impl HessianModel {
                 }
             }
         }
-        let w = p.proximal_weights();
         for j in 0..n {
             self.rows.push(j);
             self.cols.push(j);
-            self.vals.push(reg * w.map_or(1.0, |w| w[j]));
+            self.vals.push(reg);
         }
     }
 }
@@ -632,6 +631,9 @@ fn solve_qp<P: Nlp>(
     QpResult::Failed("screening did not settle".into())
 }
 
+/// Feasibility polishes tried per solve (see the main loop).
+const MAX_POLISH_ATTEMPTS: usize = 3;
+
 /// Solves the NLP from `x0` (clamped into the bounds), with optional initial multipliers.
 pub fn solve<P: Nlp>(
     p: &P,
@@ -676,6 +678,7 @@ pub fn solve<P: Nlp>(
     // adaptive proximal term: grows when the line search has to cut the step (the model
     // underestimates the curvature), shrinks back after full steps
     let mut prox = settings.hessian_regularisation;
+    let mut polish_attempts = 0;
     let mut history: Vec<(f64, f64)> = Vec::new();
     let mut log = Vec::new();
     let mut qp_iterations: u64 = 0;
@@ -701,42 +704,6 @@ pub fn solve<P: Nlp>(
         if have_multipliers && kres.primal <= settings.tol_primal && optimal(&kres) {
             status = SqpStatus::Converged;
             break;
-        }
-        // stationary, and feasible to within the QPs' accuracy: one feasibility step (the QP
-        // with a zero gradient at the current linearisation) and accept the polished point if it
-        // meets every tolerance with the current multipliers
-        if have_multipliers && optimal(&kres) && kres.primal <= 1e3 * settings.tol_primal {
-            for r in jac_rows.iter_mut() {
-                r.clear();
-            }
-            for (kk, &(r, c)) in p.jacobian_structure().iter().enumerate() {
-                jac_rows[r].push((c, ev.jacobian[kk]));
-            }
-            hm.assemble(p, &x, &z, prox, n);
-            let tight = settings.qp_tol;
-            if let QpResult::Step(s) = solve_qp(
-                p, &st, &ev, &x, &hm, &mut ws, settings, None, &jac_rows, tight, true,
-            ) {
-                qp_iterations += u64::from(s.iterations);
-                let xc: Vec<f64> = (0..n)
-                    .map(|j| (x[j] + s.dx[j]).clamp(lo[j], hi[j]))
-                    .collect();
-                p.evaluate(&xc, true, &mut trial);
-                let kc = kkt(p, &st, &trial, &xc, &z, &zb, &mut viol, &mut scratch);
-                if std::env::var_os("LGRHP_SQP_DEBUG").is_some() {
-                    eprintln!(
-                        "  polish: primal {:.2e} dual {:.2e}",
-                        kc.res.primal, kc.res.dual
-                    );
-                }
-                if kc.res.primal <= settings.tol_primal && optimal(&kc.res) {
-                    x = xc;
-                    std::mem::swap(&mut ev, &mut trial);
-                    kres = kc.res;
-                    status = SqpStatus::Converged;
-                    break;
-                }
-            }
         }
         if iterations >= settings.max_iterations {
             status = SqpStatus::IterationLimit;
@@ -771,6 +738,41 @@ pub fn solve<P: Nlp>(
             ws.bound_lo[j] |= lo[j].is_finite() && (!screen || x[j] - lo[j] <= margin);
         }
         hm.assemble(p, &x, &z, prox, n);
+        // stationary, and feasible to within the QPs' accuracy: one feasibility step (the QP
+        // with a zero gradient at the current linearisation) and accept the polished point if it
+        // meets every tolerance with the current multipliers (tried a few times at most: in a
+        // stalled tail it would double the QP work)
+        if have_multipliers
+            && optimal(&kres)
+            && kres.primal <= 1e3 * settings.tol_primal
+            && polish_attempts < MAX_POLISH_ATTEMPTS
+        {
+            polish_attempts += 1;
+            let tight = settings.qp_tol;
+            if let QpResult::Step(s) = solve_qp(
+                p, &st, &ev, &x, &hm, &mut ws, settings, None, &jac_rows, tight, true,
+            ) {
+                qp_iterations += u64::from(s.iterations);
+                let xc: Vec<f64> = (0..n)
+                    .map(|j| (x[j] + s.dx[j]).clamp(lo[j], hi[j]))
+                    .collect();
+                p.evaluate(&xc, true, &mut trial);
+                let kc = kkt(p, &st, &trial, &xc, &z, &zb, &mut viol, &mut scratch);
+                if std::env::var_os("LGRHP_SQP_DEBUG").is_some() {
+                    eprintln!(
+                        "  polish: primal {:.2e} dual {:.2e}",
+                        kc.res.primal, kc.res.dual
+                    );
+                }
+                if kc.res.primal <= settings.tol_primal && optimal(&kc.res) {
+                    x = xc;
+                    std::mem::swap(&mut ev, &mut trial);
+                    kres = kc.res;
+                    status = SqpStatus::Converged;
+                    break;
+                }
+            }
+        }
         // inexact QPs far from a solution: the QP tolerance follows the KKT residuals
         let qp_tol = if settings.qp_tol_adaptive {
             (0.01 * kres.primal.max(kres.dual)).clamp(settings.qp_tol, 1e-6)

@@ -11,7 +11,6 @@ fn block(name: &str, cone: Cone, start: usize, len: usize) -> ConeBlock {
         start,
         len,
         screen_margin: None,
-        linear: false,
     }
 }
 
