@@ -771,6 +771,25 @@ pub fn solve<P: Nlp>(
                     status = SqpStatus::Converged;
                     break;
                 }
+                // feasible but the old multipliers no longer fit (the polish moved along
+                // directions the multipliers were not estimated at): continue from the
+                // polished point if it lowers the merit; the QP below estimates fresh
+                // multipliers there and the test after it may stop
+                let phi_x = ev.objective + penalty * k.theta1;
+                let phi_c = trial.objective + penalty * kc.theta1;
+                if kc.res.primal <= settings.tol_primal && phi_c < phi_x {
+                    polish_attempts -= 1;
+                    x = xc;
+                    std::mem::swap(&mut ev, &mut trial);
+                    kres = kc.res;
+                    for r in jac_rows.iter_mut() {
+                        r.clear();
+                    }
+                    for (kk, &(r, c)) in p.jacobian_structure().iter().enumerate() {
+                        jac_rows[r].push((c, ev.jacobian[kk]));
+                    }
+                    hm.assemble(p, &x, &z, prox, n);
+                }
             }
         }
         // inexact QPs far from a solution: the QP tolerance follows the KKT residuals
@@ -828,6 +847,17 @@ pub fn solve<P: Nlp>(
         qp_iterations += u64::from(step.iterations);
         last_rows = step.rows;
         last_vars = step.vars;
+        // the current point with the QP's fresh multipliers: a KKT point already?
+        if !step.elastic && kres.primal <= settings.tol_primal {
+            let kq = kkt(p, &st, &ev, &x, &step.z, &step.zb, &mut viol, &mut scratch);
+            if optimal(&kq.res) {
+                z = step.z;
+                zb = step.zb;
+                kres = kq.res;
+                status = SqpStatus::Converged;
+                break;
+            }
+        }
         let zmax = inf_norm(&step.z).max(inf_norm(&step.zb));
         // the penalty follows the multipliers (a stale, huge penalty makes the merit reject
         // good steps); the nonmonotone reference below keeps the method globally safe
