@@ -8,6 +8,9 @@ use lgrhp_ocp::io::CycleProblemJson;
 use lgrhp_ocp::{solve_problem, FrictionModel, SolveOptions};
 use lgrhp_sqp::SqpSettings;
 
+mod run_cmd;
+mod terrain_cmd;
+
 const USAGE: &str = "\
 lgrhp: online multi-contact receding-horizon planning for Talos
 
@@ -15,6 +18,12 @@ USAGE:
     lgrhp solve PROBLEM.json [OPTIONS]      solve one planning cycle ('-' reads stdin)
     lgrhp check PROBLEM.json RESULT.json [--tol 1e-6]
                                             check a plan against its problem (exit 1 if violated)
+    lgrhp episode --terrain FILE --lookahead N [--out FILE] ...
+                                            one receding-horizon walk (lgrhp episode --help)
+    lgrhp eval --terrains DIR|GLOB|MANIFEST --method long:N,... [--out DIR] ...
+                                            episodes in parallel, the paper's tables (lgrhp eval --help)
+    lgrhp terrain generate|validate|suite ...
+                                            terrain files (see lgrhp terrain --help)
 
 SOLVE OPTIONS:
     --friction pyramid|cone   friction model (default pyramid, the authors'; cone is exact)
@@ -248,6 +257,18 @@ fn main() -> ExitCode {
             ExitCode::from(2)
         }
         Some("check") => cmd_check(&args[1..]),
+        Some("episode") => match run_cmd::episode(&args[1..]) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => fail(e),
+        },
+        Some("eval") => match run_cmd::eval(&args[1..]) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => fail(e),
+        },
+        Some("terrain") => match terrain_cmd::run(&args[1..]) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => fail(e),
+        },
         Some(c) => fail(format!("unknown command '{c}' (see lgrhp --help)")),
     }
 }

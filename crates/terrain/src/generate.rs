@@ -27,8 +27,33 @@
 //! This is **not** numpy's stream: the same seed does not give the authors' terrain of that seed (their
 //! `np.random.choice` draws all 200 kinds first, then the angles, from a Mersenne Twister). Terrains of
 //! this generator have the same distribution, not the same samples.
+//!
+//! # Large slope (CS2, formulation 3.3)
+//!
+//! [`large_slope`] is [`moderate`] of the same seed and length, except that contact patch
+//! [`LARGE_SLOPE_INDEX`] (= 5, the 6th contact patch, a right patch) is replaced by its flat footprint
+//! tilted by a large angle: kind uniform over [`TiltKind::TILTED`], angle `θ ~ U(17°, 25°)` drawn in
+//! degrees, converted to radians and rounded to 3 decimals (so `θ ∈ [0.297, 0.436]` rad, still inside
+//! `[17°, 25°]`). The paper says 17–25°, the authors' code draws from 17–26° (formulation 9.7); this
+//! follows the paper.
+//!
+//! The two draws (kind, then angle, as for the moderate patches) come from a second SplitMix64 stream,
+//! seeded with the first output of `SplitMix64(seed ^ LARGE_SLOPE_STREAM_KEY)` (see
+//! [`LARGE_SLOPE_STREAM_KEY`]), so the moderate stream of the seed is untouched: every patch but the
+//! slope is bit for bit the patch of `moderate(seed, n)`.
+//!
+//! **Departure from the authors.** They build a CS2 terrain from a successful CS1 ground-truth rollout:
+//! the episode starts from the state of round 12 or 13 of that rollout, on the (generally tilted) patches
+//! under its feet, with the following contact patches. We start instead at rest on the two flat initial
+//! patches (the "null" initial condition of formulation 4.2), with the slope as the 6th contact patch.
+//! As in the authors' episodes the foot lands on the slope at cycle 5 and leaves it at cycle 7, and with
+//! a 4-step horizon the slope enters the horizon at cycle 2, so the 8-cycle episodes and their scored
+//! window (cycles 2–7) keep their meaning; what differs is that the state at cycle 0 is at rest and the
+//! patches before the slope are fresh moderate ones rather than the continuation of a rollout.
 
 use crate::{tilted_patch, Patch, TiltKind};
+
+pub use crate::suite::{generate_file, GeneratorKind};
 
 /// Length of a contact patch along `x` (m), the `Projected_Length` of the authors' generator.
 pub const PATCH_LENGTH: f64 = 0.575;
@@ -138,6 +163,40 @@ pub fn moderate(seed: u64, num_patches: usize) -> MovingTerrain {
         angles.push((a * 1000.0).round() / 1000.0);
     }
     build(kinds, angles)
+}
+
+/// Index of the large slope among the contact patches of [`large_slope`] (the 6th contact patch).
+pub const LARGE_SLOPE_INDEX: usize = 5;
+/// Smallest tilt angle of the large slope (degrees), before rounding (the paper's 17–25°).
+pub const LARGE_SLOPE_DEG_MIN: f64 = 17.0;
+/// Largest tilt angle of the large slope (degrees), before rounding.
+pub const LARGE_SLOPE_DEG_MAX: f64 = 25.0;
+/// Key of the large-slope stream: its SplitMix64 is seeded with the first output of
+/// `SplitMix64(seed ^ LARGE_SLOPE_STREAM_KEY)` (the bytes are ASCII `"lgslope!"`).
+pub const LARGE_SLOPE_STREAM_KEY: u64 = 0x6C67_736C_6F70_6521;
+
+/// The kind and angle (rad, rounded to 3 decimals) of the large slope of `seed`, from the large-slope
+/// stream of that seed (module docs).
+pub fn large_slope_draw(seed: u64) -> (TiltKind, f64) {
+    let mut rng = SplitMix64::new(SplitMix64::new(seed ^ LARGE_SLOPE_STREAM_KEY).next_u64());
+    let kind = TiltKind::TILTED[(rng.next_u64() >> 62) as usize];
+    let deg = LARGE_SLOPE_DEG_MIN + (LARGE_SLOPE_DEG_MAX - LARGE_SLOPE_DEG_MIN) * rng.next_f64();
+    (kind, (deg.to_radians() * 1000.0).round() / 1000.0)
+}
+
+/// The large-slope terrain (CS2) of `seed`: [`moderate`]`(seed, num_patches)` with contact patch
+/// [`LARGE_SLOPE_INDEX`] replaced by its footprint tilted by [`large_slope_draw`]`(seed)` (module docs).
+/// With `num_patches <= 5` there is no patch 5 and the result is the moderate terrain.
+pub fn large_slope(seed: u64, num_patches: usize) -> MovingTerrain {
+    let mut t = moderate(seed, num_patches);
+    if num_patches > LARGE_SLOPE_INDEX {
+        let (kind, angle) = large_slope_draw(seed);
+        let (x0, x1, y0, y1) = contact_footprint(LARGE_SLOPE_INDEX);
+        t.patches[LARGE_SLOPE_INDEX] = tilted_patch(x0, x1, y0, y1, kind, angle);
+        t.kinds[LARGE_SLOPE_INDEX] = kind;
+        t.angles[LARGE_SLOPE_INDEX] = angle;
+    }
+    t
 }
 
 /// The same layout as [`moderate`] with every contact patch flat at `z = 0`.

@@ -64,6 +64,13 @@
 //!
 //! A foot is a `0.22 m × 0.12 m` rectangle centred on its contact point `p` and aligned with the frame of
 //! the patch it stands on; its corners are `p ± 0.11 t_x ± 0.06 t_y` (formulation 1.1).
+//!
+//! # Terrains, files and suites
+//!
+//! [`generate`] builds terrains (the flat start patches and a row of contact patches) from a seed;
+//! [`file`](mod@file) is the JSON terrain file ([`TerrainFile`], validated into a [`Terrain`]); [`suite`] turns
+//! generators into files ([`generate_file`]), reads suites of seeds ([`Manifest`]) and loads terrains from
+//! files, directories, globs and manifests ([`load_terrains`]).
 
 use std::fmt;
 use std::str::FromStr;
@@ -494,7 +501,12 @@ pub fn tilted_patch(
     }
 }
 
+pub mod file;
 pub mod generate;
+pub mod suite;
+
+pub use file::{Terrain, TerrainFile, TerrainFileError};
+pub use suite::{generate_file, load_terrains, GeneratorKind, Manifest, Split};
 
 #[cfg(test)]
 mod tests;

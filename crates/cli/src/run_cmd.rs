@@ -1,0 +1,338 @@
+//! `lgrhp episode` and `lgrhp eval`: receding-horizon walks and the evaluation harness.
+
+use std::path::PathBuf;
+
+use lgrhp_rhp::eval::{run_eval, write_json, EvalJob};
+use lgrhp_rhp::report::{write_report, ReportContext};
+use lgrhp_rhp::{Episode, EpisodeConfig, Method, WarmStart};
+use lgrhp_terrain::file::{load_terrains, Manifest, TerrainFile};
+
+pub const EPISODE_USAGE: &str = "\
+lgrhp episode --terrain FILE --method long --lookahead N [OPTIONS]
+    one receding-horizon walk: a line per cycle on stderr, a summary on stdout
+
+    --terrain FILE          terrain file (see terrains/README.md)
+    --method long           the long-horizon planner (n-step TO with the goal cost)
+    --lookahead N           steps per cycle, 1..8 (default 2)
+    --cycles C              cycles to plan (default 30; 8 on large-slope terrains)
+    --out FILE              write the episode record there
+    --budget-scale S        budget of cycle r = S x motion duration of cycle r-1 (default 1)
+    --warm two-back|shift|cold
+                            warm start (default two-back, the authors')
+    --no-fallback           no cold re-solve when a warm-started cycle fails
+    --friction pyramid|cone friction model (default pyramid)
+    --preset realtime|offline
+                            solver preset (default realtime)
+    --quiet                 no per-cycle lines
+";
+
+pub const EVAL_USAGE: &str = "\
+lgrhp eval --terrains DIR|GLOB|MANIFEST[#split] --method M[,M...] [OPTIONS]
+    episodes of every method on every terrain, in parallel; metrics.json, report.md
+    (the paper's tables) and SVG plots in --out
+
+    --terrains SPEC         a directory of terrain files, a glob (terrains/demo/*.json), a file, or a
+                            suite manifest (its test split; MANIFEST#train, #test or #all)
+    --method M,...          long:N (long horizon, N steps) or long with --lookahead; repeatable
+    --lookahead N,...       horizons for a plain `long` (default 2)
+    --cycles C              cycles per episode (default: the manifest's, else 30; 8 on large slopes)
+    --limit K               only the first K terrains
+    --jobs J                worker threads (default: the machine's cores)
+    --out DIR               output directory (default eval-out)
+    --title T               report title
+    --budget-scale S, --warm W, --no-fallback, --friction F, --preset P: as for `episode`
+    --quiet                 no progress bar
+";
+
+struct Common {
+    budget_scale: f64,
+    warm: WarmStart,
+    fallback: bool,
+    friction: String,
+    preset: String,
+    quiet: bool,
+}
+
+impl Default for Common {
+    fn default() -> Self {
+        Common {
+            budget_scale: 1.0,
+            warm: WarmStart::TwoBack,
+            fallback: true,
+            friction: "pyramid".into(),
+            preset: "realtime".into(),
+            quiet: false,
+        }
+    }
+}
+
+/// Parses an option shared by both commands; `Ok(true)` if it consumed `args[*i]` (and its value).
+fn common_option(args: &[String], i: &mut usize, c: &mut Common) -> Result<bool, String> {
+    let val = |i: &mut usize| -> Result<String, String> {
+        *i += 1;
+        args.get(*i)
+            .cloned()
+            .ok_or_else(|| format!("{} needs a value", args[*i - 1]))
+    };
+    match args[*i].as_str() {
+        "--budget-scale" => {
+            let v = val(i)?;
+            c.budget_scale = v
+                .parse::<f64>()
+                .ok()
+                .filter(|s| s.is_finite() && *s > 0.0)
+                .ok_or_else(|| format!("--budget-scale: `{v}` is not a positive number"))?;
+        }
+        "--warm" => c.warm = val(i)?.parse().map_err(|e| format!("--warm: {e}"))?,
+        "--no-fallback" => c.fallback = false,
+        "--friction" => c.friction = val(i)?,
+        "--preset" => c.preset = val(i)?,
+        "--quiet" => c.quiet = true,
+        _ => return Ok(false),
+    }
+    Ok(true)
+}
+
+fn config(method: Method, cycles: usize, c: &Common) -> EpisodeConfig {
+    EpisodeConfig {
+        method,
+        cycles,
+        budget_scale: c.budget_scale,
+        warm_start: c.warm,
+        cold_fallback: c.fallback,
+        friction: c.friction.clone(),
+        preset: c.preset.clone(),
+    }
+}
+
+fn parse_usize(opt: &str, v: &str) -> Result<usize, String> {
+    v.parse::<usize>()
+        .map_err(|_| format!("{opt}: `{v}` is not a non-negative integer"))
+}
+
+/// Default episode length of a terrain: 8 cycles on large slopes (the paper's CS2), else 30.
+fn default_cycles(t: &TerrainFile) -> usize {
+    match &t.generator {
+        Some(g) if g.kind == "large-slope" => 8,
+        _ => 30,
+    }
+}
+
+pub fn episode(args: &[String]) -> Result<(), String> {
+    if args.iter().any(|a| a == "--help" || a == "-h") {
+        print!("{EPISODE_USAGE}");
+        return Ok(());
+    }
+    let mut c = Common::default();
+    let (mut terrain, mut out, mut cycles) = (None, None, None);
+    let mut method = None;
+    let mut lookahead = 2;
+    let mut i = 0;
+    while i < args.len() {
+        if common_option(args, &mut i, &mut c)? {
+            i += 1;
+            continue;
+        }
+        let a = args[i].as_str();
+        let mut val = || {
+            i += 1;
+            args.get(i)
+                .cloned()
+                .ok_or_else(|| format!("{a} needs a value"))
+        };
+        match a {
+            "--terrain" => terrain = Some(val()?),
+            "--out" => out = Some(PathBuf::from(val()?)),
+            "--cycles" => cycles = Some(parse_usize("--cycles", &val()?)?),
+            "--lookahead" => lookahead = parse_usize("--lookahead", &val()?)?,
+            "--method" => method = Some(val()?),
+            s => {
+                return Err(format!(
+                    "episode: unknown option {s} (see lgrhp episode --help)"
+                ))
+            }
+        }
+        i += 1;
+    }
+    let terrain = terrain.ok_or("episode needs --terrain FILE")?;
+    let method = match method.as_deref() {
+        None | Some("long") => Method::Long { lookahead },
+        Some(m) => return Err(format!("--method: unknown method `{m}` (long)")),
+    };
+    let file = TerrainFile::read(std::path::Path::new(&terrain)).map_err(|e| e.to_string())?;
+    let cycles = cycles.unwrap_or_else(|| default_cycles(&file));
+    let cfg = config(method, cycles, &c);
+    let mut ep = Episode::new(file, cfg).map_err(|e| format!("{terrain}: {e}"))?;
+    let quiet = c.quiet;
+    ep.run(None, |cy| {
+        if !quiet {
+            let budget = match (cy.budget_s, cy.online) {
+                (Some(b), Some(true)) => format!("budget {b:.3} s, online"),
+                (Some(b), _) => format!("budget {b:.3} s, OVER BUDGET"),
+                _ => "not scored".into(),
+            };
+            let starts: Vec<&str> = cy.attempts.iter().map(|a| a.start.as_str()).collect();
+            eprintln!(
+                "cycle {:3}: {} in {} it ({}), {:.3} s, {budget}, step {:.2} s",
+                cy.index,
+                cy.result.status,
+                cy.result.iterations,
+                starts.join(" then "),
+                cy.compute_s,
+                cy.motion_s
+            );
+        }
+    })
+    .map_err(|e| format!("{terrain}: {e}"))?;
+    let rec = ep.record();
+    let s = &rec.summary;
+    println!(
+        "{} on {}: {}/{} cycles converged{}, {} online / {} over budget (scored cycles), {} cold fallbacks, \
+         {} plans failing the checker, {:.1} s computation, {:.2} m walked",
+        rec.method,
+        rec.terrain.name,
+        s.converged_cycles,
+        s.cycles_requested,
+        match (s.failed_at, &s.failure_status) {
+            (Some(r), Some(st)) => format!(" (cycle {r}: {st})"),
+            _ => String::new(),
+        },
+        s.online_cycles,
+        s.over_budget_cycles,
+        s.cold_fallbacks,
+        s.check_failures,
+        s.total_compute_s,
+        s.distance_x
+    );
+    if let Some(p) = out {
+        write_json(&p, &rec)?;
+        println!("record: {}", p.display());
+    }
+    Ok(())
+}
+
+pub fn eval(args: &[String]) -> Result<(), String> {
+    if args.iter().any(|a| a == "--help" || a == "-h") {
+        print!("{EVAL_USAGE}");
+        return Ok(());
+    }
+    let mut c = Common::default();
+    let (mut spec, mut cycles, mut limit, mut title) = (None, None, None, None);
+    let mut methods: Vec<String> = Vec::new();
+    let mut lookaheads: Vec<usize> = Vec::new();
+    let mut jobs = std::thread::available_parallelism().map_or(2, |n| n.get());
+    let mut out = PathBuf::from("eval-out");
+    let mut i = 0;
+    while i < args.len() {
+        if common_option(args, &mut i, &mut c)? {
+            i += 1;
+            continue;
+        }
+        let a = args[i].as_str();
+        let mut val = || {
+            i += 1;
+            args.get(i)
+                .cloned()
+                .ok_or_else(|| format!("{a} needs a value"))
+        };
+        match a {
+            "--terrains" => spec = Some(val()?),
+            "--method" => methods.extend(val()?.split(',').map(str::to_string)),
+            "--lookahead" => {
+                for v in val()?.split(',') {
+                    lookaheads.push(parse_usize("--lookahead", v)?);
+                }
+            }
+            "--cycles" => cycles = Some(parse_usize("--cycles", &val()?)?),
+            "--limit" => limit = Some(parse_usize("--limit", &val()?)?),
+            "--jobs" => jobs = parse_usize("--jobs", &val()?)?.max(1),
+            "--out" => out = PathBuf::from(val()?),
+            "--title" => title = Some(val()?),
+            s => return Err(format!("eval: unknown option {s} (see lgrhp eval --help)")),
+        }
+        i += 1;
+    }
+    let spec = spec.ok_or("eval needs --terrains DIR|GLOB|MANIFEST")?;
+    if methods.is_empty() {
+        methods.push("long".into());
+    }
+    if lookaheads.is_empty() {
+        lookaheads.push(2);
+    }
+    let mut parsed = Vec::new();
+    for m in &methods {
+        match m.split_once(':') {
+            None if m == "long" => {
+                parsed.extend(lookaheads.iter().map(|&n| Method::Long { lookahead: n }))
+            }
+            Some(("long", n)) => parsed.push(Method::Long {
+                lookahead: parse_usize("--method long:N", n)?,
+            }),
+            _ => return Err(format!("--method: unknown method `{m}` (long or long:N)")),
+        }
+    }
+    let mut terrains = load_terrains(&spec).map_err(|e| e.to_string())?;
+    if let Some(k) = limit {
+        terrains.truncate(k);
+    }
+    let manifest_cycles = {
+        let path = spec.split('#').next().unwrap_or(&spec);
+        if path.ends_with(".json") {
+            Manifest::read(std::path::Path::new(path))
+                .ok()
+                .map(|m| m.cycles)
+        } else {
+            None
+        }
+    };
+    let cycles = cycles
+        .or(manifest_cycles)
+        .unwrap_or_else(|| terrains.first().map_or(30, |(_, t)| default_cycles(t)));
+    let job = EvalJob {
+        methods: parsed.into_iter().map(|m| config(m, cycles, &c)).collect(),
+        terrains,
+        jobs,
+        out_dir: Some(out.clone()),
+        quiet: c.quiet,
+        cancel: None,
+    };
+    lgrhp_rhp::eval::validate(&job)?;
+    if !c.quiet {
+        eprintln!(
+            "eval: {} methods x {} terrains x {} cycles on {} workers -> {}",
+            job.methods.len(),
+            job.terrains.len(),
+            cycles,
+            jobs,
+            out.display()
+        );
+    }
+    let outcome = run_eval(&job)?;
+    let names: Vec<String> = job.methods.iter().map(|m| m.method.name()).collect();
+    let ctx = ReportContext {
+        title: title.unwrap_or_else(|| format!("lgrhp evaluation: {}", names.join(", "))),
+        command: std::iter::once("lgrhp eval".to_string())
+            .chain(args.iter().cloned())
+            .collect::<Vec<_>>()
+            .join(" "),
+        terrains: format!("{spec} ({} terrains)", job.terrains.len()),
+    };
+    let report = write_report(&out, &ctx, &outcome)?;
+    for m in &outcome.metrics {
+        println!(
+            "{:10} cycles: offline {:6.2} %  online {:6.2} %  time out {:6.2} %  fail {:5.2} %  | converged {}/{} | episodes completed {}/{} | checker failures {}",
+            m.method,
+            m.offline_pct,
+            m.online_pct,
+            m.time_out_pct,
+            m.fail_pct,
+            m.cycles_converged,
+            m.cycles_planned,
+            m.episodes_completed,
+            m.episodes,
+            m.check_failures
+        );
+    }
+    println!("report: {}", report.display());
+    Ok(())
+}

@@ -1,0 +1,421 @@
+//! The receding-horizon loop (formulation §4), one cycle at a time.
+
+use std::str::FromStr;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+use lgrhp_ocp::check::check_plan;
+use lgrhp_ocp::io::{CycleProblemJson, PlanJson};
+use lgrhp_ocp::spec::MAX_HORIZON;
+use lgrhp_ocp::warm::{shift_plan, translate_plan};
+use lgrhp_ocp::{solve_problem, FrictionModel, SolveOptions};
+use lgrhp_sqp::SqpSettings;
+use lgrhp_terrain::file::{Terrain, TerrainFile};
+use serde::{Deserialize, Serialize};
+
+use crate::record::*;
+use crate::state::{step_duration, RobotState};
+
+/// Most cycles one episode may ask for.
+pub const MAX_CYCLES: usize = 1000;
+/// Tolerance of the independent checker run on every converged plan.
+pub const CHECK_TOL: f64 = 1e-6;
+
+/// How each cycle is planned.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum Method {
+    /// The long-horizon baseline: an n-step TO with the goal cost (n = 1 is "no guidance").
+    Long { lookahead: usize },
+}
+
+impl Method {
+    /// Short name used in reports and file names, e.g. `long-n2`.
+    pub fn name(&self) -> String {
+        match self {
+            Method::Long { lookahead } => format!("long-n{lookahead}"),
+        }
+    }
+
+    /// Steps planned per cycle.
+    pub fn lookahead(&self) -> usize {
+        match self {
+            Method::Long { lookahead } => *lookahead,
+        }
+    }
+}
+
+/// Where the solver of a cycle starts from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum WarmStart {
+    /// The plan of cycle r−2 (same swing foot) translated by how far the CoM moved since: the
+    /// authors' warm start (formulation §1.8); cycles 0 and 1 start cold.
+    TwoBack,
+    /// The plan of cycle r−1 advanced by one step ([`shift_plan`]); horizons of 1 step use
+    /// `two-back`; cycle 0 starts cold.
+    Shift,
+    /// Every cycle from the deterministic cold guess.
+    Cold,
+}
+
+impl WarmStart {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            WarmStart::TwoBack => "two-back",
+            WarmStart::Shift => "shift",
+            WarmStart::Cold => "cold",
+        }
+    }
+}
+
+impl FromStr for WarmStart {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "two-back" => Ok(WarmStart::TwoBack),
+            "shift" => Ok(WarmStart::Shift),
+            "cold" => Ok(WarmStart::Cold),
+            _ => Err(format!(
+                "unknown warm start `{s}` (two-back, shift or cold)"
+            )),
+        }
+    }
+}
+
+fn default_scale() -> f64 {
+    1.0
+}
+fn default_true() -> bool {
+    true
+}
+fn default_preset() -> String {
+    "realtime".into()
+}
+fn default_friction() -> String {
+    "pyramid".into()
+}
+
+/// Everything that defines an episode besides its terrain (hashed into the record).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EpisodeConfig {
+    pub method: Method,
+    /// Cycles to plan (the episode stops earlier at a cycle that does not converge).
+    pub cycles: usize,
+    /// Budget of cycle r = motion duration of cycle r−1 × this.
+    #[serde(default = "default_scale")]
+    pub budget_scale: f64,
+    pub warm_start: WarmStart,
+    /// Re-solve a cycle from the cold guess when its warm-started solve fails (the time of both
+    /// solves counts against the budget).
+    #[serde(default = "default_true")]
+    pub cold_fallback: bool,
+    /// `pyramid` (the authors') or `cone`.
+    #[serde(default = "default_friction")]
+    pub friction: String,
+    /// Solver preset: `realtime` or `offline`.
+    #[serde(default = "default_preset")]
+    pub preset: String,
+}
+
+impl EpisodeConfig {
+    /// The defaults for a long-horizon episode.
+    pub fn long(lookahead: usize, cycles: usize) -> Self {
+        EpisodeConfig {
+            method: Method::Long { lookahead },
+            cycles,
+            budget_scale: 1.0,
+            warm_start: WarmStart::TwoBack,
+            cold_fallback: true,
+            friction: default_friction(),
+            preset: default_preset(),
+        }
+    }
+
+    fn solve_options(&self) -> Result<SolveOptions, EpisodeError> {
+        let friction = FrictionModel::from_str(&self.friction)
+            .map_err(|e| EpisodeError::Config(format!("friction: {e}")))?;
+        let settings = SqpSettings::preset(&self.preset).ok_or_else(|| {
+            EpisodeError::Config(format!(
+                "preset: unknown solver preset `{}` (realtime or offline)",
+                self.preset
+            ))
+        })?;
+        Ok(SolveOptions {
+            friction,
+            settings,
+            exact_hessian: false,
+        })
+    }
+
+    /// Checks the ranges; the terrain's length is checked by [`Episode::new`].
+    pub fn validate(&self) -> Result<(), EpisodeError> {
+        let bad = |m: String| Err(EpisodeError::Config(m));
+        let n = self.method.lookahead();
+        if n == 0 || n > MAX_HORIZON {
+            return bad(format!("lookahead: {n} steps is outside 1..={MAX_HORIZON}"));
+        }
+        if self.cycles == 0 || self.cycles > MAX_CYCLES {
+            return bad(format!(
+                "cycles: {} is outside 1..={MAX_CYCLES}",
+                self.cycles
+            ));
+        }
+        if !(self.budget_scale.is_finite() && self.budget_scale > 0.0) {
+            return bad(format!(
+                "budget_scale: {} must be a positive finite number",
+                self.budget_scale
+            ));
+        }
+        self.solve_options().map(|_| ())
+    }
+}
+
+/// Why an episode cannot start.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum EpisodeError {
+    #[error("terrain: {0}")]
+    Terrain(String),
+    #[error("{0}")]
+    Config(String),
+    /// A cycle problem the solver rejected as malformed (a bug or a terrain the validation missed).
+    #[error("cycle {cycle}: {message}")]
+    Problem { cycle: usize, message: String },
+}
+
+/// A receding-horizon episode in progress.
+pub struct Episode {
+    file: TerrainFile,
+    terrain: Terrain,
+    config: EpisodeConfig,
+    opts: SolveOptions,
+    state: RobotState,
+    /// CoM at the start of each cycle, and the converged plan of each cycle.
+    starts: Vec<[f64; 3]>,
+    plans: Vec<PlanJson>,
+    cycles: Vec<CycleRecord>,
+    done: bool,
+    cancelled: bool,
+}
+
+impl Episode {
+    /// Validates the terrain and the configuration (the terrain must hold the
+    /// `cycles + lookahead − 1` contact patches the episode needs).
+    pub fn new(file: TerrainFile, config: EpisodeConfig) -> Result<Self, EpisodeError> {
+        config.validate()?;
+        let terrain = file
+            .validate()
+            .map_err(|e| EpisodeError::Terrain(e.to_string()))?;
+        terrain
+            .require_patches(config.cycles, config.method.lookahead())
+            .map_err(|e| EpisodeError::Terrain(e.to_string()))?;
+        let opts = config.solve_options()?;
+        let state = RobotState::initial(&terrain);
+        Ok(Episode {
+            file,
+            terrain,
+            config,
+            opts,
+            state,
+            starts: Vec::new(),
+            plans: Vec::new(),
+            cycles: Vec::new(),
+            done: false,
+            cancelled: false,
+        })
+    }
+
+    pub fn config(&self) -> &EpisodeConfig {
+        &self.config
+    }
+    pub fn terrain(&self) -> &Terrain {
+        &self.terrain
+    }
+    pub fn cycles(&self) -> &[CycleRecord] {
+        &self.cycles
+    }
+    /// Where the robot stands now (before the next cycle).
+    pub fn robot(&self) -> &RobotState {
+        &self.state
+    }
+    /// No cycle left: all requested cycles planned, or one failed, or cancelled.
+    pub fn is_done(&self) -> bool {
+        self.done
+    }
+
+    /// The warm start of the next cycle, and its name.
+    fn warm_start(&self) -> Option<(PlanJson, &'static str)> {
+        let r = self.state.cycle;
+        let com = self.state.state.com;
+        let two_back = || {
+            let plan = self.plans.get(r.checked_sub(2)?)?;
+            let c0 = self.starts[r - 2];
+            let t = [com[0] - c0[0], com[1] - c0[1], com[2] - c0[2]];
+            Some((translate_plan(plan, t), WarmStart::TwoBack.as_str()))
+        };
+        match self.config.warm_start {
+            WarmStart::Cold => None,
+            WarmStart::TwoBack => two_back(),
+            WarmStart::Shift if self.config.method.lookahead() >= 2 => {
+                let plan = self.plans.get(r.checked_sub(1)?)?;
+                shift_plan(plan).map(|p| (p, WarmStart::Shift.as_str()))
+            }
+            WarmStart::Shift => two_back(),
+        }
+    }
+
+    /// Plans the next cycle and executes its first step if it converged. `Ok(None)` when the
+    /// episode is already done.
+    pub fn step(&mut self) -> Result<Option<&CycleRecord>, EpisodeError> {
+        if self.done {
+            return Ok(None);
+        }
+        let r = self.state.cycle;
+        let n = self.config.method.lookahead();
+        let base: CycleProblemJson =
+            self.state
+                .problem(&self.terrain, n)
+                .ok_or_else(|| EpisodeError::Problem {
+                    cycle: r,
+                    message: "the terrain has no patches left for this horizon".into(),
+                })?;
+        let t0 = Instant::now();
+        let mut attempts = Vec::new();
+        let mut starts: Vec<(Option<PlanJson>, &str)> = Vec::new();
+        if let Some((p, name)) = self.warm_start() {
+            starts.push((Some(p), name));
+        }
+        if starts.is_empty() || self.config.cold_fallback {
+            starts.push((None, WarmStart::Cold.as_str()));
+        }
+        let mut last = None;
+        for (warm, name) in starts {
+            let mut problem = base.clone();
+            problem.warm_start = warm;
+            let sol = solve_problem(&problem, &self.opts).map_err(|e| EpisodeError::Problem {
+                cycle: r,
+                message: e.to_string(),
+            })?;
+            attempts.push(AttemptJson {
+                start: name.to_string(),
+                status: sol.result.status.clone(),
+                iterations: sol.result.iterations,
+                solve_ms: sol.result.solve_ms,
+            });
+            let ok = sol.result.status == "converged";
+            last = Some((problem, sol.result));
+            if ok {
+                break;
+            }
+        }
+        let compute_s = t0.elapsed().as_secs_f64();
+        let (problem, result) = last.expect("at least one attempt");
+        let converged = result.status == "converged";
+        let check = converged.then(|| {
+            let mut p = problem.clone();
+            p.warm_start = None;
+            match check_plan(&p, &result.plan) {
+                Ok(rep) => CheckJson {
+                    passes: rep.passes(CHECK_TOL),
+                    tolerance: CHECK_TOL,
+                    max_violation: rep.max_violation,
+                    worst: rep.worst().map(|(f, _)| f.to_string()).unwrap_or_default(),
+                },
+                Err(e) => CheckJson {
+                    passes: false,
+                    tolerance: CHECK_TOL,
+                    max_violation: f64::INFINITY,
+                    worst: format!("checker error: {e}"),
+                },
+            }
+        });
+        let budget_s = (r >= 2).then(|| self.cycles[r - 1].motion_s * self.config.budget_scale);
+        let online = budget_s.map(|b| compute_s <= b);
+        let motion_s = if converged {
+            step_duration(&result.plan)
+        } else {
+            0.0
+        };
+        let record = CycleRecord {
+            index: r,
+            problem,
+            result,
+            budget_s,
+            online,
+            compute_s,
+            motion_s,
+            attempts,
+            check,
+        };
+        if converged {
+            self.starts.push(self.state.state.com);
+            self.plans.push(record.result.plan.clone());
+            self.state = self.state.advance(&self.terrain, &record.result.plan);
+            if self.state.cycle >= self.config.cycles {
+                self.done = true;
+            }
+        } else {
+            self.done = true;
+        }
+        self.cycles.push(record);
+        Ok(self.cycles.last())
+    }
+
+    /// Runs to the end (or until `cancel` is set), calling `on_cycle` after each cycle.
+    pub fn run(
+        &mut self,
+        cancel: Option<&AtomicBool>,
+        mut on_cycle: impl FnMut(&CycleRecord),
+    ) -> Result<(), EpisodeError> {
+        while !self.done {
+            if cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
+                self.cancelled = true;
+                self.done = true;
+                break;
+            }
+            if let Some(c) = self.step()? {
+                on_cycle(c);
+            }
+        }
+        Ok(())
+    }
+
+    /// The record of the episode so far.
+    pub fn record(&self) -> EpisodeRecord {
+        let cycles = self.cycles.clone();
+        let converged = cycles.iter().filter(|c| c.converged()).count();
+        let failed = cycles.iter().find(|c| !c.converged());
+        let first = self.terrain.com.x;
+        let summary = EpisodeSummary {
+            cycles_requested: self.config.cycles,
+            converged_cycles: converged,
+            completed: converged == self.config.cycles,
+            failed_at: failed.map(|c| c.index),
+            failure_status: failed.map(|c| c.result.status.clone()),
+            online_cycles: cycles.iter().filter(|c| c.online == Some(true)).count(),
+            over_budget_cycles: cycles.iter().filter(|c| c.online == Some(false)).count(),
+            cold_fallbacks: cycles
+                .iter()
+                .filter(|c| c.attempts.len() > 1 && c.converged())
+                .count(),
+            check_failures: cycles
+                .iter()
+                .filter(|c| c.check.as_ref().is_some_and(|k| !k.passes))
+                .count(),
+            total_compute_s: cycles.iter().map(|c| c.compute_s).sum(),
+            distance_x: self.state.state.com[0] - first,
+            cancelled: self.cancelled,
+        };
+        EpisodeRecord {
+            version: RECORD_VERSION,
+            lgrhp_version: env!("CARGO_PKG_VERSION").to_string(),
+            config_hash: config_hash(&self.config),
+            config: self.config.clone(),
+            terrain: self.file.clone(),
+            method: self.config.method.name(),
+            cycles,
+            summary,
+        }
+    }
+}

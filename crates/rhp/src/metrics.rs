@@ -1,0 +1,211 @@
+//! The paper's statistics (formulation §7) computed from episode records.
+//!
+//! With `R_e` the converged cycles of episode e, `N` the requested cycles, the scored window
+//! `start = 2 … end = N − 1`, `t_r` the computation time and `B_r` the budget of cycle r:
+//!
+//! - **cycle-wise rates** (Tables I, IV): scored cycles `start … min(R_e, end+1) − 1` are attempted,
+//!   each *online* if `t_r ≤ B_r`, else *time out*; an episode that failed inside the window adds one
+//!   attempted *fail* cycle. Offline % = 100 − Fail %.
+//! - **time against budget** (Table II): mean ± population std of `t_r` and `B_r` over online cycles.
+//! - **consecutive online cycles** (Table III), counted from cycle 2: per episode with `R_e ≥ 2`, the
+//!   index of the first over-budget scored cycle, else `R_e`, minus 2; mean ± 1.96·std/√|E|.
+//! - **episodic success** (Table V): over episodes with `R_e ≥ 2`, *success* if no scored cycle was
+//!   over budget and the episode did not fail inside the window, *time out* if some scored cycle was
+//!   over budget, else *fail*.
+//!
+//! Beyond the paper: the convergence rate over every cycle (0 and 1 included), the offline
+//! episodic success (every cycle converged, no budget), the checker's verdicts, and quantiles of the
+//! computation time.
+
+use serde::{Deserialize, Serialize};
+
+use crate::record::EpisodeRecord;
+
+/// First scored cycle.
+pub const SCORE_START: usize = 2;
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct MeanStd {
+    pub mean: f64,
+    pub std: f64,
+    pub count: usize,
+}
+
+fn mean_std(v: &[f64]) -> MeanStd {
+    if v.is_empty() {
+        return MeanStd::default();
+    }
+    let n = v.len() as f64;
+    let mean = v.iter().sum::<f64>() / n;
+    let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n;
+    MeanStd {
+        mean,
+        std: var.sqrt(),
+        count: v.len(),
+    }
+}
+
+/// The q-quantile (linear interpolation) of unsorted values; NaN if empty.
+pub fn quantile(v: &[f64], q: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    let pos = q.clamp(0.0, 1.0) * (s.len() - 1) as f64;
+    let (i, f) = (pos.floor() as usize, pos.fract());
+    if i + 1 < s.len() {
+        s[i] * (1.0 - f) + s[i + 1] * f
+    } else {
+        s[i]
+    }
+}
+
+/// Statistics of one method over a set of episodes.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct MethodMetrics {
+    pub method: String,
+    pub episodes: usize,
+    /// Requested cycles per episode (the largest over the episodes).
+    pub cycles_per_episode: usize,
+    // Tables I / IV
+    pub attempted: usize,
+    pub online: usize,
+    pub time_out: usize,
+    pub fail: usize,
+    pub online_pct: f64,
+    pub time_out_pct: f64,
+    pub fail_pct: f64,
+    pub offline_pct: f64,
+    // Table II
+    pub online_compute_s: MeanStd,
+    pub online_budget_s: MeanStd,
+    // Table III
+    pub consecutive_online_mean: f64,
+    pub consecutive_online_ci95: f64,
+    pub consecutive_online_episodes: usize,
+    // Table V
+    pub episodic_counted: usize,
+    pub episodic_success: usize,
+    pub episodic_time_out: usize,
+    pub episodic_fail: usize,
+    // beyond the paper
+    /// Every cycle planned (0 and 1 included): converged / planned.
+    pub cycles_planned: usize,
+    pub cycles_converged: usize,
+    pub convergence_pct: f64,
+    /// Episodes whose every requested cycle converged.
+    pub episodes_completed: usize,
+    pub completed_pct: f64,
+    pub cold_fallbacks: usize,
+    pub plans_checked: usize,
+    pub check_failures: usize,
+    /// Computation time of the scored cycles (s).
+    pub compute_median_s: f64,
+    pub compute_p90_s: f64,
+    pub compute_max_s: f64,
+    /// Failures by solver status.
+    pub failure_statuses: std::collections::BTreeMap<String, usize>,
+}
+
+fn pct(a: usize, b: usize) -> f64 {
+    if b == 0 {
+        f64::NAN
+    } else {
+        100.0 * a as f64 / b as f64
+    }
+}
+
+/// The statistics of one method's episodes.
+pub fn method_metrics(method: &str, records: &[&EpisodeRecord]) -> MethodMetrics {
+    let mut m = MethodMetrics {
+        method: method.to_string(),
+        episodes: records.len(),
+        ..Default::default()
+    };
+    let mut online_t = Vec::new();
+    let mut online_b = Vec::new();
+    let mut consecutive = Vec::new();
+    let mut scored_t = Vec::new();
+    for rec in records {
+        let n_req = rec.config.cycles;
+        m.cycles_per_episode = m.cycles_per_episode.max(n_req);
+        let end = n_req.saturating_sub(1);
+        let r_e = rec.cycles.iter().take_while(|c| c.converged()).count();
+        // cycle-wise
+        let mut first_over: Option<usize> = None;
+        for c in rec.cycles.iter().take(r_e.min(end + 1)).skip(SCORE_START) {
+            m.attempted += 1;
+            scored_t.push(c.compute_s);
+            let budget = c.budget_s.unwrap_or(f64::INFINITY);
+            if c.compute_s <= budget {
+                m.online += 1;
+                online_t.push(c.compute_s);
+                online_b.push(budget);
+            } else {
+                m.time_out += 1;
+                first_over.get_or_insert(c.index);
+            }
+        }
+        let failed_in_window = r_e < n_req && (SCORE_START..=end).contains(&r_e);
+        if failed_in_window {
+            m.attempted += 1;
+            m.fail += 1;
+        }
+        // consecutive online cycles and episodic success
+        if r_e >= SCORE_START {
+            let v = first_over.unwrap_or(r_e) - SCORE_START;
+            consecutive.push(v as f64);
+            m.episodic_counted += 1;
+            if first_over.is_some() {
+                m.episodic_time_out += 1;
+            } else if failed_in_window {
+                m.episodic_fail += 1;
+            } else {
+                m.episodic_success += 1;
+            }
+        }
+        // beyond the paper
+        m.cycles_planned += rec.cycles.len();
+        m.cycles_converged += rec.cycles.iter().filter(|c| c.converged()).count();
+        if rec.summary.completed {
+            m.episodes_completed += 1;
+        }
+        for c in &rec.cycles {
+            if c.converged() && c.attempts.len() > 1 {
+                m.cold_fallbacks += 1;
+            }
+            if let Some(k) = &c.check {
+                m.plans_checked += 1;
+                if !k.passes {
+                    m.check_failures += 1;
+                }
+            }
+            if !c.converged() {
+                *m.failure_statuses
+                    .entry(c.result.status.clone())
+                    .or_default() += 1;
+            }
+        }
+    }
+    m.online_pct = pct(m.online, m.attempted);
+    m.time_out_pct = pct(m.time_out, m.attempted);
+    m.fail_pct = pct(m.fail, m.attempted);
+    m.offline_pct = 100.0 - m.fail_pct;
+    m.online_compute_s = mean_std(&online_t);
+    m.online_budget_s = mean_std(&online_b);
+    let cs = mean_std(&consecutive);
+    m.consecutive_online_mean = cs.mean;
+    m.consecutive_online_ci95 = if cs.count > 0 {
+        1.96 * cs.std / (cs.count as f64).sqrt()
+    } else {
+        f64::NAN
+    };
+    m.consecutive_online_episodes = cs.count;
+    m.convergence_pct = pct(m.cycles_converged, m.cycles_planned);
+    m.completed_pct = pct(m.episodes_completed, m.episodes);
+    m.compute_median_s = quantile(&scored_t, 0.5);
+    m.compute_p90_s = quantile(&scored_t, 0.9);
+    m.compute_max_s = scored_t.iter().copied().fold(f64::NAN, f64::max);
+    m
+}
