@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use lgrhp_rhp::eval::{run_eval, write_json, EvalJob};
+use lgrhp_rhp::eval::{run_eval, write_json_compact, EvalJob};
 use lgrhp_rhp::report::{write_report, ReportContext};
 use lgrhp_rhp::{Episode, EpisodeConfig, Method, WarmStart};
 use lgrhp_terrain::file::{load_terrains, Manifest, TerrainFile};
@@ -205,7 +205,7 @@ pub fn episode(args: &[String]) -> Result<(), String> {
         s.distance_x
     );
     if let Some(p) = out {
-        write_json(&p, &rec)?;
+        write_json_compact(&p, &rec)?;
         println!("record: {}", p.display());
     }
     Ok(())

@@ -117,7 +117,7 @@ pub fn run_eval(job: &EvalJob) -> Result<EvalOutcome, String> {
                 }
                 if let Some(dir) = &job.out_dir {
                     let p = record_path(dir, &cfg.method.name(), &file.name);
-                    if let Err(e) = write_json(&p, &rec) {
+                    if let Err(e) = write_json_compact(&p, &rec) {
                         errors.lock().unwrap().push(e);
                     }
                 }
@@ -165,6 +165,12 @@ pub fn record_path(dir: &Path, method: &str, terrain: &str) -> PathBuf {
 /// half-written record).
 pub fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<(), String> {
     let text = serde_json::to_string_pretty(value).map_err(|e| e.to_string())?;
+    write_text(path, &text)
+}
+
+/// Writes compact JSON atomically (episode records: a 30-cycle n = 4 record is several MB pretty).
+pub fn write_json_compact<T: serde::Serialize>(path: &Path, value: &T) -> Result<(), String> {
+    let text = serde_json::to_string(value).map_err(|e| e.to_string())?;
     write_text(path, &text)
 }
 

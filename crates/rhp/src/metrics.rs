@@ -33,7 +33,11 @@ pub struct MeanStd {
 
 fn mean_std(v: &[f64]) -> MeanStd {
     if v.is_empty() {
-        return MeanStd::default();
+        return MeanStd {
+            mean: f64::NAN,
+            std: f64::NAN,
+            count: 0,
+        };
     }
     let n = v.len() as f64;
     let mean = v.iter().sum::<f64>() / n;

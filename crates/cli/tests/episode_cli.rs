@@ -1,0 +1,215 @@
+//! `lgrhp episode` and `lgrhp eval` end to end: a short walk whose record passes the shared
+//! `check_plan.py` on every cycle (through `tools/check_records.py`), an eval with its report, and
+//! bad terrain files, each of which exits 2 with one line naming what is wrong.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use serde_json::Value;
+
+const BIN: &str = env!("CARGO_BIN_EXE_lgrhp");
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn run(args: &[&str]) -> Output {
+    Command::new(BIN)
+        .args(args)
+        .output()
+        .unwrap_or_else(|e| panic!("cannot run {BIN}: {e}"))
+}
+
+fn text(b: &[u8]) -> String {
+    String::from_utf8_lossy(b).into_owned()
+}
+
+fn scratch(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("lgrhp_episode_cli_{}_{tag}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn demo(name: &str) -> String {
+    root()
+        .join("terrains/demo")
+        .join(name)
+        .display()
+        .to_string()
+}
+
+fn checker_available() -> bool {
+    let beside = root().join("../shared/tools/check_plan.py");
+    let env = std::env::var("LGRHP_SHARED")
+        .map(|s| PathBuf::from(s).join("tools/check_plan.py").is_file())
+        .unwrap_or(false);
+    let py = Command::new("python3")
+        .arg("--version")
+        .output()
+        .is_ok_and(|o| o.status.success());
+    (beside.is_file() || env) && py
+}
+
+/// `tools/check_records.py` over `path`; asserts every converged plan passes at 1e-6.
+fn assert_records_pass(path: &Path) {
+    if !checker_available() {
+        println!("note: python3 or check_plan.py missing, skipping the independent check");
+        return;
+    }
+    let out = Command::new("python3")
+        .arg(root().join("tools/check_records.py"))
+        .arg(path)
+        .args(["--tol", "1e-6"])
+        .output()
+        .expect("run check_records.py");
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "check_plan.py rejects plans of {}:\n{}{}",
+        path.display(),
+        text(&out.stdout),
+        text(&out.stderr)
+    );
+    assert!(
+        text(&out.stdout).contains("0 failing"),
+        "{}",
+        text(&out.stdout)
+    );
+}
+
+#[test]
+fn an_episode_writes_a_record_every_plan_of_which_passes_check_plan() {
+    let dir = scratch("episode");
+    let rec_path = dir.join("walk.json");
+    let out = run(&[
+        "episode",
+        "--terrain",
+        &demo("moderate.json"),
+        "--lookahead",
+        "2",
+        "--cycles",
+        "4",
+        "--out",
+        rec_path.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    let stdout = text(&out.stdout);
+    assert!(stdout.contains("4/4 cycles converged"), "{stdout}");
+    // a line per cycle on stderr
+    assert_eq!(
+        text(&out.stderr)
+            .lines()
+            .filter(|l| l.starts_with("cycle"))
+            .count(),
+        4
+    );
+    let rec: Value = serde_json::from_str(&std::fs::read_to_string(&rec_path).unwrap()).unwrap();
+    for key in ["config", "config_hash", "terrain", "method", "cycles"] {
+        assert!(rec.get(key).is_some(), "record lacks {key}");
+    }
+    let cycles = rec["cycles"].as_array().unwrap();
+    assert_eq!(cycles.len(), 4);
+    assert!(cycles[0]["budget_s"].is_null() && cycles[1]["budget_s"].is_null());
+    assert!(cycles[2]["budget_s"].as_f64().unwrap() > 0.5);
+    assert!(cycles[2]["online"].is_boolean());
+    assert!(cycles[3]["result"]["solve_ms"].as_f64().unwrap() > 0.0);
+    assert_eq!(rec["terrain"]["name"], "moderate-seed-1");
+    assert_records_pass(&rec_path);
+    // a cycle of the record feeds back to `lgrhp solve`
+    let prob = dir.join("cycle2.problem.json");
+    std::fs::write(&prob, serde_json::to_string(&cycles[2]["problem"]).unwrap()).unwrap();
+    let out = run(&["solve", prob.to_str().unwrap(), "--compact"]);
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    let res: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(res["status"], "converged");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn eval_on_a_glob_writes_the_report() {
+    let dir = scratch("eval");
+    let glob = format!("{}/f*.json", root().join("terrains/demo").display());
+    let out = run(&[
+        "eval",
+        "--terrains",
+        &glob,
+        "--method",
+        "long:1,long:2",
+        "--cycles",
+        "3",
+        "--jobs",
+        "2",
+        "--quiet",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    let stdout = text(&out.stdout);
+    assert!(
+        stdout.contains("long-n1") && stdout.contains("long-n2"),
+        "{stdout}"
+    );
+    let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    assert!(md.contains("| long-n2 |") && md.contains("Table V"));
+    assert!(dir.join("time_per_cycle.svg").is_file());
+    assert_records_pass(&dir.join("records"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Writes an edited copy of the flat demo terrain and asserts `episode` refuses it with one line
+/// containing every needle.
+fn assert_refused(tag: &str, edit: impl Fn(&mut Value), needles: &[&str], extra: &[&str]) {
+    let dir = scratch(tag);
+    let mut v: Value =
+        serde_json::from_str(&std::fs::read_to_string(demo("flat.json")).unwrap()).unwrap();
+    edit(&mut v);
+    let p = dir.join("bad.json");
+    std::fs::write(&p, serde_json::to_string(&v).unwrap()).unwrap();
+    let mut args = vec!["episode", "--terrain", p.to_str().unwrap(), "--cycles", "3"];
+    args.extend_from_slice(extra);
+    let out = run(&args);
+    let err = text(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{tag}: {err}");
+    assert_eq!(err.lines().count(), 1, "{tag}: not one line: {err}");
+    for n in needles {
+        assert!(err.contains(n), "{tag}: `{err}` lacks `{n}`");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn bad_terrain_files_are_refused_with_one_clear_line_each() {
+    assert_refused(
+        "missing",
+        |v| {
+            v.as_object_mut().unwrap().remove("goal");
+        },
+        &["goal"],
+        &[],
+    );
+    assert_refused(
+        "vertices",
+        |v| {
+            v["patches"][1].as_array_mut().unwrap().pop();
+        },
+        &["patches[1]", "3 vertices"],
+        &[],
+    );
+    assert_refused(
+        "planar",
+        |v| {
+            v["patches"][0][0][2] = Value::from(0.05);
+        },
+        &["patches[0]", "planar"],
+        &[],
+    );
+    assert_refused(
+        "short",
+        |v| {
+            v["patches"].as_array_mut().unwrap().truncate(3);
+        },
+        &["patches", "3"],
+        &["--lookahead", "4"],
+    );
+}
