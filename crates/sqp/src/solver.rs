@@ -376,6 +376,16 @@ impl HessianModel {
     }
 }
 
+/// The Jacobian values of `ev` regrouped by row, as (column, value) pairs.
+fn jacobian_by_rows<P: Nlp>(p: &P, ev: &Evaluation, rows: &mut [Vec<(usize, f64)>]) {
+    for r in rows.iter_mut() {
+        r.clear();
+    }
+    for (kk, &(r, c)) in p.jacobian_structure().iter().enumerate() {
+        rows[r].push((c, ev.jacobian[kk]));
+    }
+}
+
 /// The positive part of a symmetric matrix (negative eigenvalues set to zero).
 pub(crate) fn clip_psd(b: &DMatrix<f64>) -> DMatrix<f64> {
     let sym = (b + b.transpose()) * 0.5;
@@ -713,13 +723,8 @@ pub fn solve<P: Nlp>(
             status = SqpStatus::TimeLimit;
             break;
         }
-        // Jacobian by rows
-        for r in jac_rows.iter_mut() {
-            r.clear();
-        }
-        for (kk, &(r, c)) in p.jacobian_structure().iter().enumerate() {
-            jac_rows[r].push((c, ev.jacobian[kk]));
-        }
+
+        jacobian_by_rows(p, &ev, &mut jac_rows);
         // working set: rows within their margin, and every row already in it
         for i in 0..m {
             if st.row_cone[i] == Cone::Nonnegative {
@@ -782,12 +787,7 @@ pub fn solve<P: Nlp>(
                     x = xc;
                     std::mem::swap(&mut ev, &mut trial);
                     kres = kc.res;
-                    for r in jac_rows.iter_mut() {
-                        r.clear();
-                    }
-                    for (kk, &(r, c)) in p.jacobian_structure().iter().enumerate() {
-                        jac_rows[r].push((c, ev.jacobian[kk]));
-                    }
+                    jacobian_by_rows(p, &ev, &mut jac_rows);
                     hm.assemble(p, &x, &z, prox, n);
                 }
             }
