@@ -126,3 +126,17 @@ pub struct SolverInfoJson {
     pub nlp_rows: usize,
     pub warm_started: bool,
 }
+
+impl CycleResultJson {
+    /// Whether the plan is usable: `converged`, or `near_optimal` (feasible within the
+    /// tolerance, the objective no longer improving: KNITRO's −100, which the authors counted
+    /// as a success).
+    pub fn succeeded(&self) -> bool {
+        status_succeeded(&self.status)
+    }
+}
+
+/// See [`CycleResultJson::succeeded`].
+pub fn status_succeeded(status: &str) -> bool {
+    matches!(status, "converged" | "near_optimal")
+}

@@ -142,7 +142,7 @@ struct Outcome {
 
 impl Outcome {
     fn converged(&self) -> bool {
-        self.status == "converged"
+        lgrhp_ocp::io::status_succeeded(&self.status)
     }
 
     fn describe(&self) -> String {

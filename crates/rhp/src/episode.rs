@@ -303,7 +303,7 @@ impl Episode {
                 iterations: sol.result.iterations,
                 solve_ms: sol.result.solve_ms,
             });
-            let ok = sol.result.status == "converged";
+            let ok = sol.result.succeeded();
             last = Some((problem, sol.result));
             if ok {
                 break;
@@ -311,7 +311,7 @@ impl Episode {
         }
         let compute_s = t0.elapsed().as_secs_f64();
         let (problem, result) = last.expect("at least one attempt");
-        let converged = result.status == "converged";
+        let converged = result.succeeded();
         let check = converged.then(|| {
             let mut p = problem.clone();
             p.warm_start = None;
@@ -390,6 +390,10 @@ impl Episode {
         let summary = EpisodeSummary {
             cycles_requested: self.config.cycles,
             converged_cycles: converged,
+            near_optimal_cycles: cycles
+                .iter()
+                .filter(|c| c.result.status == "near_optimal")
+                .count(),
             completed: converged == self.config.cycles,
             failed_at: failed.map(|c| c.index),
             failure_status: failed.map(|c| c.result.status.clone()),

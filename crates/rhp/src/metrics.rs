@@ -102,6 +102,9 @@ pub struct MethodMetrics {
     pub episodes_completed: usize,
     pub completed_pct: f64,
     pub cold_fallbacks: usize,
+    /// Cycles that ended `near_optimal` (counted in `cycles_converged`).
+    #[serde(default)]
+    pub near_optimal: usize,
     pub plans_checked: usize,
     pub check_failures: usize,
     /// Computation time of the scored cycles (s).
@@ -178,6 +181,9 @@ pub fn method_metrics(method: &str, records: &[&EpisodeRecord]) -> MethodMetrics
         for c in &rec.cycles {
             if c.converged() && c.attempts.len() > 1 {
                 m.cold_fallbacks += 1;
+            }
+            if c.result.status == "near_optimal" {
+                m.near_optimal += 1;
             }
             if let Some(k) = &c.check {
                 m.plans_checked += 1;

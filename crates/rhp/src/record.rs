@@ -52,8 +52,9 @@ pub struct CycleRecord {
 }
 
 impl CycleRecord {
+    /// The cycle produced a plan (`converged` or `near_optimal`): it executes.
     pub fn converged(&self) -> bool {
-        self.result.status == "converged"
+        self.result.succeeded()
     }
 }
 
@@ -62,8 +63,11 @@ impl CycleRecord {
 pub struct EpisodeSummary {
     /// Cycles asked for.
     pub cycles_requested: usize,
-    /// Converged cycles (R_e in the paper's notation).
+    /// Cycles that produced a plan (R_e in the paper's notation): `converged` or `near_optimal`.
     pub converged_cycles: usize,
+    /// Of those, the cycles that ended `near_optimal` (feasible, objective stalled).
+    #[serde(default)]
+    pub near_optimal_cycles: usize,
     /// Every requested cycle converged.
     pub completed: bool,
     /// Index of the cycle that did not converge.

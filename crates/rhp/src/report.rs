@@ -153,9 +153,9 @@ pub fn markdown(
     let _ = writeln!(s, "\n## Beyond the paper\n");
     let _ = writeln!(
         s,
-        "| method | cycles converged (all, incl. 0–1) | episodes completed (no budget) | cold fallbacks | plans checked / failing | computation median / p90 / max (s) | failures by status |"
+        "| method | cycles converged (all, incl. 0–1) | of which near optimal | episodes completed (no budget) | cold fallbacks | plans checked / failing | computation median / p90 / max (s) | failures by status |"
     );
-    let _ = writeln!(s, "|---|---|---|---|---|---|---|");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
     for m in metrics {
         let st: Vec<String> = m
             .failure_statuses
@@ -164,11 +164,12 @@ pub fn markdown(
             .collect();
         let _ = writeln!(
             s,
-            "| {} | {}/{} ({} %) | {}/{} ({} %) | {} | {} / {} | {} / {} / {} | {} |",
+            "| {} | {}/{} ({} %) | {} | {}/{} ({} %) | {} | {} / {} | {} / {} / {} | {} |",
             m.method,
             m.cycles_converged,
             m.cycles_planned,
             f2(m.convergence_pct),
+            m.near_optimal,
             m.episodes_completed,
             m.episodes,
             f1(m.completed_pct),

@@ -44,6 +44,26 @@
 //! - the complementarity `max_i |z_i h_i|` over inequality rows, scaled like the dual
 //!   residual, ≤ `tol_comp`.
 //!
+//! When the iterates are feasible but the objective has stopped improving (the best feasible
+//! objective fell by less than `near_optimal_decrease · max(1, |f|)` over
+//! `near_optimal_window` iterations while the dual residual did not improve tenfold), or a
+//! solve runs out of iterations or time after passing through feasible points, the solver
+//! returns the best feasible iterate as [`SqpStatus::NearOptimal`]: the equivalent of KNITRO's
+//! return code −100 ("primal feasible solution estimate cannot be improved"), which the
+//! authors' pipeline counted as a success. The plan then satisfies every row within
+//! `tol_primal`; only its optimality is approximate.
+//!
+//! # Safeguards against the model's missing curvature
+//!
+//! The Gauss–Newton model has no curvature along some directions of the walking problem (the
+//! corner forces' "twist", the bilinear moment rows), so QP steps can be long where the
+//! linearisation is poor. From iteration `safeguards_from` on, two safeguards act:
+//! a second-order correction after a rejected full step (the QP re-solved with its rows
+//! shifted by `h(x + d) − J d`), and a componentwise trust region `|Δ_j| ≤ r_j` that is
+//! switched on after a step cut below 0.1 (r = 2 α |d|) or after three full steps that
+//! reduced the violation by less than half (r = |d| / 2), doubles after full steps and is
+//! dropped when it no longer binds.
+//!
 //! Outcomes are values ([`SqpStatus`]); `Err` is reserved for bad settings or a problem that
 //! reports inconsistent dimensions.
 

@@ -25,6 +25,25 @@ pub struct SqpSettings {
     pub adaptive_proximal: bool,
     /// Try the problem's correction ([`crate::Nlp::correct`]) of every trial point.
     pub corrections: bool,
+    /// After a rejected full step, try one second-order correction (Fletcher): re-solve the
+    /// QP with the rows' linearisation shifted by their value at the trial point, which
+    /// follows the curvature of the constraints (the bilinear moment rows) that the model lacks.
+    pub second_order_correction: bool,
+    /// After a step the line search cut below 0.1, bound the next steps componentwise by
+    /// twice the accepted step (doubling after full steps, dropped after four of them): the
+    /// QP then stops proposing long moves along directions where the model is flat.
+    pub trust_region: bool,
+    /// The second-order correction and the trust region start at this iteration (before it
+    /// they only slow solves that would converge anyway in a few iterations).
+    pub safeguards_from: usize,
+    /// Near-optimal stop: when the best feasible iterate (primal ≤ `tol_primal`) improved by at
+    /// most `near_optimal_decrease · max(1, |f|)` over this many iterations while the dual
+    /// residual did not improve tenfold (checked from iteration 2 × window on), stop with
+    /// `NearOptimal` at that iterate; a solve that hits a limit after passing
+    /// through feasible points also returns the best of them as `NearOptimal`. 0 disables both.
+    pub near_optimal_window: usize,
+    /// Relative objective decrease over the window below which progress counts as stalled.
+    pub near_optimal_decrease: f64,
     /// Near feasibility (ℓ1 violation below 1 % of `tol_primal` per row), accept steps that
     /// decrease the objective enough and keep the violation that small, whatever the merit.
     pub ftype_steps: bool,
@@ -87,6 +106,11 @@ impl SqpSettings {
             hessian_regularisation: 1e-4,
             adaptive_proximal: true,
             corrections: true,
+            second_order_correction: true,
+            trust_region: true,
+            safeguards_from: 12,
+            near_optimal_window: 10,
+            near_optimal_decrease: 1e-5,
             ftype_steps: true,
             armijo: 1e-4,
             backtrack: 0.5,
@@ -113,6 +137,8 @@ impl SqpSettings {
             qp_tol: 1e-10,
             tol_dual: 1e-7,
             tol_comp: 1e-7,
+            near_optimal_window: 20,
+            near_optimal_decrease: 1e-6,
             ..Self::realtime()
         }
     }
@@ -161,6 +187,7 @@ impl SqpSettings {
         positive("tol_dual", self.tol_dual)?;
         positive("tol_comp", self.tol_comp)?;
         positive("qp_tol", self.qp_tol)?;
+        positive("near_optimal_decrease", self.near_optimal_decrease)?;
         if !(self.hessian_regularisation.is_finite() && self.hessian_regularisation >= 0.0) {
             return Err(SqpSettingsError {
                 field: "hessian_regularisation",

@@ -14,6 +14,10 @@ use crate::{Cone, Evaluation, Nlp, SqpSettings, SqpSettingsError};
 pub enum SqpStatus {
     /// KKT residuals within the tolerances.
     Converged,
+    /// Feasible within `tol_primal`, but the objective stopped improving before the dual
+    /// residual reached its tolerance (KNITRO's "near optimal", return code −100, which the
+    /// authors' pipeline counts as a success). The point returned is the best feasible iterate.
+    NearOptimal,
     /// The elastic problem is stationary with a positive violation: no feasible point nearby.
     LocallyInfeasible,
     IterationLimit,
@@ -25,9 +29,14 @@ pub enum SqpStatus {
 }
 
 impl SqpStatus {
+    /// Whether the point returned is a usable plan: converged, or near optimal.
+    pub fn is_success(self) -> bool {
+        matches!(self, SqpStatus::Converged | SqpStatus::NearOptimal)
+    }
     pub fn as_str(self) -> &'static str {
         match self {
             SqpStatus::Converged => "converged",
+            SqpStatus::NearOptimal => "near_optimal",
             SqpStatus::LocallyInfeasible => "locally_infeasible",
             SqpStatus::IterationLimit => "iteration_limit",
             SqpStatus::TimeLimit => "time_limit",
@@ -96,6 +105,15 @@ pub enum SqpError {
     Settings(#[from] SqpSettingsError),
     #[error("problem is inconsistent: {0}")]
     Problem(String),
+}
+
+/// A feasible iterate kept for a near-optimal return.
+struct BestPoint {
+    objective: f64,
+    x: Vec<f64>,
+    z: Vec<f64>,
+    zb: Vec<f64>,
+    kkt: KktResiduals,
 }
 
 struct Structure {
@@ -442,6 +460,7 @@ fn solve_qp<P: Nlp>(
     jac_rows: &[Vec<(usize, f64)>],
     qp_tol: f64,
     feasibility_only: bool,
+    trust: Option<&[f64]>,
 ) -> QpResult {
     let (lo, hi) = p.bounds();
     let n = st.n;
@@ -531,6 +550,16 @@ fn solve_qp<P: Nlp>(
                 let t = new_var(&mut qp, &mut extra);
                 soc_elastic.push(t);
                 elastic_vars.push(t);
+            }
+        }
+        // componentwise trust region |Δ_j| ≤ r_j (its multipliers belong to no NLP row)
+        if let Some(r) = trust {
+            for j in 0..n {
+                if r[j].is_finite() {
+                    qp.push_row([(j, 1.0)], r[j]);
+                    qp.push_row([(j, -1.0)], r[j]);
+                    nn_rows += 2;
+                }
             }
         }
         for &t in &elastic_vars {
@@ -675,6 +704,8 @@ pub fn solve<P: Nlp>(
     let nnz = p.jacobian_structure().len();
     let mut ev = Evaluation::new(n, m, nnz);
     let mut trial = Evaluation::new(n, m, nnz);
+    let mut soc_ev = Evaluation::new(n, m, nnz);
+    let (mut soc_tries, mut soc_accepted) = (0usize, 0usize);
     p.evaluate(&x, true, &mut ev);
     if !ev.objective.is_finite() || ev.rows.iter().any(|v| !v.is_finite()) {
         return Err(SqpError::Problem(
@@ -688,6 +719,11 @@ pub fn solve<P: Nlp>(
     // adaptive proximal term: grows when the line search has to cut the step (the model
     // underestimates the curvature), shrinks back after full steps
     let mut prox = settings.hessian_regularisation;
+    // componentwise trust region, switched on after a step the line search cut hard
+    let mut trust: Option<Vec<f64>> = None;
+    let mut full_steps_in_trust = 0;
+    let mut slow_full_steps = 0;
+    let mut elastic_run = 0usize;
     let mut polish_attempts = 0;
     let mut history: Vec<(f64, f64)> = Vec::new();
     let mut log = Vec::new();
@@ -702,12 +738,50 @@ pub fn solve<P: Nlp>(
     };
     let mut jac_rows: Vec<Vec<(usize, f64)>> = vec![Vec::new(); m];
     let mut qp_message: Option<String> = None;
-    let status;
+    let mut status;
     let mut iterations = 0;
     let mut kres;
+    // the best feasible iterate (lowest objective with primal ≤ tol_primal), and its objective
+    // after every iteration (for the near-optimal stop)
+    let mut best: Option<BestPoint> = None;
+    let mut best_history: Vec<f64> = Vec::new();
+    let mut dual_history: Vec<f64> = Vec::new();
     loop {
         let k = kkt(p, &st, &ev, &x, &z, &zb, &mut viol, &mut scratch);
         kres = k.res;
+        if have_multipliers
+            && kres.primal <= settings.tol_primal
+            && best.as_ref().is_none_or(|b| ev.objective < b.objective)
+        {
+            best = Some(BestPoint {
+                objective: ev.objective,
+                x: x.clone(),
+                z: z.clone(),
+                zb: zb.clone(),
+                kkt: kres,
+            });
+        }
+        best_history.push(best.as_ref().map_or(f64::INFINITY, |b| b.objective));
+        dual_history.push(kres.dual);
+        let w = settings.near_optimal_window;
+        if w > 0 && best_history.len() > 2 * w {
+            let h = best_history.len();
+            let f_then = best_history[h - 1 - w];
+            let f_now = best_history[h - 1];
+            let gain = f_then - f_now;
+            // and the dual residual did not improve tenfold over the window either (a solve
+            // converging normally gets there through a few iterations of flat objective)
+            let min_dual = |r: &[f64]| r.iter().fold(f64::INFINITY, |a, &v| a.min(v));
+            let dual_stalled =
+                min_dual(&dual_history[h - w..]) >= 0.1 * min_dual(&dual_history[..h - w]);
+            if f_then.is_finite()
+                && gain <= settings.near_optimal_decrease * f_now.abs().max(1.0)
+                && dual_stalled
+            {
+                status = SqpStatus::NearOptimal;
+                break;
+            }
+        }
         let optimal = |r: &KktResiduals| {
             r.dual <= settings.tol_dual && r.complementarity <= settings.tol_comp
         };
@@ -755,7 +829,7 @@ pub fn solve<P: Nlp>(
             polish_attempts += 1;
             let tight = settings.qp_tol;
             if let QpResult::Step(s) = solve_qp(
-                p, &st, &ev, &x, &hm, &mut ws, settings, None, &jac_rows, tight, true,
+                p, &st, &ev, &x, &hm, &mut ws, settings, None, &jac_rows, tight, true, None,
             ) {
                 qp_iterations += u64::from(s.iterations);
                 let xc: Vec<f64> = (0..n)
@@ -799,8 +873,24 @@ pub fn solve<P: Nlp>(
             settings.qp_tol
         };
         let mut step = match solve_qp(
-            p, &st, &ev, &x, &hm, &mut ws, settings, None, &jac_rows, qp_tol, false,
+            p,
+            &st,
+            &ev,
+            &x,
+            &hm,
+            &mut ws,
+            settings,
+            None,
+            &jac_rows,
+            qp_tol,
+            false,
+            trust.as_deref(),
         ) {
+            QpResult::Infeasible if trust.is_some() => {
+                // the box cuts off every feasible step: the next QP without it
+                trust = None;
+                continue;
+            }
             QpResult::Step(s) => Some(s),
             QpResult::Infeasible => None,
             QpResult::Failed(msg) => {
@@ -810,7 +900,13 @@ pub fn solve<P: Nlp>(
             }
         };
         if step.is_none() {
-            let price = settings.elastic_price * penalty.max(inf_norm(&ev.gradient)).max(1.0);
+            // the price of relaxation scales with the gradient, doubling per consecutive
+            // elastic iteration (up to 2^10): tied to the penalty it compounded (×10 per
+            // iteration) until Clarabel failed on the QP's scaling
+            let price = settings.elastic_price
+                * inf_norm(&ev.gradient).max(1.0)
+                * 2f64.powi(elastic_run.min(10) as i32);
+            elastic_run += 1;
             match solve_qp(
                 p,
                 &st,
@@ -823,6 +919,7 @@ pub fn solve<P: Nlp>(
                 &jac_rows,
                 qp_tol,
                 false,
+                None,
             ) {
                 QpResult::Step(s) => {
                     penalty = penalty.max(price);
@@ -844,6 +941,9 @@ pub fn solve<P: Nlp>(
             status = SqpStatus::QpFailure;
             break;
         };
+        if !step.elastic {
+            elastic_run = 0;
+        }
         qp_iterations += u64::from(step.iterations);
         last_rows = step.rows;
         last_vars = step.vars;
@@ -877,6 +977,45 @@ pub fn solve<P: Nlp>(
                 .map(|&j| format!("{}={:.2e}", p.variable_label(j), step.dx[j]))
                 .collect();
             eprintln!("  largest steps: {}", top.join(", "));
+            let mut fam: std::collections::BTreeMap<String, f64> = Default::default();
+            for j in 0..n {
+                let l = p.variable_label(j);
+                let key = l.split('@').next().unwrap_or("").to_string();
+                let e = fam.entry(key).or_insert(0.0);
+                *e = e.max(step.dx[j].abs());
+            }
+            eprintln!(
+                "  per family: {}",
+                fam.iter()
+                    .map(|(k, v)| format!("{k}={v:.1e}"))
+                    .collect::<Vec<_>>()
+                    .join(" ")
+            );
+        }
+        if std::env::var_os("LGRHP_SQP_DEBUG").is_some() {
+            // nonlinearity along the step: h(x + d) − h(x) − J d, the worst rows
+            let xt: Vec<f64> = (0..n)
+                .map(|j| (x[j] + step.dx[j]).clamp(lo[j], hi[j]))
+                .collect();
+            p.objective_and_rows(&xt, &mut trial);
+            let mut nl: Vec<(f64, usize)> = (0..m)
+                .map(|i| {
+                    let jd: f64 = jac_rows[i].iter().map(|&(c, v)| v * step.dx[c]).sum();
+                    ((trial.rows[i] - ev.rows[i] - jd).abs(), i)
+                })
+                .collect();
+            nl.sort_by(|a, b| b.0.total_cmp(&a.0));
+            let gd: f64 = ev.gradient.iter().zip(&step.dx).map(|(g, d)| g * d).sum();
+            eprintln!(
+                "  df {:.3e} (lin {:.3e}); worst nonlinear rows: {}",
+                trial.objective - ev.objective,
+                gd,
+                nl[..3]
+                    .iter()
+                    .map(|&(v, i)| format!("{}={:.2e}", row_label(p, &st, i), v))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            );
         }
         // merit line search
         let theta = k.theta1;
@@ -973,6 +1112,48 @@ pub fn solve<P: Nlp>(
                     }
                 }
             }
+            // second-order correction: the QP again, its rows' constant term replaced by
+            // h(x + d) − J d, so that the corrected step also cancels the rows' curvature
+            // along d; taken if it passes the same Armijo test as the full step
+            if settings.second_order_correction
+                && iterations >= settings.safeguards_from
+                && alpha == 1.0
+                && !step.elastic
+            {
+                p.objective_and_rows(&xt, &mut trial);
+                soc_ev.gradient.copy_from_slice(&ev.gradient);
+                soc_ev.objective = ev.objective;
+                for i in 0..m {
+                    let jd: f64 = jac_rows[i].iter().map(|&(c, v)| v * step.dx[c]).sum();
+                    soc_ev.rows[i] = trial.rows[i] - jd;
+                }
+                if let QpResult::Step(s2) = solve_qp(
+                    p,
+                    &st,
+                    &soc_ev,
+                    &x,
+                    &hm,
+                    &mut ws,
+                    settings,
+                    None,
+                    &jac_rows,
+                    qp_tol,
+                    false,
+                    trust.as_deref(),
+                ) {
+                    qp_iterations += u64::from(s2.iterations);
+                    soc_tries += 1;
+                    for j in 0..n {
+                        xc[j] = (x[j] + s2.dx[j]).clamp(lo[j], hi[j]);
+                    }
+                    let (phis, _) = merit(&xc, &mut trial, &mut viol);
+                    if armijo_ok(phis) {
+                        soc_accepted += 1;
+                        xt.copy_from_slice(&xc);
+                        break true;
+                    }
+                }
+            }
             alpha *= settings.backtrack;
             if alpha < settings.min_step {
                 break false;
@@ -987,6 +1168,50 @@ pub fn solve<P: Nlp>(
             } else {
                 (prox * 10.0).min(settings.hessian_regularisation * 1e2)
             };
+        }
+        if settings.trust_region && accepted && iterations >= settings.safeguards_from {
+            // full steps that cut the violation by less than half, three times running: the
+            // steps zig-zag across the constraints' curvature; a box of half the step stops it
+            if alpha >= 1.0 && trust.is_none() && kres.primal > settings.tol_primal {
+                p.objective_and_rows(&xt, &mut trial);
+                violations(&st, &trial.rows, &mut viol);
+                let (_, bworst, _) = bound_violation(lo, hi, &xt);
+                let primal_next = viol.iter().fold(bworst, |a, &v| a.max(v));
+                slow_full_steps = if primal_next > 0.5 * kres.primal {
+                    slow_full_steps + 1
+                } else {
+                    0
+                };
+            } else {
+                slow_full_steps = 0;
+            }
+            if slow_full_steps >= 3 {
+                slow_full_steps = 0;
+                let r: Vec<f64> = (0..n)
+                    .map(|j| (0.5 * step.dx[j].abs()).max(1e-8 * (1.0 + x[j].abs())))
+                    .collect();
+                trust = Some(r);
+                full_steps_in_trust = 0;
+            } else if alpha < 0.1 {
+                // the linearisation held only over α·|Δ|: trust twice that, per component
+                let r: Vec<f64> = (0..n)
+                    .map(|j| (2.0 * alpha * step.dx[j].abs()).max(1e-8 * (1.0 + x[j].abs())))
+                    .collect();
+                trust = Some(r);
+                full_steps_in_trust = 0;
+            } else if let Some(r) = trust.as_mut() {
+                // a box that no longer binds is dropped after three such steps
+                let binding = (0..n).any(|j| step.dx[j].abs() >= 0.9 * r[j]);
+                full_steps_in_trust = if binding { 0 } else { full_steps_in_trust + 1 };
+                if alpha >= 1.0 {
+                    for v in r.iter_mut() {
+                        *v *= 2.0;
+                    }
+                }
+                if full_steps_in_trust >= 3 {
+                    trust = None;
+                }
+            }
         }
         if settings.verbose {
             eprintln!(
@@ -1039,6 +1264,35 @@ pub fn solve<P: Nlp>(
         }
         have_multipliers = true;
         p.evaluate(&x, true, &mut ev);
+    }
+    if std::env::var_os("LGRHP_SQP_DEBUG").is_some() {
+        eprintln!("  second-order corrections: {soc_accepted} accepted of {soc_tries}");
+    }
+    // a solve that ran out of iterations, time or line search after passing through feasible
+    // points returns the best of them
+    if matches!(
+        status,
+        SqpStatus::IterationLimit | SqpStatus::TimeLimit | SqpStatus::LineSearchFailure
+    ) && settings.near_optimal_window > 0
+    {
+        if let Some(b) = best.take() {
+            status = SqpStatus::NearOptimal;
+            x = b.x;
+            z = b.z;
+            zb = b.zb;
+            kres = b.kkt;
+            p.evaluate(&x, true, &mut ev);
+        }
+    } else if status == SqpStatus::NearOptimal {
+        if let Some(b) = best.take() {
+            if b.objective < ev.objective {
+                x = b.x;
+                z = b.z;
+                zb = b.zb;
+                kres = b.kkt;
+                p.evaluate(&x, true, &mut ev);
+            }
+        }
     }
     // the most violated row at the returned point
     violations(&st, &ev.rows, &mut viol);

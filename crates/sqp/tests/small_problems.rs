@@ -277,3 +277,44 @@ fn warm_start_at_the_solution_converges_at_once() {
     assert_eq!(warm.status, SqpStatus::Converged);
     assert!(warm.iterations <= 1, "{} iterations", warm.iterations);
 }
+
+#[test]
+fn a_limit_after_feasible_iterates_returns_the_best_of_them_as_near_optimal() {
+    let p = Hs071::new();
+    let full = solve(&p, &[1.0, 5.0, 5.0, 1.0], None, &SqpSettings::offline()).unwrap();
+    assert_eq!(full.status, SqpStatus::Converged);
+    // stop well before convergence, at a point of the run where the iterates are feasible
+    let feasible_at = full
+        .log
+        .iter()
+        .position(|l| l.kkt.primal <= SqpSettings::offline().tol_primal)
+        .expect("the run passes through feasible iterates");
+    let cut = SqpSettings {
+        max_iterations: feasible_at + 2,
+        tol_dual: 1e-14,
+        tol_comp: 1e-14,
+        ..SqpSettings::offline()
+    };
+    let r = solve(&p, &[1.0, 5.0, 5.0, 1.0], None, &cut).unwrap();
+    assert_eq!(r.status, SqpStatus::NearOptimal, "{:?}", r.log.last());
+    assert!(r.status.is_success());
+    // feasible, and no worse than any feasible iterate the run saw
+    let mut ev = Evaluation::new(4, 2, 8);
+    p.evaluate(&r.x, false, &mut ev);
+    assert!(ev.rows[0] >= -cut.tol_primal, "product row {}", ev.rows[0]);
+    assert!(
+        ev.rows[1].abs() <= cut.tol_primal,
+        "sphere row {}",
+        ev.rows[1]
+    );
+    assert!((r.objective - ev.objective).abs() < 1e-12);
+    assert!(r.objective < 17.1, "objective {}", r.objective);
+    // with the near-optimal rules off, the same run is an iteration limit
+    let off = SqpSettings {
+        near_optimal_window: 0,
+        ..cut
+    };
+    let r = solve(&p, &[1.0, 5.0, 5.0, 1.0], None, &off).unwrap();
+    assert_eq!(r.status, SqpStatus::IterationLimit);
+    assert!(!r.status.is_success());
+}
