@@ -8,8 +8,10 @@ use lgrhp_ocp::io::CycleProblemJson;
 use lgrhp_ocp::{solve_problem, FrictionModel, SolveOptions};
 use lgrhp_sqp::SqpSettings;
 
+mod data_cmd;
 mod run_cmd;
 mod terrain_cmd;
+mod train_cmd;
 
 const USAGE: &str = "\
 lgrhp: online multi-contact receding-horizon planning for Talos
@@ -24,10 +26,14 @@ USAGE:
                                             episodes in parallel, the paper's tables (lgrhp eval --help)
     lgrhp terrain generate|validate|suite ...
                                             terrain files (see lgrhp terrain --help)
+    lgrhp dataset generate|merge ...        oracle training data from n = 4 rollouts (lgrhp dataset --help)
+    lgrhp train --data DIR... --out MODEL_DIR
+                                            train an oracle with candle (lgrhp train --help)
 
 SOLVE OPTIONS:
     --friction pyramid|cone   friction model (default pyramid, the authors'; cone is exact)
-    --preset realtime|offline solver preset (default realtime)
+    --preset realtime|offline|data
+                              solver preset (default realtime; data: no wall-clock limit)
     --settings FILE           solver settings JSON (fields of SqpSettings; missing ones default)
     --out FILE                write the result there instead of stdout
     --verbose                 one line per SQP iteration on stderr
@@ -142,7 +148,7 @@ fn cmd_solve(args: &[String]) -> ExitCode {
                     Some(s) => settings = s,
                     None => {
                         return fail(format!(
-                            "unknown preset '{v}': expected realtime or offline"
+                            "unknown preset '{v}': expected realtime, offline or data"
                         ))
                     }
                 },
@@ -266,6 +272,14 @@ fn main() -> ExitCode {
             Err(e) => fail(e),
         },
         Some("terrain") => match terrain_cmd::run(&args[1..]) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => fail(e),
+        },
+        Some("dataset") => match data_cmd::run(&args[1..]) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => fail(e),
+        },
+        Some("train") => match train_cmd::run(&args[1..]) {
             Ok(()) => ExitCode::SUCCESS,
             Err(e) => fail(e),
         },

@@ -1,10 +1,11 @@
 //! `lgrhp episode` and `lgrhp eval`: receding-horizon walks and the evaluation harness.
 
 use std::path::PathBuf;
+use std::sync::Arc;
 
 use lgrhp_rhp::eval::{run_eval, write_json_compact, EvalJob};
 use lgrhp_rhp::report::{write_report, ReportContext};
-use lgrhp_rhp::{Episode, EpisodeConfig, Method, WarmStart};
+use lgrhp_rhp::{Episode, EpisodeConfig, Method, Predictor, WarmStart};
 use lgrhp_terrain::file::{load_terrains, Manifest, TerrainFile};
 
 pub const EPISODE_USAGE: &str = "\
@@ -12,7 +13,11 @@ lgrhp episode --terrain FILE --method long --lookahead N [OPTIONS]
     one receding-horizon walk: a line per cycle on stderr, a summary on stdout
 
     --terrain FILE          terrain file (see terrains/README.md)
-    --method long           the long-horizon planner (n-step TO with the goal cost)
+    --method long|lg-rhp    the long-horizon planner (n-step TO with the goal cost), or LG-RHP
+                            (a 1-step TO guided by the oracle's local objective)
+    --oracle MODEL_DIR      LG-RHP's oracle (default: the shipped oracles/default)
+    --slack E               LG-RHP timing slack: durations within (1 +- E) x predicted
+                            (default 0.6 on moderate terrain, 0.15 with a patch steeper than 15 deg)
     --lookahead N           steps per cycle, 1..8 (default 2)
     --cycles C              cycles to plan (default 30; 8 on large-slope terrains)
     --out FILE              write the episode record there
@@ -21,7 +26,7 @@ lgrhp episode --terrain FILE --method long --lookahead N [OPTIONS]
                             warm start (default two-back, the authors')
     --no-fallback           no cold re-solve when a warm-started cycle fails
     --friction pyramid|cone friction model (default pyramid)
-    --preset realtime|offline
+    --preset realtime|offline|data
                             solver preset (default realtime)
     --quiet                 no per-cycle lines
 ";
@@ -33,7 +38,8 @@ lgrhp eval --terrains DIR|GLOB|MANIFEST[#split] --method M[,M...] [OPTIONS]
 
     --terrains SPEC         a directory of terrain files, a glob (terrains/demo/*.json), a file, or a
                             suite manifest (its test split; MANIFEST#train, #test or #all)
-    --method M,...          long:N (long horizon, N steps) or long with --lookahead; repeatable
+    --method M,...          long:N (long horizon, N steps), long with --lookahead, or lg-rhp
+                            (with --oracle MODEL_DIR and --slack E as for `episode`); repeatable
     --lookahead N,...       horizons for a plain `long` (default 2)
     --cycles C              cycles per episode (default: the manifest's, else 30; 8 on large slopes)
     --limit K               only the first K terrains
@@ -51,6 +57,8 @@ struct Common {
     friction: String,
     preset: String,
     quiet: bool,
+    oracle: Option<String>,
+    slack: Option<f64>,
 }
 
 impl Default for Common {
@@ -62,6 +70,8 @@ impl Default for Common {
             friction: "pyramid".into(),
             preset: "realtime".into(),
             quiet: false,
+            oracle: None,
+            slack: None,
         }
     }
 }
@@ -88,6 +98,16 @@ fn common_option(args: &[String], i: &mut usize, c: &mut Common) -> Result<bool,
         "--friction" => c.friction = val(i)?,
         "--preset" => c.preset = val(i)?,
         "--quiet" => c.quiet = true,
+        "--oracle" => c.oracle = Some(val(i)?),
+        "--slack" => {
+            let v = val(i)?;
+            c.slack = Some(
+                v.parse::<f64>()
+                    .ok()
+                    .filter(|s| s.is_finite() && *s > 0.0 && *s < 1.0)
+                    .ok_or_else(|| format!("--slack: `{v}` is not a number in (0, 1)"))?,
+            );
+        }
         _ => return Ok(false),
     }
     Ok(true)
@@ -103,6 +123,32 @@ fn config(method: Method, cycles: usize, c: &Common) -> EpisodeConfig {
         friction: c.friction.clone(),
         preset: c.preset.clone(),
     }
+}
+
+/// The shipped default oracle: `$LGRHP_ORACLE_DIR`, else `oracles/default` of this source tree.
+pub fn default_oracle_dir() -> PathBuf {
+    std::env::var_os("LGRHP_ORACLE_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| {
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../oracles/default")
+        })
+}
+
+/// The `lg-rhp` method of the options, with its oracle loaded once.
+fn lg_rhp(c: &Common) -> Result<(Method, Arc<dyn Predictor>), String> {
+    let (name, dir) = match &c.oracle {
+        Some(d) => (d.clone(), PathBuf::from(d)),
+        None => ("default".to_string(), default_oracle_dir()),
+    };
+    let oracle =
+        lgrhp_oracle::Oracle::load(&dir).map_err(|e| format!("--oracle {}: {e}", dir.display()))?;
+    Ok((
+        Method::LgRhp {
+            oracle: name,
+            slack: c.slack,
+        },
+        Arc::new(oracle),
+    ))
 }
 
 fn parse_usize(opt: &str, v: &str) -> Result<usize, String> {
@@ -155,14 +201,18 @@ pub fn episode(args: &[String]) -> Result<(), String> {
         i += 1;
     }
     let terrain = terrain.ok_or("episode needs --terrain FILE")?;
-    let method = match method.as_deref() {
-        None | Some("long") => Method::Long { lookahead },
-        Some(m) => return Err(format!("--method: unknown method `{m}` (long)")),
+    let (method, oracle) = match method.as_deref() {
+        None | Some("long") => (Method::Long { lookahead }, None),
+        Some("lg-rhp") => {
+            let (m, o) = lg_rhp(&c)?;
+            (m, Some(o))
+        }
+        Some(m) => return Err(format!("--method: unknown method `{m}` (long or lg-rhp)")),
     };
     let file = TerrainFile::read(std::path::Path::new(&terrain)).map_err(|e| e.to_string())?;
     let cycles = cycles.unwrap_or_else(|| default_cycles(&file));
     let cfg = config(method, cycles, &c);
-    let mut ep = Episode::new(file, cfg).map_err(|e| format!("{terrain}: {e}"))?;
+    let mut ep = Episode::with_oracle(file, cfg, oracle).map_err(|e| format!("{terrain}: {e}"))?;
     let quiet = c.quiet;
     ep.run(None, |cy| {
         if !quiet {
@@ -260,7 +310,14 @@ pub fn eval(args: &[String]) -> Result<(), String> {
         lookaheads.push(2);
     }
     let mut parsed = Vec::new();
+    let mut oracle = None;
     for m in &methods {
+        if m == "lg-rhp" {
+            let (method, o) = lg_rhp(&c)?;
+            parsed.push(method);
+            oracle = Some(o);
+            continue;
+        }
         match m.split_once(':') {
             None if m == "long" => {
                 parsed.extend(lookaheads.iter().map(|&n| Method::Long { lookahead: n }))
@@ -268,7 +325,11 @@ pub fn eval(args: &[String]) -> Result<(), String> {
             Some(("long", n)) => parsed.push(Method::Long {
                 lookahead: parse_usize("--method long:N", n)?,
             }),
-            _ => return Err(format!("--method: unknown method `{m}` (long or long:N)")),
+            _ => {
+                return Err(format!(
+                    "--method: unknown method `{m}` (long, long:N or lg-rhp)"
+                ))
+            }
         }
     }
     let mut terrains = load_terrains(&spec).map_err(|e| e.to_string())?;
@@ -295,6 +356,7 @@ pub fn eval(args: &[String]) -> Result<(), String> {
         out_dir: Some(out.clone()),
         quiet: c.quiet,
         cancel: None,
+        oracle,
     };
     lgrhp_rhp::eval::validate(&job)?;
     if !c.quiet {

@@ -13,6 +13,7 @@ use lgrhp_sqp::SqpSettings;
 use lgrhp_terrain::file::{Terrain, TerrainFile};
 use serde::{Deserialize, Serialize};
 
+use crate::features::{features, local_objective, INPUT_DIM, OUTPUT_DIM};
 use crate::record::*;
 use crate::state::{step_duration, RobotState};
 
@@ -27,6 +28,43 @@ pub const CHECK_TOL: f64 = 1e-6;
 pub enum Method {
     /// The long-horizon baseline: an n-step TO with the goal cost (n = 1 is "no guidance").
     Long { lookahead: usize },
+    /// LG-RHP: a 1-step TO pulled towards the oracle's local objective, each phase duration
+    /// within (1 ± slack) of the predicted one (`None`: the paper's value for the terrain, see
+    /// [`default_slack`]). `oracle` names the model (its directory as given, or `default`); the
+    /// loaded network is passed to [`Episode::with_oracle`].
+    LgRhp {
+        oracle: String,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        slack: Option<f64>,
+    },
+}
+
+/// Slack ε on moderate terrain (the paper's value).
+pub const SLACK_MODERATE: f64 = 0.6;
+/// Slack ε on large slopes (the paper's value, and the one the authors' code hard-coded).
+pub const SLACK_LARGE_SLOPE: f64 = 0.15;
+/// A terrain with a contact patch steeper than this (rad, 15°) counts as a large slope for the
+/// default slack (moderate patches are tilted at most 0.2 rad about one axis).
+pub const LARGE_SLOPE_THRESHOLD: f64 = 0.2618;
+
+/// The paper's slack for a terrain: 0.15 if a patch is steeper than 15°, else 0.6.
+pub fn default_slack(t: &Terrain) -> f64 {
+    if t.max_slope() > LARGE_SLOPE_THRESHOLD {
+        SLACK_LARGE_SLOPE
+    } else {
+        SLACK_MODERATE
+    }
+}
+
+/// What LG-RHP needs from an oracle: 85 features in, 14 outputs out (formulation §5).
+pub trait Predictor: Send + Sync {
+    fn predict(&self, x: &[f64; INPUT_DIM]) -> Result<[f64; OUTPUT_DIM], String>;
+}
+
+impl Predictor for lgrhp_oracle::Oracle {
+    fn predict(&self, x: &[f64; INPUT_DIM]) -> Result<[f64; OUTPUT_DIM], String> {
+        lgrhp_oracle::Oracle::predict(self, x).map_err(|e| e.to_string())
+    }
 }
 
 impl Method {
@@ -34,6 +72,7 @@ impl Method {
     pub fn name(&self) -> String {
         match self {
             Method::Long { lookahead } => format!("long-n{lookahead}"),
+            Method::LgRhp { .. } => "lg-rhp".to_string(),
         }
     }
 
@@ -41,6 +80,7 @@ impl Method {
     pub fn lookahead(&self) -> usize {
         match self {
             Method::Long { lookahead } => *lookahead,
+            Method::LgRhp { .. } => 1,
         }
     }
 }
@@ -138,7 +178,7 @@ impl EpisodeConfig {
             .map_err(|e| EpisodeError::Config(format!("friction: {e}")))?;
         let settings = SqpSettings::preset(&self.preset).ok_or_else(|| {
             EpisodeError::Config(format!(
-                "preset: unknown solver preset `{}` (realtime or offline)",
+                "preset: unknown solver preset `{}` (realtime, offline or data)",
                 self.preset
             ))
         })?;
@@ -161,6 +201,14 @@ impl EpisodeConfig {
                 "cycles: {} is outside 1..={MAX_CYCLES}",
                 self.cycles
             ));
+        }
+        if let Method::LgRhp {
+            slack: Some(slack), ..
+        } = &self.method
+        {
+            if !(slack.is_finite() && *slack > 0.0 && *slack < 1.0) {
+                return bad(format!("slack: {slack} is outside (0, 1)"));
+            }
         }
         if !(self.budget_scale.is_finite() && self.budget_scale > 0.0) {
             return bad(format!(
@@ -197,12 +245,27 @@ pub struct Episode {
     cycles: Vec<CycleRecord>,
     done: bool,
     cancelled: bool,
+    oracle: Option<std::sync::Arc<dyn Predictor>>,
 }
 
 impl Episode {
     /// Validates the terrain and the configuration (the terrain must hold the
     /// `cycles + lookahead − 1` contact patches the episode needs).
     pub fn new(file: TerrainFile, config: EpisodeConfig) -> Result<Self, EpisodeError> {
+        Self::with_oracle(file, config, None)
+    }
+
+    /// [`Episode::new`] with the oracle an `lg-rhp` method needs (an error if it is missing).
+    pub fn with_oracle(
+        file: TerrainFile,
+        config: EpisodeConfig,
+        oracle: Option<std::sync::Arc<dyn Predictor>>,
+    ) -> Result<Self, EpisodeError> {
+        if matches!(config.method, Method::LgRhp { .. }) && oracle.is_none() {
+            return Err(EpisodeError::Config(
+                "method lg-rhp needs an oracle (--oracle MODEL_DIR)".into(),
+            ));
+        }
         config.validate()?;
         let terrain = file
             .validate()
@@ -223,6 +286,7 @@ impl Episode {
             cycles: Vec::new(),
             done: false,
             cancelled: false,
+            oracle,
         })
     }
 
@@ -281,6 +345,29 @@ impl Episode {
                     message: "the terrain has no patches left for this horizon".into(),
                 })?;
         let t0 = Instant::now();
+        // LG-RHP: features, prediction and the local objective (their time counts)
+        let mut base = base;
+        let mut predict_s = None;
+        if let (Method::LgRhp { slack, .. }, Some(oracle)) = (&self.config.method, &self.oracle) {
+            let tp = Instant::now();
+            let x = features(&self.state, &self.terrain).ok_or_else(|| EpisodeError::Problem {
+                cycle: r,
+                message: "no contact surface left for the oracle's features".into(),
+            })?;
+            let y = oracle.predict(&x).map_err(|e| EpisodeError::Problem {
+                cycle: r,
+                message: format!("oracle: {e}"),
+            })?;
+            let slack = slack.unwrap_or_else(|| default_slack(&self.terrain));
+            let lo = local_objective(&self.state, &self.terrain, &y, slack).map_err(|e| {
+                EpisodeError::Problem {
+                    cycle: r,
+                    message: e.to_string(),
+                }
+            })?;
+            base.local_objective = Some(lo);
+            predict_s = Some(tp.elapsed().as_secs_f64());
+        }
         let mut attempts = Vec::new();
         let mut starts: Vec<(Option<PlanJson>, &str)> = Vec::new();
         if let Some((p, name)) = self.warm_start() {
@@ -347,6 +434,7 @@ impl Episode {
             motion_s,
             attempts,
             check,
+            predict_s,
         };
         if converged {
             self.starts.push(self.state.state.com);

@@ -24,6 +24,8 @@ pub struct EvalJob {
     pub quiet: bool,
     /// Set to stop (episodes in progress end at their next cycle).
     pub cancel: Option<std::sync::Arc<AtomicBool>>,
+    /// The oracle of `lg-rhp` methods.
+    pub oracle: Option<std::sync::Arc<dyn crate::episode::Predictor>>,
 }
 
 /// The records (per method, in terrain order) and their statistics.
@@ -68,7 +70,7 @@ pub fn validate(job: &EvalJob) -> Result<(), String> {
     }
     for (src, t) in &job.terrains {
         for m in &job.methods {
-            Episode::new(t.clone(), m.clone())
+            Episode::with_oracle(t.clone(), m.clone(), job.oracle.clone())
                 .map_err(|e| format!("{src}: {} with {}: {e}", t.name, m.method.name()))?;
         }
     }
@@ -100,14 +102,15 @@ pub fn run_eval(job: &EvalJob) -> Result<EvalOutcome, String> {
                 let Some(&(m, t)) = tasks.get(i) else { break };
                 let (src, file) = &job.terrains[t];
                 let cfg = &job.methods[m];
-                let mut ep = match Episode::new(file.clone(), cfg.clone()) {
-                    Ok(e) => e,
-                    Err(e) => {
-                        errors.lock().unwrap().push(format!("{src}: {e}"));
-                        progress.inc("");
-                        continue;
-                    }
-                };
+                let mut ep =
+                    match Episode::with_oracle(file.clone(), cfg.clone(), job.oracle.clone()) {
+                        Ok(e) => e,
+                        Err(e) => {
+                            errors.lock().unwrap().push(format!("{src}: {e}"));
+                            progress.inc("");
+                            continue;
+                        }
+                    };
                 if let Err(e) = ep.run(job.cancel.as_deref(), |_| {}) {
                     errors.lock().unwrap().push(format!("{src}: {e}"));
                 }

@@ -7,14 +7,19 @@
 //! way: the budget of cycle `r` is the motion duration of the step executed at cycle `r − 1` (times
 //! a budget scale); cycles 0 and 1 are not scored; over-budget cycles still execute.
 //!
+//! - [`dataset`]: oracle training data from long-horizon rollouts, per terrain, resumable and sharded;
+//! - [`features`]: the oracle's 85 inputs and 14 outputs in the stance-foot frame, and the local
+//!   objective of a prediction;
 //! - [`state`]: where the robot stands at the start of a cycle and the cycle problem it poses;
 //! - [`episode`]: the loop, one cycle at a time ([`Episode::step`]) or to the end;
 //! - [`record`]: the self-contained JSON record of an episode (any cycle feeds back to `lgrhp solve`);
 //! - [`metrics`]: the paper's cycle-wise and episodic statistics (Tables I–V) from records;
 //! - [`eval`]: many episodes in parallel, several methods on the same terrains;
 //! - [`report`]: the Markdown report and the SVG plots.
+pub mod dataset;
 pub mod episode;
 pub mod eval;
+pub mod features;
 pub mod metrics;
 pub mod progress;
 pub mod record;
@@ -22,5 +27,5 @@ pub mod report;
 pub mod state;
 pub mod svg;
 
-pub use episode::{Episode, EpisodeConfig, EpisodeError, Method, WarmStart};
+pub use episode::{Episode, EpisodeConfig, EpisodeError, Method, Predictor, WarmStart};
 pub use record::{CycleRecord, EpisodeRecord};

@@ -49,6 +49,10 @@ pub struct CycleRecord {
     pub attempts: Vec<AttemptJson>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub check: Option<CheckJson>,
+    /// LG-RHP: time (s) of the features, the prediction and the local objective (part of
+    /// `compute_s`); the prediction itself is in `problem.local_objective`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub predict_s: Option<f64>,
 }
 
 impl CycleRecord {

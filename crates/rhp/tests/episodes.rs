@@ -247,6 +247,7 @@ fn eval_runs_methods_side_by_side_and_writes_the_report() {
         out_dir: Some(dir.clone()),
         quiet: true,
         cancel: None,
+        oracle: None,
     };
     let out = run_eval(&job).expect("eval runs");
     assert_eq!(out.records.len(), 2);
@@ -302,6 +303,7 @@ fn eval_runs_methods_side_by_side_and_writes_the_report() {
         out_dir: None,
         quiet: true,
         cancel: None,
+        oracle: None,
     };
     let e = run_eval(&job).err().unwrap();
     assert!(e.contains("bad.json") && e.contains("patches[1]"), "{e}");

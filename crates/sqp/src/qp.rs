@@ -14,6 +14,7 @@ pub(crate) enum QpCone {
 }
 
 /// `min ½ xᵀPx + qᵀx  s.t.  b − A x ∈ K` (Clarabel's form). `P` is upper triangular.
+#[derive(Clone)]
 pub(crate) struct Qp {
     pub n: usize,
     pub p_rows: Vec<usize>,

@@ -143,11 +143,21 @@ impl SqpSettings {
         }
     }
 
-    /// A preset by name (`realtime` or `offline`).
+    /// For data generation: the real-time settings with no practical wall-clock limit (an hour),
+    /// so that results are limited by iterations only and do not depend on the machine's load.
+    pub fn data() -> Self {
+        SqpSettings {
+            time_limit_s: 3600.0,
+            ..Self::realtime()
+        }
+    }
+
+    /// A preset by name (`realtime`, `offline` or `data`).
     pub fn preset(name: &str) -> Option<Self> {
         match name {
             "realtime" => Some(Self::realtime()),
             "offline" => Some(Self::offline()),
+            "data" => Some(Self::data()),
             _ => None,
         }
     }

@@ -602,11 +602,24 @@ fn solve_qp<P: Nlp>(
             counts.insert("bounds".into(), bound_rows.len());
             eprintln!("  qp rows: {counts:?}");
         }
-        let sol = qp.solve(
+        // an interior-point run that hits its iteration cap (badly scaled elastic QPs near
+        // large slopes) gets one more chance: 4× the iterations, more refinement
+        let retry = qp.clone();
+        let mut sol = qp.solve(
             settings.qp_max_iterations,
             qp_tol,
             settings.qp_refinement_steps,
         );
+        if sol.outcome == QpOutcome::Failed
+            && (sol.status_text == "MaxIterations" || sol.status_text == "InsufficientProgress")
+        {
+            total_iters += sol.iterations;
+            sol = retry.solve(
+                settings.qp_max_iterations * 4,
+                qp_tol.max(1e-8),
+                settings.qp_refinement_steps.max(5),
+            );
+        }
         total_iters += sol.iterations;
         match sol.outcome {
             QpOutcome::Solved => {}
@@ -1267,6 +1280,9 @@ pub fn solve<P: Nlp>(
     }
     if std::env::var_os("LGRHP_SQP_DEBUG").is_some() {
         eprintln!("  second-order corrections: {soc_accepted} accepted of {soc_tries}");
+        if let Some(m) = &qp_message {
+            eprintln!("  QP failure: {m}");
+        }
     }
     // a solve that ran out of iterations, time or line search after passing through feasible
     // points returns the best of them

@@ -1,0 +1,268 @@
+//! `lgrhp dataset generate|merge`: oracle training data from long-horizon rollouts.
+
+use std::path::{Path, PathBuf};
+
+use lgrhp_oracle::Dataset;
+use lgrhp_rhp::dataset::{collect_parts, run_dataset, DatasetJob, Part};
+use lgrhp_rhp::eval::write_json;
+use lgrhp_rhp::{EpisodeConfig, Method};
+use lgrhp_terrain::suite::{GeneratorKind, Manifest, Split};
+
+pub const USAGE: &str = "\
+lgrhp dataset generate --terrains MANIFEST | --kind moderate|large-slope --episodes N [--seed S]
+                       --out DIR [--jobs J] [--shard i/N] [--cycles C] [--lookahead 4] [--quiet]
+    Rolls out the long-horizon planner (n = 4, the ground truth) on the manifest's TRAINING
+    terrains (or on N generated terrains with seeds S, S+1, ...), keeps the fully successful
+    episodes and writes one data point per cycle (85 inputs, 14 outputs):
+      DIR/data.safetensors   inputs [n,85], outputs [n,14], groups [n] (terrain seed)
+      DIR/manifest.json      configuration hash, seeds used and kept, counts, version
+      DIR/parts/SEED.json    one per terrain, written as soon as its episode ends (resume:
+                             run the same command again; finished terrains are skipped)
+    --shard i/N processes the terrains at positions i, i+N, ... of the seed-sorted list (a
+    cluster array job: see deploy/); `lgrhp dataset merge` of the N shards equals one run.
+    The shard index may also come from the environment: --shard env:N reads
+    JOB_COMPLETION_INDEX (Kubernetes Indexed Job) or SLURM_ARRAY_TASK_ID.
+
+lgrhp dataset merge --out DIR SHARD_DIR...
+    Merges the parts of several shard directories into one data set.
+";
+
+fn parse_shard(v: &str) -> Result<(usize, usize), String> {
+    let (i, n) = v
+        .split_once('/')
+        .or_else(|| v.strip_prefix("env:").map(|n| ("env", n)))
+        .ok_or_else(|| format!("--shard {v}: expected i/N or env:N"))?;
+    let n: usize = n
+        .parse()
+        .map_err(|_| format!("--shard {v}: the count must be an integer"))?;
+    let i: usize = if i == "env" {
+        let var = ["JOB_COMPLETION_INDEX", "SLURM_ARRAY_TASK_ID"]
+            .iter()
+            .find_map(|k| std::env::var(k).ok())
+            .ok_or("--shard env:N: neither JOB_COMPLETION_INDEX nor SLURM_ARRAY_TASK_ID is set")?;
+        var.parse()
+            .map_err(|_| format!("--shard env: index `{var}` is not an integer"))?
+    } else {
+        i.parse()
+            .map_err(|_| format!("--shard {v}: the index must be an integer"))?
+    };
+    if n == 0 || i >= n {
+        return Err(format!(
+            "--shard {i}/{n}: the index must be below the count"
+        ));
+    }
+    Ok((i, n))
+}
+
+/// The data set and manifest of a list of parts (completed episodes only, seed order).
+pub fn write_dataset(
+    out: &Path,
+    parts: &[Part],
+    extra: serde_json::Value,
+) -> Result<Dataset, String> {
+    let mut data = Dataset::new();
+    for p in parts.iter().filter(|p| p.completed) {
+        for (x, y) in p.inputs.iter().zip(&p.outputs) {
+            let x: [f64; 85] = x
+                .as_slice()
+                .try_into()
+                .map_err(|_| "row size".to_string())?;
+            let y: [f64; 14] = y
+                .as_slice()
+                .try_into()
+                .map_err(|_| "row size".to_string())?;
+            data.push(&x, &y, p.seed);
+        }
+    }
+    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    data.save(&out.join("data.safetensors"))
+        .map_err(|e| e.to_string())?;
+    let kept: Vec<u64> = parts
+        .iter()
+        .filter(|p| p.completed)
+        .map(|p| p.seed)
+        .collect();
+    let failed: Vec<u64> = parts
+        .iter()
+        .filter(|p| !p.completed)
+        .map(|p| p.seed)
+        .collect();
+    let mut manifest = serde_json::json!({
+        "lgrhp_version": env!("CARGO_PKG_VERSION"),
+        "config_hash": parts.first().map(|p| p.config_hash.clone()),
+        "points": data.len(),
+        "episodes": parts.len(),
+        "episodes_kept": kept.len(),
+        "seeds_kept": kept,
+        "seeds_failed": failed,
+        "inputs": 85,
+        "outputs": 14,
+    });
+    if let (Some(m), serde_json::Value::Object(e)) = (manifest.as_object_mut(), extra) {
+        m.extend(e);
+    }
+    write_json(&out.join("manifest.json"), &manifest)?;
+    Ok(data)
+}
+
+pub fn run(args: &[String]) -> Result<(), String> {
+    match args.first().map(String::as_str) {
+        Some("generate") => generate(&args[1..]),
+        Some("merge") => merge(&args[1..]),
+        Some("--help" | "-h") | None => {
+            print!("{USAGE}");
+            Ok(())
+        }
+        Some(s) => Err(format!(
+            "dataset: unknown subcommand `{s}` (generate or merge)"
+        )),
+    }
+}
+
+fn generate(args: &[String]) -> Result<(), String> {
+    if args.iter().any(|a| a == "--help" || a == "-h") {
+        print!("{USAGE}");
+        return Ok(());
+    }
+    let (mut manifest, mut kind, mut episodes, mut seed, mut out) = (None, None, None, 0u64, None);
+    let (mut jobs, mut shard, mut cycles, mut lookahead, mut quiet) =
+        (1usize, (0, 1), None, 4, false);
+    let mut i = 0;
+    while i < args.len() {
+        let a = args[i].as_str();
+        let mut val = || {
+            i += 1;
+            args.get(i)
+                .cloned()
+                .ok_or_else(|| format!("{a} needs a value"))
+        };
+        let int = |v: String| {
+            v.parse::<usize>()
+                .map_err(|_| format!("{a}: `{v}` is not an integer"))
+        };
+        match a {
+            "--terrains" => manifest = Some(val()?),
+            "--kind" => kind = Some(val()?),
+            "--episodes" => episodes = Some(int(val()?)?),
+            "--seed" => seed = int(val()?)? as u64,
+            "--out" => out = Some(PathBuf::from(val()?)),
+            "--jobs" => jobs = int(val()?)?,
+            "--shard" => shard = parse_shard(&val()?)?,
+            "--cycles" => cycles = Some(int(val()?)?),
+            "--lookahead" => lookahead = int(val()?)?,
+            "--quiet" => quiet = true,
+            s => {
+                return Err(format!(
+                    "dataset generate: unknown option {s} (see lgrhp dataset --help)"
+                ))
+            }
+        }
+        i += 1;
+    }
+    let out = out.ok_or("dataset generate needs --out DIR")?;
+    let (terrains, source, default_cycles) = match (&manifest, &kind, episodes) {
+        (Some(m), _, None) => {
+            let path = m.split('#').next().unwrap_or(m);
+            if m.contains("#test") {
+                return Err("dataset generate: the test split is held out; training data comes from #train only".into());
+            }
+            let man = Manifest::read(Path::new(path)).map_err(|e| e.to_string())?;
+            let kind = man.generator_kind().map_err(|e| e.to_string())?;
+            let seeds = man.seeds(Split::Train);
+            let mut ts = Vec::new();
+            for s in seeds {
+                ts.push((s, man.generate(s).map_err(|e| e.to_string())?));
+            }
+            (ts, format!("{path}#train"), default_cycles_for(kind))
+        }
+        (None, Some(k), Some(n)) => {
+            let kind: GeneratorKind = k.parse().map_err(|e: String| format!("--kind: {e}"))?;
+            let ts: Vec<_> = (0..n as u64)
+                .map(|k| {
+                    let s = seed + k;
+                    (
+                        s,
+                        lgrhp_terrain::suite::generate_file(kind, s, kind.default_steps()),
+                    )
+                })
+                .collect();
+            (
+                ts,
+                format!("generated {k} seeds {seed}..{}", seed + n as u64),
+                default_cycles_for(kind),
+            )
+        }
+        _ => {
+            return Err(
+                "dataset generate needs --terrains MANIFEST, or --kind K with --episodes N".into(),
+            )
+        }
+    };
+    let mut config = EpisodeConfig::long(lookahead, cycles.unwrap_or(default_cycles));
+    config.method = Method::Long { lookahead };
+    config.preset = "data".into();
+    let job = DatasetJob {
+        terrains,
+        config: config.clone(),
+        jobs,
+        out_dir: out.clone(),
+        shard,
+        quiet,
+        cancel: None,
+    };
+    let parts = run_dataset(&job)?;
+    let data = write_dataset(
+        &out,
+        &parts,
+        serde_json::json!({"source": source, "shard": format!("{}/{}", shard.0, shard.1), "config": config}),
+    )?;
+    eprintln!(
+        "dataset: {} points from {}/{} successful episodes -> {}",
+        data.len(),
+        parts.iter().filter(|p| p.completed).count(),
+        parts.len(),
+        out.join("data.safetensors").display()
+    );
+    Ok(())
+}
+
+fn default_cycles_for(kind: GeneratorKind) -> usize {
+    match kind {
+        GeneratorKind::LargeSlope => 8,
+        _ => 30,
+    }
+}
+
+fn merge(args: &[String]) -> Result<(), String> {
+    let mut out = None;
+    let mut dirs = Vec::new();
+    let mut i = 0;
+    while i < args.len() {
+        match args[i].as_str() {
+            "--out" => {
+                i += 1;
+                out = Some(PathBuf::from(args.get(i).ok_or("--out needs a value")?));
+            }
+            s if s.starts_with("--") => return Err(format!("dataset merge: unknown option {s}")),
+            s => dirs.push(PathBuf::from(s)),
+        }
+        i += 1;
+    }
+    let out = out.ok_or("dataset merge needs --out DIR")?;
+    if dirs.is_empty() {
+        return Err("dataset merge needs at least one shard directory".into());
+    }
+    let parts = collect_parts(&dirs)?;
+    for p in &parts {
+        write_json(&lgrhp_rhp::dataset::part_path(&out, p.seed), p)?;
+    }
+    let names: Vec<String> = dirs.iter().map(|d| d.display().to_string()).collect();
+    let data = write_dataset(&out, &parts, serde_json::json!({"merged_from": names}))?;
+    eprintln!(
+        "dataset merge: {} points from {} parts -> {}",
+        data.len(),
+        parts.len(),
+        out.display()
+    );
+    Ok(())
+}

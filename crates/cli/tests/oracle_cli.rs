@@ -1,0 +1,227 @@
+//! `lgrhp dataset`, `lgrhp train` and `--method lg-rhp` end to end, on a tiny configuration:
+//! shards run as separate processes and merged give the single run's data set byte for byte,
+//! a resumed run changes nothing, the test split is refused, a model trains and guides an
+//! episode, and a broken model directory is a clear error.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use serde_json::Value;
+
+const BIN: &str = env!("CARGO_BIN_EXE_lgrhp");
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn run(args: &[&str]) -> Output {
+    Command::new(BIN)
+        .args(args)
+        .output()
+        .unwrap_or_else(|e| panic!("cannot run {BIN}: {e}"))
+}
+
+fn ok(args: &[&str]) -> Output {
+    let o = run(args);
+    assert!(
+        o.status.success(),
+        "lgrhp {args:?} failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    o
+}
+
+fn scratch(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("lgrhp_oracle_cli_{}_{tag}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn s(p: &Path) -> String {
+    p.display().to_string()
+}
+
+/// 3 flat terrains, 2 cycles of a 2-step horizon each: seconds, not minutes.
+const TINY: [&str; 10] = [
+    "--kind",
+    "flat",
+    "--episodes",
+    "3",
+    "--seed",
+    "7",
+    "--cycles",
+    "2",
+    "--lookahead",
+    "2",
+];
+
+#[test]
+fn shards_merge_to_the_single_run_and_a_model_guides_an_episode() {
+    let d = scratch("pipeline");
+    let single = d.join("single");
+    let mut args: Vec<&str> = vec!["dataset", "generate"];
+    args.extend(TINY);
+    let single_s = s(&single);
+    args.extend(["--out", &single_s, "--quiet", "--jobs", "2"]);
+    ok(&args);
+    let bytes = std::fs::read(single.join("data.safetensors")).unwrap();
+    let manifest: Value =
+        serde_json::from_str(&std::fs::read_to_string(single.join("manifest.json")).unwrap())
+            .unwrap();
+    assert_eq!(manifest["episodes"], 3);
+    let points = manifest["points"].as_u64().unwrap();
+    assert_eq!(points, 2 * manifest["episodes_kept"].as_u64().unwrap());
+    assert!(points > 0, "no successful episode: {manifest}");
+
+    // the two shards as separate processes, then merged
+    let mut shard_dirs = Vec::new();
+    for i in 0..2 {
+        let out = d.join(format!("shard{i}"));
+        let shard = format!("{i}/2");
+        let out_s = s(&out);
+        let mut a: Vec<&str> = vec!["dataset", "generate"];
+        a.extend(TINY);
+        a.extend(["--out", &out_s, "--shard", &shard, "--quiet"]);
+        ok(&a);
+        shard_dirs.push(out_s);
+    }
+    let merged = s(&d.join("merged"));
+    let mut a = vec!["dataset", "merge", "--out", &merged];
+    a.extend(shard_dirs.iter().map(String::as_str));
+    ok(&a);
+    let merged_bytes = std::fs::read(d.join("merged/data.safetensors")).unwrap();
+    assert_eq!(
+        bytes, merged_bytes,
+        "merged shards differ from the single run"
+    );
+
+    // resuming a finished run rolls out nothing and writes the same data
+    let o = ok(&args);
+    assert!(String::from_utf8_lossy(&o.stderr).contains(&format!("{points} points")));
+    assert_eq!(
+        std::fs::read(single.join("data.safetensors")).unwrap(),
+        bytes
+    );
+
+    // train a small model for a few epochs; the directory holds what the docs promise
+    let model = d.join("model");
+    let model_s = s(&model);
+    ok(&[
+        "train",
+        "--data",
+        &single_s,
+        "--out",
+        &model_s,
+        "--epochs",
+        "3",
+        "--hidden",
+        "32,32",
+        "--validation",
+        "0.34",
+        "--quiet",
+    ]);
+    for f in [
+        "model.safetensors",
+        "config.json",
+        "normalisation.json",
+        "training_curve.csv",
+        "training_curve.svg",
+        "manifest.json",
+    ] {
+        assert!(
+            model.join(f).is_file(),
+            "{f} missing from the model directory"
+        );
+    }
+    let curve = std::fs::read_to_string(model.join("training_curve.csv")).unwrap();
+    assert_eq!(
+        curve.lines().count(),
+        1 + 3,
+        "header and 3 epochs:\n{curve}"
+    );
+
+    // LG-RHP with it: every cycle's problem carries the oracle's local objective
+    let rec_path = d.join("lg.json");
+    let terrain = s(&root().join("terrains/demo/flat.json"));
+    ok(&[
+        "episode",
+        "--terrain",
+        &terrain,
+        "--method",
+        "lg-rhp",
+        "--oracle",
+        &model_s,
+        "--cycles",
+        "2",
+        "--out",
+        &s(&rec_path),
+        "--quiet",
+    ]);
+    let rec: Value = serde_json::from_str(&std::fs::read_to_string(&rec_path).unwrap()).unwrap();
+    assert_eq!(rec["method"], "lg-rhp");
+    let cycles = rec["cycles"].as_array().unwrap();
+    assert!(!cycles.is_empty());
+    for c in cycles {
+        let lo = &c["problem"]["local_objective"];
+        assert!(lo.is_object(), "no local objective: {c}");
+        assert_eq!(lo["slack"], 0.6, "moderate-terrain default slack");
+        assert_eq!(c["problem"]["horizon"].as_array().unwrap().len(), 1);
+        let p = c["predict_s"].as_f64().unwrap();
+        assert!(p > 0.0 && p <= c["compute_s"].as_f64().unwrap());
+    }
+}
+
+#[test]
+fn the_test_split_and_broken_models_are_refused() {
+    let d = scratch("refuse");
+    let manifest = s(&root().join("terrains/cs1/manifest.json#test"));
+    let out = s(&d.join("x"));
+    let o = run(&[
+        "dataset",
+        "generate",
+        "--terrains",
+        &manifest,
+        "--out",
+        &out,
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("held out"));
+
+    let bad_shard = run(&[
+        "dataset",
+        "generate",
+        "--kind",
+        "flat",
+        "--episodes",
+        "1",
+        "--out",
+        &out,
+        "--shard",
+        "2/2",
+    ]);
+    assert_eq!(bad_shard.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad_shard.stderr).contains("below the count"));
+
+    // an empty model directory: the message names the missing file
+    let empty = d.join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    let terrain = s(&root().join("terrains/demo/flat.json"));
+    let o = run(&[
+        "episode",
+        "--terrain",
+        &terrain,
+        "--method",
+        "lg-rhp",
+        "--oracle",
+        &s(&empty),
+        "--cycles",
+        "1",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("--oracle") && err.contains(".json") || err.contains("safetensors"),
+        "{err}"
+    );
+}
