@@ -1300,14 +1300,13 @@ pub fn solve<P: Nlp>(
             p.evaluate(&x, true, &mut ev);
         }
     } else if status == SqpStatus::NearOptimal {
+        // always the best feasible iterate: the current one may be infeasible
         if let Some(b) = best.take() {
-            if b.objective < ev.objective {
-                x = b.x;
-                z = b.z;
-                zb = b.zb;
-                kres = b.kkt;
-                p.evaluate(&x, true, &mut ev);
-            }
+            x = b.x;
+            z = b.z;
+            zb = b.zb;
+            kres = b.kkt;
+            p.evaluate(&x, true, &mut ev);
         }
     }
     // the most violated row at the returned point
