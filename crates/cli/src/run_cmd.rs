@@ -380,14 +380,22 @@ pub fn eval(args: &[String]) -> Result<(), String> {
         terrains: format!("{spec} ({} terrains)", job.terrains.len()),
     };
     let report = write_report(&out, &ctx, &outcome)?;
+    // no scored cycle (every episode failed at cycle 0 or 1): no percentage to show
+    let pc = |v: f64| {
+        if v.is_finite() {
+            format!("{v:6.2} %")
+        } else {
+            "   n/a  ".to_string()
+        }
+    };
     for m in &outcome.metrics {
         println!(
-            "{:10} cycles: offline {:6.2} %  online {:6.2} %  time out {:6.2} %  fail {:5.2} %  | converged {}/{} | episodes completed {}/{} | checker failures {}",
+            "{:10} cycles: offline {}  online {}  time out {}  fail {}  | converged {}/{} | episodes completed {}/{} | checker failures {}",
             m.method,
-            m.offline_pct,
-            m.online_pct,
-            m.time_out_pct,
-            m.fail_pct,
+            pc(m.offline_pct),
+            pc(m.online_pct),
+            pc(m.time_out_pct),
+            pc(m.fail_pct),
             m.cycles_converged,
             m.cycles_planned,
             m.episodes_completed,
