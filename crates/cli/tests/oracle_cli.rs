@@ -225,3 +225,39 @@ fn the_test_split_and_broken_models_are_refused() {
         "{err}"
     );
 }
+
+#[test]
+fn the_shipped_default_oracle_guides_a_cycle() {
+    let d = scratch("default");
+    let rec_path = d.join("rec.json");
+    let terrain = s(&root().join("terrains/demo/moderate.json"));
+    ok(&[
+        "episode",
+        "--terrain",
+        &terrain,
+        "--method",
+        "lg-rhp",
+        "--cycles",
+        "1",
+        "--out",
+        &s(&rec_path),
+        "--quiet",
+    ]);
+    let rec: Value = serde_json::from_str(&std::fs::read_to_string(&rec_path).unwrap()).unwrap();
+    assert_eq!(rec["config"]["method"]["oracle"], "default");
+    let c = &rec["cycles"][0];
+    assert_eq!(
+        c["result"]["status"], "converged",
+        "{}",
+        c["result"]["status"]
+    );
+    // the prediction is a plausible step: durations near the authors' (0.5 / 0.9 / 0.5 s) and
+    // a landing point ahead of the start
+    let lo = &c["problem"]["local_objective"];
+    for d in lo["durations"].as_array().unwrap() {
+        let d = d.as_f64().unwrap();
+        assert!((0.2..1.6).contains(&d), "duration {d}");
+    }
+    let start_x = rec["terrain"]["start"]["com"][0].as_f64().unwrap();
+    assert!(lo["landing"][0].as_f64().unwrap() > start_x - 0.3);
+}
