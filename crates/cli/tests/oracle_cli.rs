@@ -221,7 +221,7 @@ fn the_test_split_and_broken_models_are_refused() {
     assert_eq!(o.status.code(), Some(2));
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
-        err.contains("--oracle") && err.contains(".json") || err.contains("safetensors"),
+        err.contains("--oracle") && (err.contains(".json") || err.contains("safetensors")),
         "{err}"
     );
 }

@@ -1285,23 +1285,15 @@ pub fn solve<P: Nlp>(
         }
     }
     // a solve that ran out of iterations, time or line search after passing through feasible
-    // points returns the best of them
-    if matches!(
+    // points returns the best of them; a near-optimal stop always returns that point (the
+    // current iterate may be infeasible)
+    let limit = matches!(
         status,
         SqpStatus::IterationLimit | SqpStatus::TimeLimit | SqpStatus::LineSearchFailure
-    ) && settings.near_optimal_window > 0
-    {
+    ) && settings.near_optimal_window > 0;
+    if limit || status == SqpStatus::NearOptimal {
         if let Some(b) = best.take() {
             status = SqpStatus::NearOptimal;
-            x = b.x;
-            z = b.z;
-            zb = b.zb;
-            kres = b.kkt;
-            p.evaluate(&x, true, &mut ev);
-        }
-    } else if status == SqpStatus::NearOptimal {
-        // always the best feasible iterate: the current one may be infeasible
-        if let Some(b) = best.take() {
             x = b.x;
             z = b.z;
             zb = b.zb;
