@@ -6,6 +6,7 @@ use lgrhp_oracle::Dataset;
 use lgrhp_rhp::dataset::{collect_parts, run_dataset, DatasetJob, Part};
 use lgrhp_rhp::eval::write_json;
 use lgrhp_rhp::{EpisodeConfig, Method};
+use lgrhp_terrain::file::TerrainFile;
 use lgrhp_terrain::suite::{GeneratorKind, Manifest, Split};
 
 pub const USAGE: &str = "\
@@ -162,18 +163,8 @@ fn generate(args: &[String]) -> Result<(), String> {
     let out = out.ok_or("dataset generate needs --out DIR")?;
     let (terrains, source, default_cycles) = match (&manifest, &kind, episodes) {
         (Some(m), _, None) => {
-            let path = m.split('#').next().unwrap_or(m);
-            if m.contains("#test") {
-                return Err("dataset generate: the test split is held out; training data comes from #train only".into());
-            }
-            let man = Manifest::read(Path::new(path)).map_err(|e| e.to_string())?;
-            let kind = man.generator_kind().map_err(|e| e.to_string())?;
-            let seeds = man.seeds(Split::Train);
-            let mut ts = Vec::new();
-            for s in seeds {
-                ts.push((s, man.generate(s).map_err(|e| e.to_string())?));
-            }
-            (ts, format!("{path}#train"), default_cycles_for(kind))
+            let (ts, source, kind) = training_terrains(m)?;
+            (ts, source, default_cycles_for(kind))
         }
         (None, Some(k), Some(n)) => {
             let kind: GeneratorKind = k.parse().map_err(|e: String| format!("--kind: {e}"))?;
@@ -226,7 +217,25 @@ fn generate(args: &[String]) -> Result<(), String> {
     Ok(())
 }
 
-fn default_cycles_for(kind: GeneratorKind) -> usize {
+/// The training terrains of a suite manifest (the test split is refused: it is held out), with
+/// the name of where they came from and the suite's generator kind.
+pub fn training_terrains(
+    manifest: &str,
+) -> Result<(Vec<(u64, TerrainFile)>, String, GeneratorKind), String> {
+    let path = manifest.split('#').next().unwrap_or(manifest);
+    if manifest.contains("#test") {
+        return Err("the test split is held out; training data comes from #train only".into());
+    }
+    let man = Manifest::read(Path::new(path)).map_err(|e| e.to_string())?;
+    let kind = man.generator_kind().map_err(|e| e.to_string())?;
+    let mut ts = Vec::new();
+    for s in man.seeds(Split::Train) {
+        ts.push((s, man.generate(s).map_err(|e| e.to_string())?));
+    }
+    Ok((ts, format!("{path}#train"), kind))
+}
+
+pub fn default_cycles_for(kind: GeneratorKind) -> usize {
     match kind {
         GeneratorKind::LargeSlope => 8,
         _ => 30,

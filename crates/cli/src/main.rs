@@ -9,6 +9,7 @@ use lgrhp_ocp::{solve_problem, FrictionModel, SolveOptions};
 use lgrhp_sqp::SqpSettings;
 
 mod data_cmd;
+mod incremental_cmd;
 mod run_cmd;
 mod terrain_cmd;
 mod train_cmd;

@@ -22,9 +22,15 @@ OPTIONS:
     --no-standardise      train on raw inputs and outputs (the authors' choice)
     --hidden 256,256,...  hidden layer widths (default 256,256,256,256)
     --quiet               no progress line
+
+lgrhp train incremental --help
+    Incremental training (the paper's Table VI): recoveries from LG-RHP's failures.
 ";
 
 pub fn run(args: &[String]) -> Result<(), String> {
+    if args.first().map(String::as_str) == Some("incremental") {
+        return crate::incremental_cmd::run(&args[1..]);
+    }
     if args.is_empty() || args.iter().any(|a| a == "--help" || a == "-h") {
         print!("{USAGE}");
         return Ok(());
@@ -33,53 +39,27 @@ pub fn run(args: &[String]) -> Result<(), String> {
     let (mut data_dirs, mut out, mut quiet) = (Vec::<PathBuf>::new(), None, false);
     let mut i = 0;
     while i < args.len() {
-        let a = args[i].as_str();
-        let mut val = || {
-            i += 1;
-            args.get(i)
-                .cloned()
-                .ok_or_else(|| format!("{a} needs a value"))
-        };
-        let num = |v: String| {
-            v.parse::<f64>()
-                .map_err(|_| format!("{a}: `{v}` is not a number"))
-        };
-        let int = |v: String| {
-            v.parse::<usize>()
-                .map_err(|_| format!("{a}: `{v}` is not an integer"))
-        };
-        match a {
+        match args[i].as_str() {
             "--data" => {
-                data_dirs.push(PathBuf::from(val()?));
+                i += 1;
+                data_dirs.push(PathBuf::from(args.get(i).ok_or("--data needs a value")?));
                 // further plain arguments are more data directories
                 while args.get(i + 1).is_some_and(|v| !v.starts_with("--")) {
                     i += 1;
                     data_dirs.push(PathBuf::from(&args[i]));
                 }
             }
-            "--out" => out = Some(PathBuf::from(val()?)),
-            "--epochs" => cfg.max_epochs = int(val()?)?,
-            "--patience" => cfg.patience = int(val()?)?,
-            "--lr" => cfg.learning_rate = num(val()?)?,
-            "--batch" => cfg.batch_size = int(val()?)?,
-            "--validation" => cfg.validation_fraction = num(val()?)?,
-            "--seed" => cfg.seed = int(val()?)? as u64,
-            "--no-standardise" => cfg.standardise = false,
-            "--hidden" => {
-                cfg.hidden = val()?
-                    .split(',')
-                    .map(|w| {
-                        w.trim()
-                            .parse::<usize>()
-                            .map_err(|_| format!("--hidden: `{w}` is not an integer"))
-                    })
-                    .collect::<Result<_, _>>()?
+            "--out" => {
+                i += 1;
+                out = Some(PathBuf::from(args.get(i).ok_or("--out needs a value")?));
             }
             "--quiet" => quiet = true,
             s => {
-                return Err(format!(
-                    "train: unknown option {s} (see lgrhp train --help)"
-                ))
+                if !train_option(args, &mut i, &mut cfg)? {
+                    return Err(format!(
+                        "train: unknown option {s} (see lgrhp train --help)"
+                    ));
+                }
             }
         }
         i += 1;
@@ -90,9 +70,66 @@ pub fn run(args: &[String]) -> Result<(), String> {
             "train needs --data DIR (a directory written by lgrhp dataset generate)".into(),
         );
     }
+    let (data, sources) = load_datasets(&data_dirs)?;
+    let report = train_and_save(&data, sources, &cfg, &out, quiet)?;
+    eprintln!(
+        "train: best validation loss {:.4e} at epoch {} ({} train / {} validation rows) -> {}",
+        report.best_val_loss,
+        report.best_epoch,
+        report.train_rows,
+        report.val_rows,
+        out.display()
+    );
+    Ok(())
+}
+
+/// Parses the training option at `args[*i]` into `cfg` (advancing `i` past its value);
+/// `Ok(false)` if it is not a training option.
+pub fn train_option(args: &[String], i: &mut usize, cfg: &mut TrainConfig) -> Result<bool, String> {
+    let a = args[*i].as_str();
+    let mut val = || {
+        *i += 1;
+        args.get(*i)
+            .cloned()
+            .ok_or_else(|| format!("{a} needs a value"))
+    };
+    let num = |v: String| {
+        v.parse::<f64>()
+            .map_err(|_| format!("{a}: `{v}` is not a number"))
+    };
+    let int = |v: String| {
+        v.parse::<usize>()
+            .map_err(|_| format!("{a}: `{v}` is not an integer"))
+    };
+    match a {
+        "--epochs" => cfg.max_epochs = int(val()?)?,
+        "--patience" => cfg.patience = int(val()?)?,
+        "--lr" => cfg.learning_rate = num(val()?)?,
+        "--batch" => cfg.batch_size = int(val()?)?,
+        "--validation" => cfg.validation_fraction = num(val()?)?,
+        "--seed" => cfg.seed = int(val()?)? as u64,
+        "--no-standardise" => cfg.standardise = false,
+        "--hidden" => {
+            cfg.hidden = val()?
+                .split(',')
+                .map(|w| {
+                    w.trim()
+                        .parse::<usize>()
+                        .map_err(|_| format!("--hidden: `{w}` is not an integer"))
+                })
+                .collect::<Result<_, _>>()?
+        }
+        _ => return Ok(false),
+    }
+    Ok(true)
+}
+
+/// The data sets of several directories (`DIR/data.safetensors`) concatenated, and a
+/// description of each for the model's manifest.
+pub fn load_datasets(dirs: &[PathBuf]) -> Result<(Dataset, Vec<serde_json::Value>), String> {
     let mut data = Dataset::new();
     let mut sources = Vec::new();
-    for d in &data_dirs {
+    for d in dirs {
         let path = d.join("data.safetensors");
         let part = Dataset::load(&path).map_err(|e| format!("{}: {e}", path.display()))?;
         let manifest: serde_json::Value = std::fs::read_to_string(d.join("manifest.json"))
@@ -110,6 +147,17 @@ pub fn run(args: &[String]) -> Result<(), String> {
     if data.is_empty() {
         return Err("train: the data sets hold no points".into());
     }
+    Ok((data, sources))
+}
+
+/// Trains with a progress line and writes the model directory.
+pub fn train_and_save(
+    data: &Dataset,
+    sources: Vec<serde_json::Value>,
+    cfg: &TrainConfig,
+    out: &std::path::Path,
+    quiet: bool,
+) -> Result<lgrhp_oracle::TrainReport, String> {
     let t0 = Instant::now();
     let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
     let mut on_epoch = |l: &lgrhp_oracle::EpochLog| {
@@ -130,7 +178,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
             eprintln!("{line}");
         }
     };
-    let (oracle, report) = train(&data, &cfg, &mut on_epoch).map_err(|e| e.to_string())?;
+    let (oracle, report) = train(data, cfg, &mut on_epoch).map_err(|e| e.to_string())?;
     if !quiet && tty {
         eprintln!();
     }
@@ -141,15 +189,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
         "train_seconds": t0.elapsed().as_secs_f64(),
     });
     oracle
-        .save(&out, &report, manifest)
+        .save(out, &report, manifest)
         .map_err(|e| e.to_string())?;
-    eprintln!(
-        "train: best validation loss {:.4e} at epoch {} ({} train / {} validation rows) -> {}",
-        report.best_val_loss,
-        report.best_epoch,
-        report.train_rows,
-        report.val_rows,
-        out.display()
-    );
-    Ok(())
+    Ok(report)
 }

@@ -246,6 +246,8 @@ pub struct Episode {
     done: bool,
     cancelled: bool,
     oracle: Option<std::sync::Arc<dyn Predictor>>,
+    /// Index of the first cycle planned (0 unless started from a state mid-terrain).
+    first_cycle: usize,
 }
 
 impl Episode {
@@ -261,6 +263,22 @@ impl Episode {
         config: EpisodeConfig,
         oracle: Option<std::sync::Arc<dyn Predictor>>,
     ) -> Result<Self, EpisodeError> {
+        let terrain = file
+            .validate()
+            .map_err(|e| EpisodeError::Terrain(e.to_string()))?;
+        let start = RobotState::initial(&terrain);
+        Self::from_state(file, config, oracle, start)
+    }
+
+    /// An episode that starts from `start` (the robot at the start of cycle `start.cycle`, e.g. a
+    /// state of another episode) and plans `config.cycles` cycles from there: the recoveries of
+    /// incremental training (formulation §6). Budgets are those of cycles after the first.
+    pub fn from_state(
+        file: TerrainFile,
+        config: EpisodeConfig,
+        oracle: Option<std::sync::Arc<dyn Predictor>>,
+        start: RobotState,
+    ) -> Result<Self, EpisodeError> {
         if matches!(config.method, Method::LgRhp { .. }) && oracle.is_none() {
             return Err(EpisodeError::Config(
                 "method lg-rhp needs an oracle (--oracle MODEL_DIR)".into(),
@@ -271,10 +289,11 @@ impl Episode {
             .validate()
             .map_err(|e| EpisodeError::Terrain(e.to_string()))?;
         terrain
-            .require_patches(config.cycles, config.method.lookahead())
+            .require_patches(start.cycle + config.cycles, config.method.lookahead())
             .map_err(|e| EpisodeError::Terrain(e.to_string()))?;
         let opts = config.solve_options()?;
-        let state = RobotState::initial(&terrain);
+        let first_cycle = start.cycle;
+        let state = start;
         Ok(Episode {
             file,
             terrain,
@@ -287,6 +306,7 @@ impl Episode {
             done: false,
             cancelled: false,
             oracle,
+            first_cycle,
         })
     }
 
@@ -308,9 +328,38 @@ impl Episode {
         self.done
     }
 
+    /// Swaps in an edited terrain for the cycles still to plan (a world that changes on the fly):
+    /// its start and the contact patches already stepped on (`0..cycle`) must be unchanged, and
+    /// it must still hold the patches the episode needs. The record carries the new terrain.
+    pub fn update_terrain(&mut self, file: TerrainFile) -> Result<(), EpisodeError> {
+        let bad = |m: String| Err(EpisodeError::Terrain(m));
+        let t = file
+            .validate()
+            .map_err(|e| EpisodeError::Terrain(e.to_string()))?;
+        let r = self.state.cycle;
+        let old = &self.terrain;
+        if t.to_file().start != old.to_file().start {
+            return bad("the start of a running episode cannot change".into());
+        }
+        if t.patches.get(..r) != old.patches.get(..r) {
+            return bad(format!(
+                "contact patches 0..{r} were already stepped on and cannot change"
+            ));
+        }
+        t.require_patches(
+            self.first_cycle + self.config.cycles,
+            self.config.method.lookahead(),
+        )
+        .map_err(|e| EpisodeError::Terrain(e.to_string()))?;
+        self.file = file;
+        self.terrain = t;
+        Ok(())
+    }
+
     /// The warm start of the next cycle, and its name.
     fn warm_start(&self) -> Option<(PlanJson, &'static str)> {
-        let r = self.state.cycle;
+        // plans and starts are indexed from the episode's first cycle
+        let r = self.state.cycle - self.first_cycle;
         let com = self.state.state.com;
         let two_back = || {
             let plan = self.plans.get(r.checked_sub(2)?)?;
@@ -417,7 +466,10 @@ impl Episode {
                 },
             }
         });
-        let budget_s = (r >= 2).then(|| self.cycles[r - 1].motion_s * self.config.budget_scale);
+        let budget_s = match self.cycles.last() {
+            Some(prev) if r >= 2 => Some(prev.motion_s * self.config.budget_scale),
+            _ => None,
+        };
         let online = budget_s.map(|b| compute_s <= b);
         let motion_s = if converged {
             step_duration(&result.plan)
@@ -440,7 +492,7 @@ impl Episode {
             self.starts.push(self.state.state.com);
             self.plans.push(record.result.plan.clone());
             self.state = self.state.advance(&self.terrain, &record.result.plan);
-            if self.state.cycle >= self.config.cycles {
+            if self.state.cycle >= self.first_cycle + self.config.cycles {
                 self.done = true;
             }
         } else {

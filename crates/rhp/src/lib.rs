@@ -20,6 +20,7 @@ pub mod dataset;
 pub mod episode;
 pub mod eval;
 pub mod features;
+pub mod incremental;
 pub mod metrics;
 pub mod progress;
 pub mod record;

@@ -1,0 +1,498 @@
+//! `lgrhp train incremental`: the incremental training scheme of formulation §6 (Table VI).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use lgrhp_oracle::{Dataset, Oracle, TrainConfig};
+use lgrhp_rhp::dataset::{collect_parts, Part};
+use lgrhp_rhp::eval::{record_path, run_eval, write_json, write_text, EvalJob};
+use lgrhp_rhp::incremental::{
+    run_recoveries, unseen_states, Recovery, RecoveryJob, REJOIN_THRESHOLD,
+};
+use lgrhp_rhp::record::EpisodeRecord;
+use lgrhp_rhp::{EpisodeConfig, Method, Predictor};
+use lgrhp_terrain::file::TerrainFile;
+use lgrhp_terrain::suite::GeneratorKind;
+
+use crate::data_cmd::{default_cycles_for, training_terrains};
+use crate::train_cmd::{load_datasets, train_and_save, train_option};
+
+pub const USAGE: &str = "\
+lgrhp train incremental --data DIR... --terrains MANIFEST --out DIR [OPTIONS]
+    The incremental training scheme (formulation §6, the paper's Table VI). Iteration i = 1..K:
+      1. train oracle O_i on the initial data (DIR..., ground-truth rollouts written by
+         `lgrhp dataset generate`) and the recoveries of iterations 1..i-1;
+      2. run LG-RHP with O_i on the training terrains that have a ground-truth rollout, and
+         report its episodic success (every cycle converged);
+      3. (i < K) from each failed episode take the states N cycles before the failure (N in
+         --before), re-plan from them with the ground truth (n = 4, --recovery-cycles cycles),
+         keep the recoveries in which every cycle converged, trimmed where they rejoin the
+         ground truth (85-feature distance <= --threshold), and add their points.
+    OUT/iter-<i>/oracle is O_i; OUT/iter-<i>/rollouts holds the LG-RHP records;
+    OUT/iter-<i>/recoveries the recoveries and their data set; OUT/table6.md, OUT/table6.svg and
+    OUT/incremental.json the summary. Every step is resumable: run the same command again.
+
+OPTIONS:
+    --iterations K          iterations (default 4)
+    --jobs J                parallel episodes (default 2)
+    --before 1,2            cycles before the failure (default 1,2 on moderate, 1,2,3 on
+                            large slopes)
+    --start-index S         earliest cycle a recovery may start from (default 1 moderate, 2 large)
+    --recovery-cycles R     cycles of each recovery (default 10 moderate, 8 large)
+    --threshold D           rejoin threshold on the feature distance (default 0.06)
+    --cycles C              LG-RHP episode length (default 30 moderate, 8 large)
+    --slack E               LG-RHP timing slack (default by terrain, as for `episode`)
+    --full-recoveries       plan every recovery cycle (the authors'); by default a recovery
+                            stops where it rejoins the ground truth, since the cycles after
+                            that are trimmed away anyway
+    --quiet                 no progress lines
+    and the options of `lgrhp train` (--epochs, --patience, --lr, --batch, --validation,
+    --seed, --no-standardise, --hidden)
+";
+
+struct Options {
+    data: Vec<PathBuf>,
+    manifest: String,
+    out: PathBuf,
+    iterations: usize,
+    jobs: usize,
+    before: Option<Vec<usize>>,
+    start_index: Option<usize>,
+    recovery_cycles: Option<usize>,
+    threshold: f64,
+    cycles: Option<usize>,
+    slack: Option<f64>,
+    full_recoveries: bool,
+    quiet: bool,
+    train: TrainConfig,
+}
+
+fn parse(args: &[String]) -> Result<Options, String> {
+    let (mut data, mut manifest, mut out) = (Vec::new(), None, None);
+    let mut o = Options {
+        data: Vec::new(),
+        manifest: String::new(),
+        out: PathBuf::new(),
+        iterations: 4,
+        jobs: 2,
+        before: None,
+        start_index: None,
+        recovery_cycles: None,
+        threshold: REJOIN_THRESHOLD,
+        cycles: None,
+        slack: None,
+        full_recoveries: false,
+        quiet: false,
+        train: TrainConfig::default(),
+    };
+    let mut i = 0;
+    while i < args.len() {
+        let a = args[i].clone();
+        let val = |i: &mut usize| -> Result<String, String> {
+            *i += 1;
+            args.get(*i)
+                .cloned()
+                .ok_or_else(|| format!("{a} needs a value"))
+        };
+        let int = |v: String| -> Result<usize, String> {
+            v.parse::<usize>()
+                .map_err(|_| format!("{a}: `{v}` is not a non-negative integer"))
+        };
+        let num = |v: String| -> Result<f64, String> {
+            v.parse::<f64>()
+                .ok()
+                .filter(|x| x.is_finite() && *x > 0.0)
+                .ok_or_else(|| format!("{a}: `{v}` is not a positive number"))
+        };
+        match a.as_str() {
+            "--data" => {
+                data.push(PathBuf::from(val(&mut i)?));
+                while args.get(i + 1).is_some_and(|v| !v.starts_with("--")) {
+                    i += 1;
+                    data.push(PathBuf::from(&args[i]));
+                }
+            }
+            "--terrains" => manifest = Some(val(&mut i)?),
+            "--out" => out = Some(PathBuf::from(val(&mut i)?)),
+            "--iterations" => o.iterations = int(val(&mut i)?)?,
+            "--jobs" => o.jobs = int(val(&mut i)?)?.max(1),
+            "--before" => {
+                o.before = Some(
+                    val(&mut i)?
+                        .split(',')
+                        .map(|w| int(w.trim().to_string()))
+                        .collect::<Result<_, _>>()?,
+                )
+            }
+            "--start-index" => o.start_index = Some(int(val(&mut i)?)?),
+            "--recovery-cycles" => o.recovery_cycles = Some(int(val(&mut i)?)?),
+            "--threshold" => o.threshold = num(val(&mut i)?)?,
+            "--cycles" => o.cycles = Some(int(val(&mut i)?)?),
+            "--slack" => o.slack = Some(num(val(&mut i)?)?),
+            "--full-recoveries" => o.full_recoveries = true,
+            "--quiet" => o.quiet = true,
+            s => {
+                if !train_option(args, &mut i, &mut o.train)? {
+                    return Err(format!(
+                        "train incremental: unknown option {s} (see lgrhp train incremental --help)"
+                    ));
+                }
+            }
+        }
+        i += 1;
+    }
+    o.data = data;
+    o.manifest =
+        manifest.ok_or("train incremental needs --terrains MANIFEST (its training split)")?;
+    o.out = out.ok_or("train incremental needs --out DIR")?;
+    if o.data.is_empty() {
+        return Err("train incremental needs --data DIR... (ground-truth rollouts)".into());
+    }
+    if o.iterations == 0 {
+        return Err("--iterations: at least 1".into());
+    }
+    if o.before
+        .as_ref()
+        .is_some_and(|b| b.is_empty() || b.contains(&0))
+    {
+        return Err("--before: a list of cycle counts >= 1, e.g. 1,2".into());
+    }
+    if o.recovery_cycles == Some(0) {
+        return Err("--recovery-cycles: at least 1".into());
+    }
+    Ok(o)
+}
+
+/// One row of Table VI.
+#[derive(serde::Serialize)]
+struct IterationRow {
+    iteration: usize,
+    /// Points the oracle was trained on.
+    points: usize,
+    best_val_loss: Option<f64>,
+    episodes: usize,
+    completed: usize,
+    success_pct: f64,
+    cycles_converged: usize,
+    cycles_planned: usize,
+    /// Recoveries run after this iteration, those kept, and the points they added.
+    recoveries: Option<usize>,
+    recoveries_kept: Option<usize>,
+    new_points: Option<usize>,
+}
+
+pub fn run(args: &[String]) -> Result<(), String> {
+    if args.is_empty() || args.iter().any(|a| a == "--help" || a == "-h") {
+        print!("{USAGE}");
+        return Ok(());
+    }
+    let o = parse(args)?;
+    o.train.validate().map_err(|e| e.to_string())?;
+    let (terrains, source, kind) = training_terrains(&o.manifest)?;
+    let large = kind == GeneratorKind::LargeSlope;
+    let before = o
+        .before
+        .clone()
+        .unwrap_or(if large { vec![1, 2, 3] } else { vec![1, 2] });
+    let start_index = o.start_index.unwrap_or(if large { 2 } else { 1 });
+    let recovery_cycles = o.recovery_cycles.unwrap_or(if large { 8 } else { 10 });
+    let cycles = o.cycles.unwrap_or(default_cycles_for(kind));
+
+    // the ground truth: completed rollouts of the data directories, on this suite's terrains
+    let parts = collect_parts(&o.data)?;
+    let gt: BTreeMap<u64, Part> = parts
+        .into_iter()
+        .filter(|p| p.completed)
+        .map(|p| (p.seed, p))
+        .collect();
+    let terrains: Vec<(u64, TerrainFile)> = terrains
+        .into_iter()
+        .filter(|(s, _)| gt.contains_key(s))
+        .collect();
+    if terrains.is_empty() {
+        return Err(format!(
+            "train incremental: no training terrain of {source} has a completed ground-truth rollout in the data directories"
+        ));
+    }
+    let seed_of: BTreeMap<String, u64> =
+        terrains.iter().map(|(s, t)| (t.name.clone(), *s)).collect();
+    let (initial, mut sources) = load_datasets(&o.data)?;
+    let mut recovery_config = EpisodeConfig::long(4, recovery_cycles);
+    recovery_config.preset = "data".into();
+    std::fs::create_dir_all(&o.out).map_err(|e| format!("{}: {e}", o.out.display()))?;
+    eprintln!(
+        "train incremental: {} training terrains of {source} with ground truth, {} initial points, {} iterations",
+        terrains.len(),
+        initial.len(),
+        o.iterations
+    );
+
+    let mut augmented: Vec<Dataset> = Vec::new();
+    let mut rows: Vec<IterationRow> = Vec::new();
+    for it in 1..=o.iterations {
+        let dir = o.out.join(format!("iter-{it}"));
+        // 1. the oracle of this iteration
+        let oracle_dir = dir.join("oracle");
+        let mut data = initial.clone();
+        for d in &augmented {
+            data.extend(d);
+        }
+        let best_val_loss = if oracle_dir.join("manifest.json").exists()
+            && Oracle::load(&oracle_dir).is_ok()
+        {
+            eprintln!(
+                "iteration {it}: oracle {} exists, reused",
+                oracle_dir.display()
+            );
+            read_best_val_loss(&oracle_dir)
+        } else {
+            eprintln!("iteration {it}: training on {} points", data.len());
+            let report = train_and_save(&data, sources.clone(), &o.train, &oracle_dir, o.quiet)?;
+            Some(report.best_val_loss)
+        };
+        let oracle =
+            Oracle::load(&oracle_dir).map_err(|e| format!("{}: {e}", oracle_dir.display()))?;
+        let oracle: Arc<dyn Predictor> = Arc::new(oracle);
+
+        // 2. LG-RHP on the training terrains
+        let mut config = EpisodeConfig::long(1, cycles);
+        config.method = Method::LgRhp {
+            oracle: oracle_dir.display().to_string(),
+            slack: o.slack,
+        };
+        config.preset = "data".into();
+        let rollouts = dir.join("rollouts");
+        let records = lg_rhp_rollouts(&terrains, &config, &oracle, &rollouts, o.jobs, o.quiet)?;
+        let completed = records.iter().filter(|r| r.summary.completed).count();
+        let mut row = IterationRow {
+            iteration: it,
+            points: data.len(),
+            best_val_loss,
+            episodes: records.len(),
+            completed,
+            success_pct: 100.0 * completed as f64 / records.len().max(1) as f64,
+            cycles_converged: records.iter().map(|r| r.summary.converged_cycles).sum(),
+            cycles_planned: records.iter().map(|r| r.cycles.len()).sum(),
+            recoveries: None,
+            recoveries_kept: None,
+            new_points: None,
+        };
+        eprintln!(
+            "iteration {it}: LG-RHP completed {completed}/{} training episodes ({:.1} %)",
+            records.len(),
+            row.success_pct
+        );
+
+        // 3. recoveries from the failures, for the next iteration
+        if it < o.iterations {
+            let mut states = Vec::new();
+            for r in &records {
+                let seed = seed_of[&r.terrain.name];
+                states.extend(unseen_states(r, seed, &before, start_index)?);
+            }
+            let rec_dir = dir.join("recoveries");
+            let job = RecoveryJob {
+                states: &states,
+                gt: &gt,
+                config: recovery_config.clone(),
+                threshold: o.threshold,
+                stop_at_rejoin: !o.full_recoveries,
+                jobs: o.jobs,
+                dir: rec_dir.clone(),
+                quiet: o.quiet,
+                cancel: None,
+            };
+            let recoveries = run_recoveries(&job)?;
+            let set = recovery_dataset(&recoveries);
+            write_recovery_set(&rec_dir, &set, &recoveries, &before)?;
+            sources.push(serde_json::json!({
+                "dir": rec_dir.display().to_string(),
+                "points": set.len(),
+                "source": format!("recoveries after iteration {it}"),
+            }));
+            row.recoveries = Some(recoveries.len());
+            row.recoveries_kept = Some(recoveries.iter().filter(|r| r.completed).count());
+            row.new_points = Some(set.len());
+            eprintln!(
+                "iteration {it}: {} recoveries, {} kept, {} new points",
+                recoveries.len(),
+                row.recoveries_kept.unwrap_or(0),
+                set.len()
+            );
+            augmented.push(set);
+        }
+        rows.push(row);
+        write_summary(&o, &source, &before, start_index, recovery_cycles, &rows)?;
+    }
+    eprintln!(
+        "train incremental: final oracle {} ; table {}",
+        o.out
+            .join(format!("iter-{}", o.iterations))
+            .join("oracle")
+            .display(),
+        o.out.join("table6.md").display()
+    );
+    Ok(())
+}
+
+fn read_best_val_loss(dir: &Path) -> Option<f64> {
+    let text = std::fs::read_to_string(dir.join("manifest.json")).ok()?;
+    let v: serde_json::Value = serde_json::from_str(&text).ok()?;
+    v.get("best_val_loss").and_then(|x| x.as_f64())
+}
+
+/// LG-RHP on every terrain, reusing the records already written (resume).
+fn lg_rhp_rollouts(
+    terrains: &[(u64, TerrainFile)],
+    config: &EpisodeConfig,
+    oracle: &Arc<dyn Predictor>,
+    dir: &Path,
+    jobs: usize,
+    quiet: bool,
+) -> Result<Vec<EpisodeRecord>, String> {
+    let method = config.method.name();
+    let mut todo = Vec::new();
+    for (seed, t) in terrains {
+        let p = record_path(dir, &method, &t.name);
+        let reusable = p.exists()
+            && EpisodeRecord::read(&p).is_ok_and(|r| {
+                r.config_hash == lgrhp_rhp::record::config_hash(config)
+                    && r.summary.cycles_requested == config.cycles
+            });
+        if !reusable {
+            todo.push((format!("seed {seed}"), t.clone()));
+        }
+    }
+    if !todo.is_empty() {
+        let job = EvalJob {
+            methods: vec![config.clone()],
+            terrains: todo,
+            jobs,
+            out_dir: Some(dir.to_path_buf()),
+            quiet,
+            cancel: None,
+            oracle: Some(oracle.clone()),
+        };
+        run_eval(&job)?;
+    }
+    terrains
+        .iter()
+        .map(|(_, t)| EpisodeRecord::read(&record_path(dir, &method, &t.name)))
+        .collect()
+}
+
+fn recovery_dataset(recoveries: &[Recovery]) -> Dataset {
+    let mut set = Dataset::new();
+    for r in recoveries.iter().filter(|r| r.completed) {
+        for (x, y) in r.inputs.iter().zip(&r.outputs) {
+            if let (Ok(x), Ok(y)) = (
+                <[f64; 85]>::try_from(x.as_slice()),
+                <[f64; 14]>::try_from(y.as_slice()),
+            ) {
+                set.push(&x, &y, r.seed);
+            }
+        }
+    }
+    set
+}
+
+fn write_recovery_set(
+    dir: &Path,
+    set: &Dataset,
+    recoveries: &[Recovery],
+    before: &[usize],
+) -> Result<(), String> {
+    if !set.is_empty() {
+        set.save(&dir.join("data.safetensors"))
+            .map_err(|e| e.to_string())?;
+    }
+    let kept: Vec<&Recovery> = recoveries.iter().filter(|r| r.completed).collect();
+    let lengths: Vec<usize> = kept.iter().map(|r| r.inputs.len()).collect();
+    write_json(
+        &dir.join("manifest.json"),
+        &serde_json::json!({
+            "lgrhp_version": env!("CARGO_PKG_VERSION"),
+            "source": "recoveries from LG-RHP failures (formulation §6)",
+            "config_hash": recoveries.first().map(|r| r.config_hash.clone()),
+            "before": before,
+            "recoveries": recoveries.len(),
+            "recoveries_kept": kept.len(),
+            "points": set.len(),
+            "kept_lengths": lengths,
+        }),
+    )
+}
+
+fn write_summary(
+    o: &Options,
+    source: &str,
+    before: &[usize],
+    start_index: usize,
+    recovery_cycles: usize,
+    rows: &[IterationRow],
+) -> Result<(), String> {
+    write_json(
+        &o.out.join("incremental.json"),
+        &serde_json::json!({
+            "terrains": source,
+            "data": o.data.iter().map(|d| d.display().to_string()).collect::<Vec<_>>(),
+            "before": before,
+            "start_index": start_index,
+            "recovery_cycles": recovery_cycles,
+            "threshold": o.threshold,
+            "iterations": rows,
+        }),
+    )?;
+    let mut md = String::from("# Incremental training (Table VI)\n\n");
+    md.push_str(&format!(
+        "Terrains: {source} (those with a ground-truth rollout). Recoveries from {} cycle(s) before each failure, {recovery_cycles} cycles of n = 4, trimmed at feature distance <= {}.\n\n",
+        before.iter().map(|b| b.to_string()).collect::<Vec<_>>().join(", "),
+        o.threshold
+    ));
+    md.push_str("| iteration | training points | best validation MSE | LG-RHP episodes completed | episodic success % | cycles converged | recoveries (kept) | new points |\n|---|---|---|---|---|---|---|---|\n");
+    for r in rows {
+        md.push_str(&format!(
+            "| {} | {} | {} | {}/{} | {:.1} | {}/{} | {} | {} |\n",
+            r.iteration,
+            r.points,
+            r.best_val_loss
+                .map(|v| format!("{v:.3e}"))
+                .unwrap_or_else(|| "-".into()),
+            r.completed,
+            r.episodes,
+            r.success_pct,
+            r.cycles_converged,
+            r.cycles_planned,
+            match (r.recoveries, r.recoveries_kept) {
+                (Some(a), Some(k)) => format!("{a} ({k})"),
+                _ => "-".into(),
+            },
+            r.new_points
+                .map(|v| v.to_string())
+                .unwrap_or_else(|| "-".into()),
+        ));
+    }
+    md.push_str("\n![Episodic success per iteration](table6.svg)\n");
+    write_text(&o.out.join("table6.md"), &md)?;
+    let mut chart = lgrhp_rhp::svg::Chart::new(
+        "LG-RHP episodic success on the training terrains",
+        "iteration",
+        "episodes completed (%)",
+        (0.5, rows.len() as f64 + 0.5),
+        (0.0, 100.0),
+    );
+    for r in rows {
+        chart.bar(
+            r.iteration as f64 - 0.3,
+            0.6,
+            r.success_pct,
+            lgrhp_rhp::svg::PALETTE[0],
+            &format!(
+                "iteration {}: {}/{} ({:.1} %), {} points",
+                r.iteration, r.completed, r.episodes, r.success_pct, r.points
+            ),
+        );
+    }
+    write_text(&o.out.join("table6.svg"), &chart.render())
+}

@@ -1,0 +1,113 @@
+//! Incremental training's pieces (formulation §6): the unseen states of a failed episode, an
+//! episode started from one of them, and the trimming of a recovery against the ground truth.
+
+use std::path::Path;
+
+use lgrhp_rhp::dataset::{record_points, record_states, Part};
+use lgrhp_rhp::incremental::{recover, trimmed_length, unseen_states, REJOIN_THRESHOLD};
+use lgrhp_rhp::{Episode, EpisodeConfig, WarmStart};
+use lgrhp_terrain::file::TerrainFile;
+
+fn terrain(name: &str) -> TerrainFile {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../terrains/demo")
+        .join(name);
+    TerrainFile::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+/// The ground-truth-like planner of the test: n = 2, cold starts, no wall-clock limit, so that
+/// two runs over the same cycle are identical.
+fn config(cycles: usize) -> EpisodeConfig {
+    let mut c = EpisodeConfig::long(2, cycles);
+    c.warm_start = WarmStart::Cold;
+    c.preset = "data".into();
+    c
+}
+
+#[test]
+fn trimming_keeps_the_cycles_before_the_recovery_rejoins() {
+    let t = REJOIN_THRESHOLD;
+    // rejoins at cycle 2: cycles 0 and 1 are the recovery
+    assert_eq!(trimmed_length(&[0.3, 0.1, 0.05, 0.01], 4, t), 2);
+    // already on the ground truth: at least one point
+    assert_eq!(trimmed_length(&[0.01, 0.3], 2, t), 1);
+    // never rejoins: everything
+    assert_eq!(trimmed_length(&[0.3, 0.2, 0.1], 3, t), 3);
+    // the ground truth ended before the recovery did: all its cycles
+    assert_eq!(trimmed_length(&[0.3], 4, t), 4);
+    // the threshold is inclusive
+    assert_eq!(trimmed_length(&[0.2, t], 2, t), 1);
+}
+
+#[test]
+fn a_recovery_from_a_state_of_the_ground_truth_retraces_it() {
+    let file = terrain("moderate.json");
+    let mut ep = Episode::new(file.clone(), config(4)).expect("valid episode");
+    ep.run(None, |_| {}).expect("no malformed cycle");
+    let rec = ep.record();
+    assert!(rec.summary.completed, "{:?}", rec.summary);
+    let points = record_points(&rec).unwrap();
+    let states = record_states(&rec).unwrap();
+    assert_eq!(states.len(), 5);
+    let gt = Part {
+        seed: 3,
+        terrain: file.name.clone(),
+        completed: true,
+        converged_cycles: 4,
+        config_hash: String::new(),
+        inputs: points.iter().map(|(x, _)| x.to_vec()).collect(),
+        outputs: points.iter().map(|(_, y)| y.to_vec()).collect(),
+    };
+
+    // pretend the episode failed at cycle 3: the unseen states are those of cycles 2 and 1
+    let mut failed = rec.clone();
+    failed.cycles.truncate(3);
+    failed.summary.completed = false;
+    failed.summary.converged_cycles = 3;
+    let unseen = unseen_states(&failed, 3, &[1, 2, 5], 1).unwrap();
+    let at: Vec<usize> = unseen.iter().map(|u| u.state.cycle).collect();
+    assert_eq!(
+        at,
+        vec![2, 1],
+        "N = 5 reaches before the start and is skipped"
+    );
+    assert_eq!(unseen[0].state, states[2]);
+    assert_eq!(unseen[1].key(), "3-f3-b2");
+    // start_index bounds how early a recovery may start
+    assert_eq!(unseen_states(&failed, 3, &[2], 2).unwrap().len(), 0);
+    // a completed episode has no unseen state
+    assert!(unseen_states(&rec, 3, &[1, 2], 1).unwrap().is_empty());
+
+    // from cycle 1, the same planner retraces the ground truth: distance 0, one point kept
+    let r = recover(&unseen[1], &config(2), &gt, REJOIN_THRESHOLD, false, None).unwrap();
+    assert!(r.completed);
+    assert_eq!((r.start_cycle, r.converged_cycles), (1, 2));
+    assert_eq!(r.distances.len(), 2);
+    assert!(r.distances.iter().all(|d| *d < 1e-12), "{:?}", r.distances);
+    assert_eq!(r.inputs.len(), 1);
+    assert_eq!(r.inputs[0], gt.inputs[1]);
+    assert_eq!(r.outputs[0], gt.outputs[1]);
+    // stopping at the rejoin plans one cycle only and keeps the same point
+    let quick = recover(&unseen[1], &config(2), &gt, REJOIN_THRESHOLD, true, None).unwrap();
+    assert!(quick.completed);
+    assert_eq!(quick.converged_cycles, 1);
+    assert_eq!(
+        (quick.inputs.clone(), quick.outputs.clone()),
+        (r.inputs.clone(), r.outputs.clone())
+    );
+
+    // the episode's own cycles carry the terrain's cycle indices and the plans of the original
+    let mut from = Episode::from_state(file, config(2), None, states[1].clone()).unwrap();
+    from.run(None, |_| {}).unwrap();
+    let indices: Vec<usize> = from.cycles().iter().map(|c| c.index).collect();
+    assert_eq!(indices, vec![1, 2]);
+    assert_eq!(from.cycles()[1].result.plan, rec.cycles[2].result.plan);
+    assert!(from.record().summary.completed);
+    // budgets start with the second cycle of the episode
+    assert!(from.cycles()[0].budget_s.is_none());
+    assert_eq!(
+        from.cycles()[1].budget_s,
+        Some(from.cycles()[0].motion_s),
+        "the budget of cycle 2 is the motion of cycle 1"
+    );
+}
