@@ -113,6 +113,41 @@ pub struct MethodMetrics {
     pub compute_max_s: f64,
     /// Failures by solver status.
     pub failure_statuses: std::collections::BTreeMap<String, usize>,
+    /// Budget sweep, exact from the records (over-budget cycles execute, so a smaller budget
+    /// changes which cycles are online, not the walk): online % of the attempted cycles with
+    /// every budget scaled by s, relative to the budget the episodes ran with.
+    #[serde(default)]
+    pub budget_sweep: Vec<(f64, f64)>,
+    /// The smallest budget scale at which ≥ 95 % of the attempted cycles are online (none if
+    /// more than 5 % fail to converge).
+    #[serde(default)]
+    pub min_budget_scale_95: Option<f64>,
+}
+
+/// The budget scales of the sweep.
+pub const SWEEP_SCALES: [f64; 8] = [1.0, 0.5, 0.25, 0.2, 0.15, 0.1, 0.05, 0.02];
+
+/// Online % at each scale and the smallest scale with `target_pct` online, from the ratios
+/// computation / budget of the converged scored cycles and the attempted count.
+pub fn budget_sweep(
+    ratios: &[f64],
+    attempted: usize,
+    scales: &[f64],
+    target_pct: f64,
+) -> (Vec<(f64, f64)>, Option<f64>) {
+    let mut r: Vec<f64> = ratios.iter().copied().filter(|x| !x.is_nan()).collect();
+    r.sort_by(f64::total_cmp);
+    let sweep = scales
+        .iter()
+        .map(|&s| (s, pct(r.iter().filter(|&&x| x <= s).count(), attempted)))
+        .collect();
+    let need = (target_pct / 100.0 * attempted as f64).ceil() as usize;
+    let min = if attempted == 0 || need > r.len() {
+        None
+    } else {
+        Some(r[need.max(1) - 1])
+    };
+    (sweep, min)
 }
 
 fn pct(a: usize, b: usize) -> f64 {
@@ -134,6 +169,7 @@ pub fn method_metrics(method: &str, records: &[&EpisodeRecord]) -> MethodMetrics
     let mut online_b = Vec::new();
     let mut consecutive = Vec::new();
     let mut scored_t = Vec::new();
+    let mut ratios = Vec::new();
     for rec in records {
         let n_req = rec.config.cycles;
         m.cycles_per_episode = m.cycles_per_episode.max(n_req);
@@ -145,6 +181,7 @@ pub fn method_metrics(method: &str, records: &[&EpisodeRecord]) -> MethodMetrics
             m.attempted += 1;
             scored_t.push(c.compute_s);
             let budget = c.budget_s.unwrap_or(f64::INFINITY);
+            ratios.push(c.compute_s / budget);
             if c.compute_s <= budget {
                 m.online += 1;
                 online_t.push(c.compute_s);
@@ -217,5 +254,27 @@ pub fn method_metrics(method: &str, records: &[&EpisodeRecord]) -> MethodMetrics
     m.compute_median_s = quantile(&scored_t, 0.5);
     m.compute_p90_s = quantile(&scored_t, 0.9);
     m.compute_max_s = scored_t.iter().copied().fold(f64::NAN, f64::max);
+    (m.budget_sweep, m.min_budget_scale_95) =
+        budget_sweep(&ratios, m.attempted, &SWEEP_SCALES, 95.0);
     m
+}
+
+#[cfg(test)]
+mod sweep_tests {
+    use super::budget_sweep;
+
+    #[test]
+    fn the_sweep_counts_cycles_within_the_scaled_budget_over_all_attempted() {
+        // 10 attempted cycles: 9 converged with these computation/budget ratios, 1 failed
+        let ratios = [0.01, 0.02, 0.03, 0.05, 0.08, 0.1, 0.2, 0.5, 1.5];
+        let (sweep, min) = budget_sweep(&ratios, 10, &[1.0, 0.1, 0.05, 0.01], 80.0);
+        let pct: Vec<f64> = sweep.iter().map(|(_, p)| *p).collect();
+        assert_eq!(pct, vec![80.0, 60.0, 40.0, 10.0]);
+        // 8 of 10 online needs the 8th smallest ratio
+        assert_eq!(min, Some(0.5));
+        // 95 % is out of reach with one failure in ten
+        assert_eq!(budget_sweep(&ratios, 10, &[1.0], 95.0).1, None);
+        // nothing attempted: no scale
+        assert_eq!(budget_sweep(&[], 0, &[1.0], 95.0).1, None);
+    }
 }

@@ -6,7 +6,7 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use crate::eval::{file_stem, write_json, write_text, EvalOutcome};
-use crate::metrics::{quantile, MethodMetrics};
+use crate::metrics::{quantile, MethodMetrics, SWEEP_SCALES};
 use crate::record::EpisodeRecord;
 use crate::svg::{Chart, PALETTE};
 
@@ -186,6 +186,29 @@ pub fn markdown(
             }
         );
     }
+    let _ = writeln!(
+        s,
+        "\n## Budget sweep (online % of attempted cycles with every budget × s)\n\n\
+         Exact from the records: over-budget cycles execute, so a smaller budget changes which \
+         cycles are online, not the walk.\n"
+    );
+    let _ = write!(s, "| method |");
+    for sc in SWEEP_SCALES {
+        let _ = write!(s, " s = {sc} |");
+    }
+    let _ = writeln!(s, " smallest s with ≥ 95 % online |");
+    let _ = writeln!(s, "|---|{}---|", "---|".repeat(SWEEP_SCALES.len()));
+    for m in metrics {
+        let _ = write!(s, "| {} |", m.method);
+        for (_, v) in &m.budget_sweep {
+            let _ = write!(s, " {} |", f1(*v));
+        }
+        let min = m
+            .min_budget_scale_95
+            .map(|v| format!("{v:.3}"))
+            .unwrap_or_else(|| "none (too many failures)".into());
+        let _ = writeln!(s, " {min} |");
+    }
     if !plots.is_empty() {
         let _ = writeln!(s, "\n## Plots\n");
         for (title, file) in plots {
@@ -197,6 +220,38 @@ pub fn markdown(
 
 /// Points of a line chart.
 type Series = Vec<(f64, f64)>;
+
+/// Online % against the budget scale, one line per method, with the 95 % line.
+pub fn budget_sweep_chart(metrics: &[MethodMetrics]) -> String {
+    let mut c = Chart::new(
+        "Budget sweep: online cycles when every budget is scaled by s",
+        "budget scale s",
+        "online cycles (%)",
+        (0.0, 1.0),
+        (0.0, 100.0),
+    );
+    c.line(&[(0.0, 95.0), (1.0, 95.0)], "#999999", true);
+    for (k, m) in metrics.iter().enumerate() {
+        let colour = PALETTE[k % PALETTE.len()];
+        let pts: Series = m
+            .budget_sweep
+            .iter()
+            .filter(|(_, v)| v.is_finite())
+            .copied()
+            .collect();
+        c.line(&pts, colour, false);
+        for (x, y) in &pts {
+            c.marker(
+                *x,
+                *y,
+                colour,
+                &format!("{}: s = {x}, {y:.1} % online", m.method),
+            );
+        }
+        c.legend(&m.method, colour);
+    }
+    c.render()
+}
 
 /// Median over episodes of the computation time and of the budget at each cycle index.
 fn per_cycle_medians(records: &[EpisodeRecord], cycles: usize) -> (Series, Series) {
@@ -407,6 +462,11 @@ pub fn write_report(dir: &Path, ctx: &ReportContext, out: &EvalOutcome) -> Resul
         "Computation-time distribution".to_string(),
         "compute_time_histogram.svg".to_string(),
     ));
+    write_text(
+        &dir.join("budget_sweep.svg"),
+        &budget_sweep_chart(&out.metrics),
+    )?;
+    plots.push(("Budget sweep".to_string(), "budget_sweep.svg".to_string()));
     for (name, recs) in names.iter().zip(&out.records) {
         if let Some(first) = recs.first() {
             let f = format!("time_bars_{}.svg", file_stem(name));
