@@ -11,6 +11,7 @@ use lgrhp_sqp::SqpSettings;
 mod data_cmd;
 mod incremental_cmd;
 mod run_cmd;
+mod tables_cmd;
 mod terrain_cmd;
 mod train_cmd;
 
@@ -30,6 +31,9 @@ USAGE:
     lgrhp dataset generate|merge ...        oracle training data from n = 4 rollouts (lgrhp dataset --help)
     lgrhp train --data DIR... --out MODEL_DIR
                                             train an oracle with candle (lgrhp train --help)
+    lgrhp train incremental --data DIR... --terrains MANIFEST --out DIR
+                                            incremental training, Table VI (lgrhp train incremental --help)
+    lgrhp tables --out DIR                  the paper's Tables I-VI in one report (lgrhp tables --help)
 
 SOLVE OPTIONS:
     --friction pyramid|cone   friction model (default pyramid, the authors'; cone is exact)
@@ -281,6 +285,10 @@ fn main() -> ExitCode {
             Err(e) => fail(e),
         },
         Some("train") => match train_cmd::run(&args[1..]) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => fail(e),
+        },
+        Some("tables") => match tables_cmd::run(&args[1..]) {
             Ok(()) => ExitCode::SUCCESS,
             Err(e) => fail(e),
         },

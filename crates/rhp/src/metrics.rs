@@ -26,7 +26,9 @@ pub const SCORE_START: usize = 2;
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct MeanStd {
+    #[serde(deserialize_with = "nan_if_null")]
     pub mean: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub std: f64,
     pub count: usize,
 }
@@ -77,15 +79,21 @@ pub struct MethodMetrics {
     pub online: usize,
     pub time_out: usize,
     pub fail: usize,
+    #[serde(deserialize_with = "nan_if_null")]
     pub online_pct: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub time_out_pct: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub fail_pct: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub offline_pct: f64,
     // Table II
     pub online_compute_s: MeanStd,
     pub online_budget_s: MeanStd,
     // Table III
+    #[serde(deserialize_with = "nan_if_null")]
     pub consecutive_online_mean: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub consecutive_online_ci95: f64,
     pub consecutive_online_episodes: usize,
     // Table V
@@ -97,9 +105,11 @@ pub struct MethodMetrics {
     /// Every cycle planned (0 and 1 included): converged / planned.
     pub cycles_planned: usize,
     pub cycles_converged: usize,
+    #[serde(deserialize_with = "nan_if_null")]
     pub convergence_pct: f64,
     /// Episodes whose every requested cycle converged.
     pub episodes_completed: usize,
+    #[serde(deserialize_with = "nan_if_null")]
     pub completed_pct: f64,
     pub cold_fallbacks: usize,
     /// Cycles that ended `near_optimal` (counted in `cycles_converged`).
@@ -108,8 +118,11 @@ pub struct MethodMetrics {
     pub plans_checked: usize,
     pub check_failures: usize,
     /// Computation time of the scored cycles (s).
+    #[serde(deserialize_with = "nan_if_null")]
     pub compute_median_s: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub compute_p90_s: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub compute_max_s: f64,
     /// Failures by solver status.
     pub failure_statuses: std::collections::BTreeMap<String, usize>,
@@ -137,6 +150,9 @@ pub fn budget_sweep(
 ) -> (Vec<(f64, f64)>, Option<f64>) {
     let mut r: Vec<f64> = ratios.iter().copied().filter(|x| !x.is_nan()).collect();
     r.sort_by(f64::total_cmp);
+    if attempted == 0 {
+        return (Vec::new(), None);
+    }
     let sweep = scales
         .iter()
         .map(|&s| (s, pct(r.iter().filter(|&&x| x <= s).count(), attempted)))
@@ -148,6 +164,11 @@ pub fn budget_sweep(
         Some(r[need.max(1) - 1])
     };
     (sweep, min)
+}
+
+/// NaN (no data) is written as JSON `null`; read it back as NaN.
+fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
 }
 
 fn pct(a: usize, b: usize) -> f64 {
@@ -276,5 +297,16 @@ mod sweep_tests {
         assert_eq!(budget_sweep(&ratios, 10, &[1.0], 95.0).1, None);
         // nothing attempted: no scale
         assert_eq!(budget_sweep(&[], 0, &[1.0], 95.0).1, None);
+    }
+
+    #[test]
+    fn metrics_without_scored_cycles_survive_a_json_round_trip() {
+        // NaN (no data) is written as null and must read back as NaN, not fail
+        let m = super::method_metrics("none", &[]);
+        assert!(m.online_pct.is_nan());
+        let text = serde_json::to_string(&m).unwrap();
+        let back: super::MethodMetrics = serde_json::from_str(&text).unwrap();
+        assert!(back.online_pct.is_nan() && back.online_compute_s.mean.is_nan());
+        assert_eq!(back.attempted, 0);
     }
 }

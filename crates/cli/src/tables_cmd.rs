@@ -1,0 +1,408 @@
+//! `lgrhp tables`: the paper's Tables I–VI in one Markdown report, LG-RHP beside the baselines.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use lgrhp_rhp::eval::write_text;
+use lgrhp_rhp::metrics::MethodMetrics;
+
+pub const USAGE: &str = "\
+lgrhp tables --out DIR [OPTIONS]
+    Regenerates the paper's Tables I-VI as DIR/report.md (with plots): `lgrhp eval` of the CS1
+    and CS2 test terrains (DIR/cs1, DIR/cs2, each a full evaluation report), the budget sweep,
+    Table VI from `lgrhp train incremental` directories, and optionally one oracle for both
+    terrain kinds against the two separate ones (DIR/cs1-both, DIR/cs2-both). A suite whose
+    DIR/<suite>/metrics.json exists is reused (delete it, or pass --rerun, to run it again).
+
+OPTIONS:
+    --cs1 MANIFEST            moderate suite (default terrains/cs1/manifest.json; `none` skips it)
+    --cs2 MANIFEST            large-slope suite (default terrains/cs2/manifest.json; `none` skips)
+    --cs1-methods M,...       default long:2,lg-rhp (long:2 is the paper's 1-step-PH baseline)
+    --cs2-methods M,...       default long:3,lg-rhp (long:3 is the paper's 2-step-PH baseline)
+    --oracle-cs1 DIR          LG-RHP's oracle on CS1 (default: the shipped default)
+    --oracle-cs2 DIR          LG-RHP's oracle on CS2 (default: the shipped default)
+    --oracle-both DIR         an oracle trained on both kinds, evaluated on both suites
+    --incremental-cs1 DIR     a `train incremental` output for Table VI (CS1)
+    --incremental-cs2 DIR     the same for CS2
+    --jobs J                  worker threads (default: the machine's cores)
+    --limit K                 only the first K terrains of each suite (a quick look)
+    --cycles C                cycles per episode (default: each suite's)
+    --rerun                   run every evaluation again
+";
+
+/// The paper's figures: (table, method, columns).
+const PAPER_I: [(&str, [f64; 4]); 2] = [
+    ("LG-RHP", [99.05, 98.63, 0.42, 0.95]),
+    ("Baseline (1-step PH)", [99.9, 51.21, 48.69, 0.1]),
+];
+const PAPER_IV: [(&str, [f64; 4]); 2] = [
+    ("LG-RHP", [95.99, 95.0, 0.99, 4.01]),
+    ("Baseline (2-step PH)", [99.5, 7.99, 91.51, 0.5]),
+];
+const PAPER_V: [(&str, [f64; 3]); 2] = [
+    ("LG-RHP", [76.1, 3.8, 20.1]),
+    ("Baseline (2-step PH)", [0.0, 98.4, 1.6]),
+];
+
+struct Suite {
+    name: &'static str,
+    manifest: String,
+    methods: String,
+    oracle: Option<String>,
+}
+
+pub fn run(args: &[String]) -> Result<(), String> {
+    if args.is_empty() || args.iter().any(|a| a == "--help" || a == "-h") {
+        print!("{USAGE}");
+        return Ok(());
+    }
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let mut cs1 = Suite {
+        name: "cs1",
+        manifest: root
+            .join("terrains/cs1/manifest.json")
+            .display()
+            .to_string(),
+        methods: "long:2,lg-rhp".into(),
+        oracle: None,
+    };
+    let mut cs2 = Suite {
+        name: "cs2",
+        manifest: root
+            .join("terrains/cs2/manifest.json")
+            .display()
+            .to_string(),
+        methods: "long:3,lg-rhp".into(),
+        oracle: None,
+    };
+    let (mut out, mut both, mut inc1, mut inc2) = (None, None, None, None);
+    let (mut jobs, mut limit, mut cycles, mut rerun) = (None, None, None, false);
+    let mut i = 0;
+    while i < args.len() {
+        let a = args[i].as_str();
+        let mut val = || {
+            i += 1;
+            args.get(i)
+                .cloned()
+                .ok_or_else(|| format!("{a} needs a value"))
+        };
+        match a {
+            "--out" => out = Some(PathBuf::from(val()?)),
+            "--cs1" => cs1.manifest = val()?,
+            "--cs2" => cs2.manifest = val()?,
+            "--cs1-methods" => cs1.methods = val()?,
+            "--cs2-methods" => cs2.methods = val()?,
+            "--oracle-cs1" => cs1.oracle = Some(val()?),
+            "--oracle-cs2" => cs2.oracle = Some(val()?),
+            "--oracle-both" => both = Some(val()?),
+            "--incremental-cs1" => inc1 = Some(PathBuf::from(val()?)),
+            "--incremental-cs2" => inc2 = Some(PathBuf::from(val()?)),
+            "--jobs" => jobs = Some(val()?),
+            "--limit" => limit = Some(val()?),
+            "--cycles" => cycles = Some(val()?),
+            "--rerun" => rerun = true,
+            s => {
+                return Err(format!(
+                    "tables: unknown option {s} (see lgrhp tables --help)"
+                ))
+            }
+        }
+        i += 1;
+    }
+    let out = out.ok_or("tables needs --out DIR")?;
+    for d in [&inc1, &inc2].into_iter().flatten() {
+        if !d.join("incremental.json").exists() {
+            return Err(format!(
+                "{}: no incremental.json (an output directory of lgrhp train incremental)",
+                d.display()
+            ));
+        }
+    }
+    let mut results: Vec<(&str, Vec<MethodMetrics>)> = Vec::new();
+    let mut runs: Vec<(String, String, String, Option<String>)> = Vec::new();
+    for s in [&cs1, &cs2] {
+        if s.manifest != "none" {
+            runs.push((
+                s.name.into(),
+                s.manifest.clone(),
+                s.methods.clone(),
+                s.oracle.clone(),
+            ));
+            if let Some(b) = &both {
+                runs.push((
+                    format!("{}-both", s.name),
+                    s.manifest.clone(),
+                    "lg-rhp".into(),
+                    Some(b.clone()),
+                ));
+            }
+        }
+    }
+    for (name, manifest, methods, oracle) in &runs {
+        let dir = out.join(name);
+        if rerun || !dir.join("metrics.json").exists() {
+            let mut a: Vec<String> = vec![
+                "--terrains".into(),
+                manifest.clone(),
+                "--method".into(),
+                methods.clone(),
+                "--out".into(),
+                dir.display().to_string(),
+                "--title".into(),
+                format!("lgrhp tables: {name}"),
+            ];
+            if let Some(o) = oracle {
+                a.extend(["--oracle".into(), o.clone()]);
+            }
+            if let Some(j) = &jobs {
+                a.extend(["--jobs".into(), j.clone()]);
+            }
+            if let Some(k) = &limit {
+                a.extend(["--limit".into(), k.clone()]);
+            }
+            if let Some(c) = &cycles {
+                a.extend(["--cycles".into(), c.clone()]);
+            }
+            eprintln!("tables: {name}: lgrhp eval {}", a.join(" "));
+            crate::run_cmd::eval(&a)?;
+        } else {
+            eprintln!(
+                "tables: {name}: reusing {}",
+                dir.join("metrics.json").display()
+            );
+        }
+        let text = std::fs::read_to_string(dir.join("metrics.json"))
+            .map_err(|e| format!("{}: {e}", dir.display()))?;
+        let m: Vec<MethodMetrics> = serde_json::from_str(&text)
+            .map_err(|e| format!("{}/metrics.json: {e}", dir.display()))?;
+        let key: &str = match name.as_str() {
+            "cs1" => "cs1",
+            "cs2" => "cs2",
+            "cs1-both" => "cs1-both",
+            _ => "cs2-both",
+        };
+        results.push((key, m));
+    }
+    let md = report(&results, inc1.as_deref(), inc2.as_deref(), &both)?;
+    std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
+    write_text(&out.join("report.md"), &md)?;
+    eprintln!("tables: {}", out.join("report.md").display());
+    Ok(())
+}
+
+fn f(v: f64, digits: usize) -> String {
+    if v.is_finite() {
+        format!("{v:.digits$}")
+    } else {
+        "n/a".into()
+    }
+}
+
+fn cycle_table(s: &mut String, ms: &[MethodMetrics], paper: &[(&str, [f64; 4])]) {
+    let _ = writeln!(s, "| method | attempted | offline % | online % | time out % | fail % |\n|---|---|---|---|---|---|");
+    for (name, v) in paper {
+        let _ = writeln!(
+            s,
+            "| paper: {name} | | {} | {} | {} | {} |",
+            v[0], v[1], v[2], v[3]
+        );
+    }
+    for m in ms {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} | {} | {} |",
+            m.method,
+            m.attempted,
+            f(m.offline_pct, 2),
+            f(m.online_pct, 2),
+            f(m.time_out_pct, 2),
+            f(m.fail_pct, 2)
+        );
+    }
+}
+
+fn report(
+    results: &[(&str, Vec<MethodMetrics>)],
+    inc1: Option<&Path>,
+    inc2: Option<&Path>,
+    both: &Option<String>,
+) -> Result<String, String> {
+    let get = |k: &str| {
+        results
+            .iter()
+            .find(|(n, _)| *n == k)
+            .map(|(_, m)| m.as_slice())
+    };
+    let mut s = String::from("# lgrhp: the paper's Tables I–VI\n\n");
+    let _ = writeln!(
+        s,
+        "Held-out test terrains, the paper's budget (motion duration of the previous cycle), cycles 0 and 1 not scored. \
+         Each suite's full report (plots, Fig. 5 time bars, per-status failures) is in its directory: [cs1](cs1/report.md), [cs2](cs2/report.md).\n"
+    );
+    if let Some(ms) = get("cs1") {
+        let _ = writeln!(s, "## Table I: cycle-wise success, CS1 (moderate slopes)\n");
+        cycle_table(&mut s, ms, &PAPER_I);
+        let _ = writeln!(
+            s,
+            "\n## Table II: computation time against budget, online cycles\n"
+        );
+        let _ = writeln!(s, "| suite | method | computation (s) | budget (s) | share of the budget |\n|---|---|---|---|---|");
+        let _ = writeln!(
+            s,
+            "| CS1 | paper: LG-RHP | 0.37 ± 0.19 | 1.97 ± 0.23 | 19 % |"
+        );
+        let _ = writeln!(
+            s,
+            "| CS2 | paper: LG-RHP | 0.36 ± 0.23 | 2.01 ± 0.48 | 18 % |"
+        );
+        for (suite, key) in [("CS1", "cs1"), ("CS2", "cs2")] {
+            for m in get(key).unwrap_or(&[]) {
+                let (c, b) = (&m.online_compute_s, &m.online_budget_s);
+                let _ = writeln!(
+                    s,
+                    "| {suite} | {} | {} ± {} | {} ± {} | {} % |",
+                    m.method,
+                    f(c.mean, 3),
+                    f(c.std, 3),
+                    f(b.mean, 3),
+                    f(b.std, 3),
+                    f(100.0 * c.mean / b.mean, 1)
+                );
+            }
+        }
+        let _ = writeln!(
+            s,
+            "\n## Table III: consecutive online cycles from cycle 2 (95 % CI, max 28), CS1\n"
+        );
+        let _ = writeln!(s, "| method | episodes | mean ± CI |\n|---|---|---|");
+        let _ = writeln!(
+            s,
+            "| paper: LG-RHP | | 23.5 ± 2.0 |\n| paper: Baseline (1-step PH) | | 0.6 ± 0.3 |"
+        );
+        for m in ms {
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} ± {} |",
+                m.method,
+                m.consecutive_online_episodes,
+                f(m.consecutive_online_mean, 2),
+                f(m.consecutive_online_ci95, 2)
+            );
+        }
+    }
+    if let Some(ms) = get("cs2") {
+        let _ = writeln!(s, "\n## Table IV: cycle-wise success, CS2 (large slope)\n");
+        cycle_table(&mut s, ms, &PAPER_IV);
+        let _ = writeln!(s, "\n## Table V: episodic success, CS2\n");
+        let _ = writeln!(
+            s,
+            "| method | episodes | success % | time out % | fail % |\n|---|---|---|---|---|"
+        );
+        for (name, v) in PAPER_V {
+            let _ = writeln!(s, "| paper: {name} | | {} | {} | {} |", v[0], v[1], v[2]);
+        }
+        for m in ms {
+            // no episode counted: n/a, not 0 %
+            let c = if m.episodic_counted == 0 {
+                f64::NAN
+            } else {
+                m.episodic_counted as f64
+            };
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} | {} | {} |",
+                m.method,
+                m.episodic_counted,
+                f(100.0 * m.episodic_success as f64 / c, 1),
+                f(100.0 * m.episodic_time_out as f64 / c, 1),
+                f(100.0 * m.episodic_fail as f64 / c, 1)
+            );
+        }
+    }
+    let _ = writeln!(
+        s,
+        "\n## Table VI: incremental training, episodic success on the training terrains\n"
+    );
+    let _ = writeln!(s, "Paper: CS1 67.2, 76.2, 80.3, 81.8, 82.1 %; CS2 71.5, 75.3, 79.5, 80.4, 81.0 % (iterations 1–5).\n");
+    let mut any = false;
+    for (kind, dir) in [("CS1", inc1), ("CS2", inc2)] {
+        let Some(dir) = dir else { continue };
+        any = true;
+        let v: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(dir.join("incremental.json"))
+                .map_err(|e| format!("{}: {e}", dir.display()))?,
+        )
+        .map_err(|e| format!("{}/incremental.json: {e}", dir.display()))?;
+        let _ = writeln!(s, "{kind} ({}):\n", dir.display());
+        let _ = writeln!(
+            s,
+            "| iteration | training points | episodes completed | success % |\n|---|---|---|---|"
+        );
+        for r in v["iterations"].as_array().into_iter().flatten() {
+            let _ = writeln!(
+                s,
+                "| {} | {} | {}/{} | {} |",
+                r["iteration"],
+                r["points"],
+                r["completed"],
+                r["episodes"],
+                r["success_pct"]
+                    .as_f64()
+                    .map(|x| f(x, 1))
+                    .unwrap_or_default()
+            );
+        }
+        let _ = writeln!(s);
+    }
+    if !any {
+        let _ = writeln!(
+            s,
+            "(no --incremental-cs1/--incremental-cs2 directory given)"
+        );
+    }
+    let _ = writeln!(s, "\n## Budget sweep: online % with every budget × s\n");
+    let _ = writeln!(s, "| suite | method | smallest s with ≥ 95 % online | online % at s = 1, 0.5, 0.25, 0.2, 0.15, 0.1, 0.05, 0.02 |\n|---|---|---|---|");
+    for (key, ms) in results {
+        for m in ms {
+            let sweep: Vec<String> = m.budget_sweep.iter().map(|(_, v)| f(*v, 1)).collect();
+            let _ = writeln!(
+                s,
+                "| {key} | {} | {} | {} |",
+                m.method,
+                m.min_budget_scale_95
+                    .map(|v| f(v, 3))
+                    .unwrap_or_else(|| "none".into()),
+                sweep.join(", ")
+            );
+        }
+    }
+    let _ = writeln!(
+        s,
+        "\nPlots: [CS1](cs1/budget_sweep.svg), [CS2](cs2/budget_sweep.svg)."
+    );
+    if let Some(b) = both {
+        let _ = writeln!(
+            s,
+            "\n## One oracle for both terrain kinds ({b}) against the separate ones\n"
+        );
+        let _ = writeln!(
+            s,
+            "| suite | oracle | offline % | online % | episodes completed |\n|---|---|---|---|---|"
+        );
+        for (suite, sep, comb) in [("CS1", "cs1", "cs1-both"), ("CS2", "cs2", "cs2-both")] {
+            for (label, key) in [("separate", sep), ("both kinds", comb)] {
+                if let Some(m) = get(key).and_then(|ms| ms.iter().find(|m| m.method == "lg-rhp")) {
+                    let _ = writeln!(
+                        s,
+                        "| {suite} | {label} | {} | {} | {}/{} |",
+                        f(m.offline_pct, 2),
+                        f(m.online_pct, 2),
+                        m.episodes_completed,
+                        m.episodes
+                    );
+                }
+            }
+        }
+    }
+    Ok(s)
+}

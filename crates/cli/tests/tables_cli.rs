@@ -1,0 +1,81 @@
+//! `lgrhp tables` on a small sample: the report carries the paper's rows beside the measured
+//! ones, and the measured ones are those of the suites' metrics.json.
+
+use std::path::Path;
+use std::process::Command;
+
+const BIN: &str = env!("CARGO_BIN_EXE_lgrhp");
+
+#[test]
+fn tables_put_measured_rows_beside_the_papers() {
+    let out = std::env::temp_dir().join(format!("lgrhp_tables_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let o = Command::new(BIN)
+        .args([
+            "tables",
+            "--out",
+            &out.display().to_string(),
+            "--cs1-methods",
+            "long:2,lg-rhp",
+            "--cs2-methods",
+            "long:1",
+            "--limit",
+            "1",
+            "--cycles",
+            "4",
+            "--jobs",
+            "2",
+        ])
+        .output()
+        .expect("run lgrhp");
+    assert!(
+        o.status.success(),
+        "lgrhp tables failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    for t in [
+        "Table I:",
+        "Table II:",
+        "Table III:",
+        "Table IV:",
+        "Table V:",
+        "Table VI:",
+        "Budget sweep",
+    ] {
+        assert!(report.contains(t), "{t} missing from the report");
+    }
+    assert!(report.contains("| paper: LG-RHP | | 99.05 | 98.63 | 0.42 | 0.95 |"));
+    // the lg-rhp row of Table I is the suite's own metrics
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("cs1/metrics.json")).unwrap())
+            .unwrap();
+    let lg = m
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|x| x["method"] == "lg-rhp")
+        .expect("lg-rhp evaluated");
+    let row = format!(
+        "| lg-rhp | {} | {:.2} | {:.2} |",
+        lg["attempted"],
+        lg["offline_pct"].as_f64().unwrap(),
+        lg["online_pct"].as_f64().unwrap()
+    );
+    assert!(report.contains(&row), "no row `{row}` in\n{report}");
+    assert!(Path::new(&out.join("cs2/report.md")).exists());
+    // a second run reuses the evaluations (no episode is run again)
+    let again = Command::new(BIN)
+        .args([
+            "tables",
+            "--out",
+            &out.display().to_string(),
+            "--limit",
+            "1",
+        ])
+        .output()
+        .unwrap();
+    assert!(again.status.success());
+    assert!(String::from_utf8_lossy(&again.stderr).contains("reusing"));
+    let _ = std::fs::remove_dir_all(&out);
+}
