@@ -217,11 +217,12 @@ fn generate(args: &[String]) -> Result<(), String> {
     Ok(())
 }
 
+/// (seed, terrain) pairs, where they came from, and the suite's generator kind.
+pub type TrainingTerrains = (Vec<(u64, TerrainFile)>, String, GeneratorKind);
+
 /// The training terrains of a suite manifest (the test split is refused: it is held out), with
 /// the name of where they came from and the suite's generator kind.
-pub fn training_terrains(
-    manifest: &str,
-) -> Result<(Vec<(u64, TerrainFile)>, String, GeneratorKind), String> {
+pub fn training_terrains(manifest: &str) -> Result<TrainingTerrains, String> {
     let path = manifest.split('#').next().unwrap_or(manifest);
     if manifest.contains("#test") {
         return Err("the test split is held out; training data comes from #train only".into());

@@ -11,6 +11,7 @@ use lgrhp_sqp::SqpSettings;
 mod data_cmd;
 mod incremental_cmd;
 mod run_cmd;
+mod serve_cmd;
 mod tables_cmd;
 mod terrain_cmd;
 mod train_cmd;
@@ -34,6 +35,8 @@ USAGE:
     lgrhp train incremental --data DIR... --terrains MANIFEST --out DIR
                                             incremental training, Table VI (lgrhp train incremental --help)
     lgrhp tables --out DIR                  the paper's Tables I-VI in one report (lgrhp tables --help)
+    lgrhp serve [--addr 127.0.0.1:8080] [--db FILE]
+                                            the interactive planner: web UI, REST, WebSocket (lgrhp serve --help)
 
 SOLVE OPTIONS:
     --friction pyramid|cone   friction model (default pyramid, the authors'; cone is exact)
@@ -289,6 +292,10 @@ fn main() -> ExitCode {
             Err(e) => fail(e),
         },
         Some("tables") => match tables_cmd::run(&args[1..]) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => fail(e),
+        },
+        Some("serve") => match serve_cmd::run(&args[1..]) {
             Ok(()) => ExitCode::SUCCESS,
             Err(e) => fail(e),
         },

@@ -1,0 +1,434 @@
+//! Episode runs over REST: `POST /api/episodes` answers 202 at once and a background task plans
+//! the cycles one at a time on the worker pool, checking its cancel flag between cycles; the run
+//! and its record are written to SQLite when it ends.
+
+use std::collections::HashMap;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use axum::extract::{Query, State};
+use axum::http::{header, StatusCode};
+use axum::response::{IntoResponse, Response};
+use axum::Json;
+use lgrhp_rhp::{Episode, EpisodeConfig, Method, Predictor, WarmStart};
+use lgrhp_terrain::file::TerrainFile;
+use serde::Deserialize;
+use serde_json::{json, Value};
+
+use crate::db::{EpisodeRow, NewEpisode};
+use crate::error::{parse_json, TextBody};
+use crate::rest::{validate_terrain, IdPath};
+use crate::{ApiError, AppState};
+
+/// Default cycles of an episode or a session when the request names none.
+pub const DEFAULT_CYCLES: usize = 10;
+
+/// The method of a request: `"long"` / `"lg-rhp"` with the fields beside it, or the record's
+/// own form `{"kind": "long", "lookahead": 2}`.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(untagged)]
+pub enum MethodField {
+    Name(String),
+    Full(Method),
+}
+
+/// What an episode (REST) or a session (WebSocket) is planned with.
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EpisodeSpec {
+    /// A saved terrain, or a terrain file inline (exactly one of them).
+    pub terrain_id: Option<i64>,
+    pub terrain: Option<Value>,
+    /// `long` (default) or `lg-rhp`, or `{"kind": ...}`.
+    pub method: Option<MethodField>,
+    /// Steps per cycle of `long` (default 2).
+    pub lookahead: Option<usize>,
+    /// The oracle of `lg-rhp` (default `default`).
+    pub oracle: Option<String>,
+    /// LG-RHP's timing slack in (0, 1) (default: the paper's for the terrain).
+    pub slack: Option<f64>,
+    /// Cycles to plan (default 10).
+    pub cycles: Option<usize>,
+    /// Budget of cycle r = this × the motion duration of cycle r−1 (default 1).
+    pub budget_scale: Option<f64>,
+    /// `two-back` (default), `shift` or `cold`.
+    pub warm_start: Option<String>,
+    /// `pyramid` (default) or `cone`.
+    pub friction: Option<String>,
+    /// `realtime` (default), `offline` or `data`.
+    pub preset: Option<String>,
+}
+
+/// A checked episode, ready to plan.
+pub struct Prepared {
+    pub terrain_id: Option<i64>,
+    pub file: TerrainFile,
+    pub config: EpisodeConfig,
+    pub oracle: Option<Arc<dyn Predictor>>,
+    pub episode: Episode,
+}
+
+impl EpisodeSpec {
+    /// The terrain and the configuration, checked against the server's limits; each problem a
+    /// 400 (404 for an unknown terrain id) naming the field.
+    pub fn prepare(&self, s: &AppState) -> Result<Prepared, ApiError> {
+        let (terrain_id, file) = match (&self.terrain_id, &self.terrain) {
+            (Some(_), Some(_)) => {
+                return Err(ApiError::bad_request(
+                    "give either terrain_id or terrain, not both",
+                ))
+            }
+            (None, None) => return Err(ApiError::bad_request(
+                "terrain: missing (give terrain_id, a saved terrain, or terrain, a terrain file)",
+            )),
+            (Some(id), None) => (
+                Some(*id),
+                s.db.terrain(*id)?.ok_or_else(|| {
+                    ApiError::not_found(format!("terrain_id: no terrain with id {id}"))
+                })?,
+            ),
+            (None, Some(v)) => {
+                let text = v.to_string();
+                let f = TerrainFile::from_json(&text)
+                    .map_err(|e| ApiError::bad_request(format!("terrain: {e}")))?;
+                (None, f)
+            }
+        };
+        validate_terrain(s, &file).map_err(|e| ApiError::bad_request(format!("terrain: {e}")))?;
+        let (method, oracle) = match &self.method {
+            Some(MethodField::Full(Method::LgRhp { oracle, slack })) => (
+                Method::LgRhp {
+                    oracle: oracle.clone(),
+                    slack: *slack,
+                },
+                Some(s.oracles.get(oracle)?),
+            ),
+            Some(MethodField::Full(m)) => (m.clone(), None),
+            None => (
+                Method::Long {
+                    lookahead: self.lookahead.unwrap_or(2),
+                },
+                None,
+            ),
+            Some(MethodField::Name(n)) if n == "long" => (
+                Method::Long {
+                    lookahead: self.lookahead.unwrap_or(2),
+                },
+                None,
+            ),
+            Some(MethodField::Name(n)) if n == "lg-rhp" => {
+                let name = self.oracle.clone().unwrap_or_else(|| "default".into());
+                let o = s.oracles.get(&name)?;
+                (
+                    Method::LgRhp {
+                        oracle: name,
+                        slack: self.slack,
+                    },
+                    Some(o),
+                )
+            }
+            Some(MethodField::Name(n)) => {
+                return Err(ApiError::bad_request(format!(
+                    "method: unknown method `{n}` (long or lg-rhp)"
+                )))
+            }
+        };
+        let n = method.lookahead();
+        if n > s.limits.max_lookahead {
+            return Err(ApiError::bad_request(format!(
+                "lookahead: {n} steps exceed this server's limit of {}",
+                s.limits.max_lookahead
+            )));
+        }
+        let cycles = self.cycles.unwrap_or(DEFAULT_CYCLES);
+        if cycles > s.limits.max_cycles {
+            return Err(ApiError::bad_request(format!(
+                "cycles: {cycles} exceed this server's limit of {}",
+                s.limits.max_cycles
+            )));
+        }
+        let warm_start = match &self.warm_start {
+            None => WarmStart::TwoBack,
+            Some(w) => w
+                .parse()
+                .map_err(|e| ApiError::bad_request(format!("warm_start: {e}")))?,
+        };
+        let config = EpisodeConfig {
+            method,
+            cycles,
+            budget_scale: self.budget_scale.unwrap_or(1.0),
+            warm_start,
+            cold_fallback: true,
+            friction: self.friction.clone().unwrap_or_else(|| "pyramid".into()),
+            preset: self.preset.clone().unwrap_or_else(|| "realtime".into()),
+        };
+        let episode = Episode::with_oracle(file.clone(), config.clone(), oracle.clone())
+            .map_err(|e| ApiError::bad_request(e.to_string()))?;
+        Ok(Prepared {
+            terrain_id,
+            file,
+            config,
+            oracle,
+            episode,
+        })
+    }
+}
+
+/// A run in progress.
+pub struct Job {
+    pub cancel: AtomicBool,
+    pub cycles_done: AtomicUsize,
+    /// Status of the last cycle planned.
+    pub last_status: Mutex<Option<String>>,
+}
+
+/// The runs in progress, by id.
+#[derive(Default)]
+pub struct Jobs {
+    map: Mutex<HashMap<i64, Arc<Job>>>,
+}
+
+impl Jobs {
+    fn lock(&self) -> std::sync::MutexGuard<'_, HashMap<i64, Arc<Job>>> {
+        self.map.lock().unwrap_or_else(|e| e.into_inner())
+    }
+    pub fn active(&self) -> usize {
+        self.lock().len()
+    }
+    pub fn get(&self, id: i64) -> Option<Arc<Job>> {
+        self.lock().get(&id).cloned()
+    }
+    pub fn cancel_all(&self) {
+        for j in self.lock().values() {
+            j.cancel.store(true, Ordering::Relaxed);
+        }
+    }
+    /// Waits until no run is in progress, at most `timeout`; whether none is left.
+    pub async fn wait_idle(&self, timeout: Duration) -> bool {
+        let t0 = Instant::now();
+        while self.active() > 0 {
+            if t0.elapsed() > timeout {
+                return false;
+            }
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+        true
+    }
+}
+
+fn parse_stored(text: &Option<String>) -> Value {
+    text.as_deref()
+        .and_then(|t| serde_json::from_str(t).ok())
+        .unwrap_or(Value::Null)
+}
+
+fn row_json(s: &AppState, row: &EpisodeRow) -> Value {
+    let job = s.jobs.get(row.id);
+    let done = job
+        .as_ref()
+        .map_or(row.cycles_done, |j| j.cycles_done.load(Ordering::Relaxed));
+    let mut v = json!({
+        "id": row.id,
+        "status": row.status,
+        "terrain_id": row.terrain_id,
+        "terrain_name": row.terrain_name,
+        "method": row.method,
+        "config": parse_stored(&Some(row.config.clone())),
+        "progress": {"cycles_done": done, "cycles_requested": row.cycles_requested},
+        "summary": parse_stored(&row.summary),
+        "error": row.error,
+        "created_at": row.created_at,
+        "updated_at": row.updated_at,
+    });
+    if let Some(j) = &job {
+        let last = j
+            .last_status
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .clone();
+        v["progress"]["last_status"] = json!(last);
+        v["cancel_requested"] = json!(j.cancel.load(Ordering::Relaxed));
+    }
+    if row.record.is_some() {
+        v["record"] = parse_stored(&row.record);
+    }
+    v
+}
+
+pub async fn create(
+    State(s): State<AppState>,
+    TextBody(text): TextBody,
+) -> Result<Response, ApiError> {
+    let spec: EpisodeSpec = parse_json("request body", &text)?;
+    let p = spec.prepare(&s)?;
+    let limit = s.limits.max_episodes;
+    // reserve the slot and write the row under the lock, so that the limit holds under races
+    let job = Arc::new(Job {
+        cancel: AtomicBool::new(false),
+        cycles_done: AtomicUsize::new(0),
+        last_status: Mutex::new(None),
+    });
+    let config_text = serde_json::to_string(&p.config).unwrap_or_default();
+    let id = {
+        let mut map = s.jobs.lock();
+        if map.len() >= limit {
+            return Err(ApiError::too_many(format!(
+                "{} episodes are already running (limit {limit}); retry when one ends or cancel one",
+                map.len()
+            )));
+        }
+        let id = s.db.insert_episode(&NewEpisode {
+            terrain_id: p.terrain_id,
+            terrain_name: &p.file.name,
+            method: &p.config.method.name(),
+            config: &config_text,
+            cycles_requested: p.config.cycles,
+        })?;
+        map.insert(id, job.clone());
+        id
+    };
+    tokio::spawn(run(s.clone(), id, job, p.episode));
+    Ok((
+        StatusCode::ACCEPTED,
+        [(header::LOCATION, format!("/api/episodes/{id}"))],
+        Json(json!({"id": id, "status": "queued", "url": format!("/api/episodes/{id}")})),
+    )
+        .into_response())
+}
+
+/// Plans the episode cycle by cycle, then writes its end.
+async fn run(s: AppState, id: i64, job: Arc<Job>, episode: Episode) {
+    let mut ep = Some(episode);
+    let mut error: Option<String> = None;
+    let mut cancelled = false;
+    let _ = s.db.episode_progress(id, "running", 0);
+    loop {
+        let Some(e) = ep.take() else { break };
+        if e.is_done() {
+            ep = Some(e);
+            break;
+        }
+        if job.cancel.load(Ordering::Relaxed) {
+            cancelled = true;
+            ep = Some(e);
+            break;
+        }
+        let mut e = e;
+        let out = s
+            .pool
+            .run(move || {
+                let r = e.step().map(|c| c.map(|c| c.result.status.clone()));
+                (e, r)
+            })
+            .await;
+        match out {
+            Ok((e, Ok(status))) => {
+                let n = e.cycles().len();
+                job.cycles_done.store(n, Ordering::Relaxed);
+                *job.last_status.lock().unwrap_or_else(|p| p.into_inner()) = status;
+                let _ = s.db.episode_progress(id, "running", n);
+                ep = Some(e);
+            }
+            Ok((e, Err(err))) => {
+                error = Some(err.to_string());
+                ep = Some(e);
+                break;
+            }
+            Err(err) => {
+                error = Some(err.message);
+                break;
+            }
+        }
+    }
+    let (status, done, summary, record) = match &ep {
+        Some(e) => {
+            let mut rec = e.record();
+            rec.summary.cancelled = cancelled;
+            let status = match (&error, cancelled) {
+                (Some(_), _) => "error",
+                (None, true) => "cancelled",
+                (None, false) => "done",
+            };
+            (
+                status,
+                rec.cycles.len(),
+                serde_json::to_string(&rec.summary).ok(),
+                serde_json::to_string(&rec).ok(),
+            )
+        }
+        None => ("error", job.cycles_done.load(Ordering::Relaxed), None, None),
+    };
+    let db_s = s.clone();
+    let err = error.clone();
+    let _ = tokio::task::spawn_blocking(move || {
+        db_s.db.finish_episode(
+            id,
+            status,
+            done,
+            summary.as_deref(),
+            record.as_deref(),
+            err.as_deref(),
+        )
+    })
+    .await;
+    s.jobs.lock().remove(&id);
+}
+
+pub async fn list(State(s): State<AppState>) -> Result<Json<Value>, ApiError> {
+    let rows = s.db.list_episodes()?;
+    Ok(Json(
+        json!({"episodes": rows.iter().map(|r| row_json(&s, r)).collect::<Vec<_>>()}),
+    ))
+}
+
+/// Query of `GET /api/episodes/{id}`.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GetQuery {
+    /// Include the record (default true).
+    pub record: Option<bool>,
+}
+
+pub async fn get(
+    State(s): State<AppState>,
+    IdPath(id): IdPath,
+    query: Result<Query<GetQuery>, axum::extract::rejection::QueryRejection>,
+) -> Result<Json<Value>, ApiError> {
+    let Query(q) = query.map_err(|e| ApiError::bad_request(format!("query: {}", e.body_text())))?;
+    let row =
+        s.db.episode(id, q.record.unwrap_or(true))?
+            .ok_or_else(|| ApiError::not_found(format!("no episode with id {id}")))?;
+    Ok(Json(row_json(&s, &row)))
+}
+
+pub async fn cancel(State(s): State<AppState>, IdPath(id): IdPath) -> Result<Response, ApiError> {
+    match s.jobs.get(id) {
+        Some(j) => {
+            j.cancel.store(true, Ordering::Relaxed);
+            Ok((
+                StatusCode::ACCEPTED,
+                Json(json!({"id": id, "status": "cancelling"})),
+            )
+                .into_response())
+        }
+        None => match s.db.episode(id, false)? {
+            Some(row) => Err(ApiError::conflict(format!(
+                "episode {id} is not running (status {})",
+                row.status
+            ))),
+            None => Err(ApiError::not_found(format!("no episode with id {id}"))),
+        },
+    }
+}
+
+pub async fn delete(State(s): State<AppState>, IdPath(id): IdPath) -> Result<StatusCode, ApiError> {
+    if let Some(j) = s.jobs.get(id) {
+        j.cancel.store(true, Ordering::Relaxed);
+    }
+    if s.db.delete_episode(id)? {
+        Ok(StatusCode::NO_CONTENT)
+    } else {
+        Err(ApiError::not_found(format!("no episode with id {id}")))
+    }
+}

@@ -1,0 +1,578 @@
+//! The interactive planner: an axum server (REST and WebSocket) over the planner, SQLite
+//! persistence, and the web UI.
+//!
+//! - [`app`] is the whole HTTP surface as a function of the state (`Router` + `oneshot` in the
+//!   tests, no socket needed); [`routes`] lists every route and is what the OpenAPI document
+//!   ([`openapi`]) is checked against;
+//! - [`rest`]: terrains, one-cycle solves and episode runs over JSON;
+//! - [`ws`] and [`session`]: the versioned WebSocket protocol (`docs/protocol/ws-protocol.schema.json`)
+//!   with shared sessions that several clients watch;
+//! - [`edit`]: terrain edits (move, tilt, vertices, insert, delete), validated;
+//! - [`db`]: terrains and runs in SQLite, written in transactions;
+//! - [`WorkerPool`]: every solve runs on `spawn_blocking` behind a semaphore, so the async
+//!   runtime keeps serving while the solver works.
+//!
+//! No mock planner: every cycle is planned by `lgrhp-rhp` / `lgrhp-ocp`.
+
+use std::collections::HashMap;
+use std::future::Future;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+use axum::extract::{DefaultBodyLimit, Request, State};
+use axum::http::{Method, StatusCode};
+use axum::middleware::Next;
+use axum::response::{IntoResponse, Response};
+use axum::routing::{on, MethodFilter, MethodRouter};
+use axum::Router;
+use lgrhp_rhp::Predictor;
+use lgrhp_terrain::file::TerrainFile;
+use serde::Serialize;
+use tokio::sync::Semaphore;
+
+pub mod db;
+pub mod edit;
+pub mod episodes;
+pub mod error;
+pub mod openapi;
+pub mod rest;
+pub mod session;
+pub mod ws;
+
+pub use error::ApiError;
+
+/// Version of the WebSocket protocol (the `"v"` field of every message).
+pub const PROTOCOL_VERSION: u32 = 1;
+/// The protocol's JSON Schema (also served at `/api/protocol/schema`).
+pub const PROTOCOL_SCHEMA: &str = include_str!("../../../docs/protocol/ws-protocol.schema.json");
+/// The terrain file's JSON Schema (a component of the OpenAPI document).
+pub const TERRAIN_SCHEMA: &str = include_str!("../../../schemas/terrain.schema.json");
+
+/// The demo terrains every new database starts with.
+pub const DEMO_TERRAINS: [(&str, &str); 4] = [
+    ("flat", include_str!("../../../terrains/demo/flat.json")),
+    (
+        "moderate",
+        include_str!("../../../terrains/demo/moderate.json"),
+    ),
+    (
+        "large-slope",
+        include_str!("../../../terrains/demo/large-slope.json"),
+    ),
+    (
+        "large-slope-sideways",
+        include_str!("../../../terrains/demo/large-slope-sideways.json"),
+    ),
+];
+
+const INDEX_HTML: &str = include_str!("../../../web/index.html");
+const APP_JS: &str = include_str!("../../../web/app.js");
+const STYLE_CSS: &str = include_str!("../../../web/style.css");
+
+/// What the server accepts; beyond each limit a request gets a 4xx (413, 400 or 429) saying so.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Limits {
+    /// Largest request body and WebSocket message (bytes).
+    pub max_body_bytes: usize,
+    /// Most contact patches in a terrain.
+    pub max_patches: usize,
+    /// Longest horizon (steps per cycle) of a solve, an episode or a session.
+    pub max_lookahead: usize,
+    /// Most cycles of an episode or a session.
+    pub max_cycles: usize,
+    /// Most REST episodes queued or running at once (429 beyond).
+    pub max_episodes: usize,
+    /// Most WebSocket sessions at once.
+    pub max_sessions: usize,
+    /// Most WebSocket connections at once (429 on the upgrade beyond).
+    pub max_connections: usize,
+    /// Most one-cycle solves waiting for a worker (429 beyond).
+    pub max_queued_solves: usize,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Limits {
+            max_body_bytes: 2 * 1024 * 1024,
+            max_patches: 400,
+            max_lookahead: 4,
+            max_cycles: 200,
+            max_episodes: 8,
+            max_sessions: 32,
+            max_connections: 64,
+            max_queued_solves: 16,
+        }
+    }
+}
+
+/// How the server runs.
+#[derive(Clone, Debug)]
+pub struct ServerConfig {
+    /// The SQLite file (`:memory:` for a private in-memory database).
+    pub db_path: PathBuf,
+    /// Required on every API route and the WebSocket upgrade when set.
+    pub token: Option<String>,
+    /// Solver threads (the bounded worker pool).
+    pub workers: usize,
+    pub limits: Limits,
+    /// The oracle named `default`; other names are directories beside it.
+    pub oracle_dir: PathBuf,
+}
+
+impl ServerConfig {
+    pub fn new(db_path: impl Into<PathBuf>, oracle_dir: impl Into<PathBuf>) -> Self {
+        ServerConfig {
+            db_path: db_path.into(),
+            token: None,
+            workers: 2,
+            limits: Limits::default(),
+            oracle_dir: oracle_dir.into(),
+        }
+    }
+}
+
+/// Runs blocking solver work on `spawn_blocking`, at most `workers` at a time.
+pub struct WorkerPool {
+    sem: Arc<Semaphore>,
+    workers: usize,
+    waiting: AtomicUsize,
+    busy: Arc<AtomicUsize>,
+}
+
+impl WorkerPool {
+    pub fn new(workers: usize) -> Self {
+        let workers = workers.max(1);
+        WorkerPool {
+            sem: Arc::new(Semaphore::new(workers)),
+            workers,
+            waiting: AtomicUsize::new(0),
+            busy: Arc::new(AtomicUsize::new(0)),
+        }
+    }
+
+    pub fn workers(&self) -> usize {
+        self.workers
+    }
+    /// Workers solving now.
+    pub fn busy(&self) -> usize {
+        self.busy.load(Ordering::Relaxed)
+    }
+    /// Tasks waiting for a worker.
+    pub fn waiting(&self) -> usize {
+        self.waiting.load(Ordering::Relaxed)
+    }
+
+    /// Runs `f` on a worker once one is free. The worker stays taken until `f` returns, even if
+    /// the caller stops waiting (a solve cannot be interrupted half-way). A panic in `f` is a
+    /// 500, not a crash.
+    pub async fn run<T: Send + 'static>(
+        &self,
+        f: impl FnOnce() -> T + Send + 'static,
+    ) -> Result<T, ApiError> {
+        self.waiting.fetch_add(1, Ordering::Relaxed);
+        let permit = self.sem.clone().acquire_owned().await;
+        self.waiting.fetch_sub(1, Ordering::Relaxed);
+        let permit = permit.map_err(|_| ApiError::internal("the worker pool is closed"))?;
+        let busy = self.busy.clone();
+        busy.fetch_add(1, Ordering::Relaxed);
+        let h = tokio::task::spawn_blocking(move || {
+            let out = f();
+            busy.fetch_sub(1, Ordering::Relaxed);
+            drop(permit);
+            out
+        });
+        h.await.map_err(|e| {
+            self.busy
+                .fetch_sub(usize::from(e.is_panic()), Ordering::Relaxed);
+            ApiError::internal(format!("the solver task failed: {e}"))
+        })
+    }
+
+    /// [`WorkerPool::run`], or a 429 if `max_waiting` tasks already wait.
+    pub async fn try_run<T: Send + 'static>(
+        &self,
+        max_waiting: usize,
+        f: impl FnOnce() -> T + Send + 'static,
+    ) -> Result<T, ApiError> {
+        if self.sem.available_permits() == 0 && self.waiting() >= max_waiting {
+            return Err(ApiError::too_many(format!(
+                "server busy: {} workers solving and {} solves waiting (limit {max_waiting}); retry later",
+                self.workers,
+                self.waiting()
+            )));
+        }
+        self.run(f).await
+    }
+}
+
+/// Oracles by name, loaded once.
+pub struct Oracles {
+    default_dir: PathBuf,
+    loaded: Mutex<HashMap<String, Arc<dyn Predictor>>>,
+}
+
+impl Oracles {
+    pub fn new(default_dir: PathBuf) -> Self {
+        Oracles {
+            default_dir,
+            loaded: Mutex::new(HashMap::new()),
+        }
+    }
+
+    /// The directory of oracle `name`: `default` is the configured one, other names (letters,
+    /// digits, `-`, `_`) are directories beside it; never a path a client chose.
+    pub fn dir(&self, name: &str) -> Result<PathBuf, ApiError> {
+        if name == "default" {
+            return Ok(self.default_dir.clone());
+        }
+        let ok = !name.is_empty()
+            && name.len() <= 64
+            && name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
+        if !ok {
+            return Err(ApiError::bad_request(format!(
+                "oracle: `{name}` is not an oracle name (letters, digits, - and _; see GET /api/health for the list)"
+            )));
+        }
+        let parent = self.default_dir.parent().unwrap_or(Path::new("."));
+        Ok(parent.join(name))
+    }
+
+    /// The names of the oracles found (directories with a `config.json`).
+    pub fn names(&self) -> Vec<String> {
+        let mut out = vec![];
+        if self.default_dir.join("config.json").is_file() {
+            out.push("default".to_string());
+        }
+        if let Some(parent) = self.default_dir.parent() {
+            if let Ok(rd) = std::fs::read_dir(parent) {
+                let mut more: Vec<String> = rd
+                    .filter_map(|e| e.ok())
+                    .filter(|e| e.path().join("config.json").is_file())
+                    .filter_map(|e| e.file_name().into_string().ok())
+                    .filter(|n| n != "default" && self.dir(n).is_ok())
+                    .collect();
+                more.sort();
+                out.extend(more);
+            }
+        }
+        out
+    }
+
+    /// Oracle `name`, loaded on first use.
+    pub fn get(&self, name: &str) -> Result<Arc<dyn Predictor>, ApiError> {
+        let dir = self.dir(name)?;
+        let mut loaded = self.loaded.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(o) = loaded.get(name) {
+            return Ok(o.clone());
+        }
+        if !dir.join("config.json").is_file() {
+            return Err(ApiError::bad_request(format!(
+                "oracle: no oracle named `{name}` (known: {})",
+                self.names().join(", ")
+            )));
+        }
+        let o = lgrhp_oracle::Oracle::load(&dir)
+            .map_err(|e| ApiError::internal(format!("oracle `{name}` does not load: {e}")))?;
+        let o: Arc<dyn Predictor> = Arc::new(o);
+        loaded.insert(name.to_string(), o.clone());
+        Ok(o)
+    }
+}
+
+pub struct Inner {
+    pub db: db::Db,
+    pub limits: Limits,
+    pub pool: WorkerPool,
+    pub oracles: Oracles,
+    pub token: Option<String>,
+    pub jobs: episodes::Jobs,
+    pub sessions: session::Sessions,
+    pub connections: AtomicUsize,
+    /// Set to `true` when the server shuts down: WebSocket connections close.
+    pub shutdown: tokio::sync::watch::Sender<bool>,
+    pub started: Instant,
+    /// Runs marked interrupted when the database was opened.
+    pub interrupted_at_start: usize,
+}
+
+/// The shared state of every handler.
+#[derive(Clone)]
+pub struct AppState(pub Arc<Inner>);
+
+impl std::ops::Deref for AppState {
+    type Target = Inner;
+    fn deref(&self) -> &Inner {
+        &self.0
+    }
+}
+
+impl AppState {
+    /// Opens the database (marking interrupted runs), seeds the demo terrains on first start.
+    pub fn open(cfg: &ServerConfig) -> Result<AppState, String> {
+        if let Some(t) = &cfg.token {
+            if t.len() < 8 || !t.chars().all(|c| c.is_ascii_graphic()) {
+                return Err(
+                    "the token must be at least 8 printable ASCII characters without spaces".into(),
+                );
+            }
+        }
+        let (db, marked) = db::Db::open(&cfg.db_path)?;
+        let demos = DEMO_TERRAINS
+            .iter()
+            .map(|(name, text)| {
+                TerrainFile::from_json(text).map_err(|e| format!("demo terrain {name}: {e}"))
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        db.seed_once("seeded_demo_terrains", &demos)
+            .map_err(|e| e.message)?;
+        Ok(AppState(Arc::new(Inner {
+            db,
+            limits: cfg.limits.clone(),
+            pool: WorkerPool::new(cfg.workers),
+            oracles: Oracles::new(cfg.oracle_dir.clone()),
+            token: cfg.token.clone(),
+            jobs: episodes::Jobs::default(),
+            sessions: session::Sessions::default(),
+            connections: AtomicUsize::new(0),
+            shutdown: tokio::sync::watch::channel(false).0,
+            started: Instant::now(),
+            interrupted_at_start: marked,
+        })))
+    }
+
+    pub fn limits(&self) -> &Limits {
+        &self.0.limits
+    }
+
+    /// Asks every running episode and session run to stop after its current cycle.
+    pub fn cancel_all(&self) {
+        self.jobs.cancel_all();
+        self.sessions.cancel_all();
+        self.shutdown.send_replace(true);
+    }
+}
+
+/// One route: method and path (OpenAPI syntax, `{id}`), and its handler.
+pub struct RouteDef {
+    pub method: Method,
+    pub path: &'static str,
+    router: MethodRouter<AppState>,
+}
+
+fn route<H, T>(method: Method, path: &'static str, handler: H) -> RouteDef
+where
+    H: axum::handler::Handler<T, AppState>,
+    T: 'static,
+{
+    let filter = MethodFilter::try_from(method.clone()).unwrap_or(MethodFilter::GET);
+    RouteDef {
+        method,
+        path,
+        router: on(filter, handler),
+    }
+}
+
+/// Every route of the server, the one list the router is built from.
+pub fn routes() -> Vec<RouteDef> {
+    use rest::*;
+    let (get, post, put, delete) = (Method::GET, Method::POST, Method::PUT, Method::DELETE);
+    vec![
+        route(get.clone(), "/", index),
+        route(get.clone(), "/api/health", health),
+        route(get.clone(), "/api/openapi.json", openapi_doc),
+        route(get.clone(), "/api/protocol/schema", protocol_schema),
+        route(get.clone(), "/api/terrains", list_terrains),
+        route(post.clone(), "/api/terrains", create_terrain),
+        route(post.clone(), "/api/terrains/generate", generate_terrain),
+        route(get.clone(), "/api/terrains/{id}", get_terrain),
+        route(put, "/api/terrains/{id}", update_terrain),
+        route(delete.clone(), "/api/terrains/{id}", delete_terrain),
+        route(post.clone(), "/api/solve", solve),
+        route(get.clone(), "/api/episodes", episodes::list),
+        route(post.clone(), "/api/episodes", episodes::create),
+        route(get.clone(), "/api/episodes/{id}", episodes::get),
+        route(delete, "/api/episodes/{id}", episodes::delete),
+        route(post, "/api/episodes/{id}/cancel", episodes::cancel),
+        route(get, "/ws", ws::upgrade),
+    ]
+}
+
+async fn not_found(method: Method, uri: axum::http::Uri) -> ApiError {
+    ApiError::not_found(format!(
+        "no route {method} {} (see /api/openapi.json)",
+        uri.path()
+    ))
+}
+
+async fn method_not_allowed(method: Method, uri: axum::http::Uri) -> ApiError {
+    ApiError::new(
+        StatusCode::METHOD_NOT_ALLOWED,
+        format!(
+            "method {method} is not allowed on {} (see /api/openapi.json)",
+            uri.path()
+        ),
+    )
+}
+
+/// Compares two strings in time independent of where they differ.
+fn same_secret(a: &[u8], b: &[u8]) -> bool {
+    if a.len() != b.len() {
+        return false;
+    }
+    a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
+}
+
+/// The token check: `Authorization: Bearer TOKEN` or `?token=TOKEN` (for the browser's page and
+/// WebSocket). The token itself is never logged or echoed.
+async fn auth(State(state): State<AppState>, req: Request, next: Next) -> Response {
+    let Some(token) = &state.token else {
+        return next.run(req).await;
+    };
+    let header = req
+        .headers()
+        .get(axum::http::header::AUTHORIZATION)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.strip_prefix("Bearer "))
+        .map(str::trim);
+    let query = req.uri().query().and_then(|q| {
+        q.split('&')
+            .find_map(|kv| kv.strip_prefix("token="))
+            .map(str::to_string)
+    });
+    let given = header.map(str::to_string).or(query);
+    match given {
+        Some(g) if same_secret(g.as_bytes(), token.as_bytes()) => next.run(req).await,
+        Some(_) => ApiError::unauthorized("wrong token").into_response(),
+        None => ApiError::unauthorized(
+            "this server needs a token: send `Authorization: Bearer TOKEN` or add `?token=TOKEN` to the URL",
+        )
+        .into_response(),
+    }
+}
+
+/// The whole HTTP surface over `state`.
+pub fn app(state: AppState) -> Router {
+    let mut by_path: Vec<(&'static str, MethodRouter<AppState>)> = Vec::new();
+    for r in routes() {
+        match by_path.iter_mut().find(|(p, _)| *p == r.path) {
+            Some((_, mr)) => {
+                let prev = std::mem::take(mr);
+                *mr = prev.merge(r.router);
+            }
+            None => by_path.push((r.path, r.router)),
+        }
+    }
+    let mut router = Router::new();
+    for (path, mr) in by_path {
+        router = router.route(path, mr);
+    }
+    router
+        .fallback(not_found)
+        .method_not_allowed_fallback(method_not_allowed)
+        .layer(axum::middleware::from_fn_with_state(state.clone(), auth))
+        .layer(DefaultBodyLimit::max(state.limits.max_body_bytes))
+        .layer(tower_http::catch_panic::CatchPanicLayer::custom(
+            |_: Box<dyn std::any::Any + Send>| {
+                ApiError::internal("internal error (a bug: the handler panicked)").into_response()
+            },
+        ))
+        .with_state(state)
+}
+
+/// The web UI: one page with its script and style inlined (one request, no external one).
+pub fn index_page() -> String {
+    INDEX_HTML
+        .replace("/*STYLE*/", STYLE_CSS)
+        .replace("/*SCRIPT*/", APP_JS)
+}
+
+/// Resolves when the process gets Ctrl-C (SIGINT) or SIGTERM.
+pub async fn shutdown_signal() {
+    let ctrl_c = async {
+        if tokio::signal::ctrl_c().await.is_err() {
+            std::future::pending::<()>().await;
+        }
+    };
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{signal, SignalKind};
+        match signal(SignalKind::terminate()) {
+            Ok(mut term) => {
+                tokio::select! {
+                    _ = ctrl_c => {}
+                    _ = term.recv() => {}
+                }
+            }
+            Err(_) => ctrl_c.await,
+        }
+    }
+    #[cfg(not(unix))]
+    ctrl_c.await;
+}
+
+/// Serves `state` on `listener` until `shutdown` resolves; then stops accepting, asks running
+/// episodes to stop, and waits for open requests to finish.
+pub async fn serve(
+    listener: tokio::net::TcpListener,
+    state: AppState,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> Result<(), String> {
+    use axum::serve::ListenerExt;
+    let st = state.clone();
+    let router = app(state);
+    // small WebSocket messages go out at once (no Nagle delay)
+    let listener = listener.tap_io(|tcp| {
+        let _ = tcp.set_nodelay(true);
+    });
+    axum::serve(listener, router)
+        .with_graceful_shutdown(async move {
+            shutdown.await;
+            st.cancel_all();
+        })
+        .await
+        .map_err(|e| format!("server: {e}"))
+}
+
+/// Whether serving on `addr` needs a token (anything but a loopback address).
+pub fn needs_token(addr: &std::net::SocketAddr) -> bool {
+    !addr.ip().is_loopback()
+}
+
+/// `lgrhp serve`: opens the state, binds `addr`, calls `on_ready` with the bound address, serves
+/// until Ctrl-C or SIGTERM, then lets running episodes end their cycle (at most `grace`) so
+/// that they are stored as cancelled rather than interrupted.
+pub fn run_blocking(
+    cfg: ServerConfig,
+    addr: std::net::SocketAddr,
+    grace: std::time::Duration,
+    on_ready: impl FnOnce(std::net::SocketAddr, &AppState),
+) -> Result<(), String> {
+    if needs_token(&addr) && cfg.token.is_none() {
+        return Err(format!(
+            "serving on {addr} (not a loopback address) needs a token: --token TOKEN or LGRHP_TOKEN"
+        ));
+    }
+    let state = AppState::open(&cfg)?;
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .max_blocking_threads(cfg.workers.max(1) + 8)
+        .build()
+        .map_err(|e| format!("cannot start the runtime: {e}"))?;
+    rt.block_on(async move {
+        let listener = tokio::net::TcpListener::bind(addr)
+            .await
+            .map_err(|e| format!("cannot bind {addr}: {e}"))?;
+        let bound = listener
+            .local_addr()
+            .map_err(|e| format!("cannot bind {addr}: {e}"))?;
+        on_ready(bound, &state);
+        serve(listener, state.clone(), shutdown_signal()).await?;
+        state.cancel_all();
+        state.jobs.wait_idle(grace).await;
+        Ok(())
+    })
+}

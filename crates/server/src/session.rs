@@ -1,0 +1,562 @@
+//! Shared planning sessions: one terrain, one episode, stepped cycle by cycle, watched by every
+//! client that joined. Everything a session does is broadcast to all of its clients, in order,
+//! numbered by `seq`.
+//!
+//! A cycle is solved on the worker pool while the session stays free for edits; an edit made
+//! while a cycle is being planned applies from the next cycle on, to the patches not yet planned.
+
+use std::collections::{BTreeMap, HashMap};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+
+use lgrhp_rhp::{CycleRecord, Episode, EpisodeConfig, Predictor};
+use lgrhp_terrain::file::TerrainFile;
+use serde_json::{json, Value};
+use tokio::sync::{mpsc, Notify};
+
+use crate::edit::{apply, Edit};
+use crate::episodes::{EpisodeSpec, Prepared};
+use crate::rest::validate_terrain;
+use crate::{ApiError, AppState, PROTOCOL_VERSION};
+
+/// Messages queued for one client before it counts as too slow and is dropped.
+pub const CLIENT_QUEUE: usize = 1024;
+
+/// Where a session sends a client's messages (serialised JSON), and how it closes it.
+#[derive(Clone)]
+pub struct Client {
+    pub tx: mpsc::Sender<Arc<str>>,
+    pub close: Arc<Notify>,
+}
+
+struct Run {
+    owner: u64,
+    cancel: Arc<AtomicBool>,
+}
+
+struct State {
+    terrain_id: Option<i64>,
+    file: TerrainFile,
+    /// Revision of `file` (bumped by every edit) and the one the episode has.
+    revision: u64,
+    episode_revision: u64,
+    config: EpisodeConfig,
+    oracle: Option<Arc<dyn Predictor>>,
+    /// `None` while a cycle is being planned.
+    episode: Option<Episode>,
+    next_cycle: usize,
+    done: bool,
+    stepping: bool,
+    run: Option<Run>,
+    clients: BTreeMap<u64, Client>,
+    seq: u64,
+    /// Bumped by a reset: a cycle planned for an earlier episode is dropped.
+    generation: u64,
+    /// The `cycle` payloads so far (for clients that join later).
+    history: Vec<Value>,
+}
+
+/// One session.
+pub struct Session {
+    pub id: String,
+    st: Mutex<State>,
+}
+
+/// How a step ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StepEnd {
+    /// A cycle was planned; whether the episode is over.
+    Planned { done: bool },
+    /// The session was reset while the cycle was being planned: the cycle was dropped.
+    Discarded,
+}
+
+fn cycle_payload(c: &CycleRecord, lookahead: usize) -> Value {
+    json!({
+        "index": c.index,
+        "status": c.result.status,
+        "converged": c.converged(),
+        "compute_s": c.compute_s,
+        "budget_s": c.budget_s,
+        "online": c.online,
+        "motion_s": c.motion_s,
+        "iterations": c.result.iterations,
+        "solve_ms": c.result.solve_ms,
+        "objective": c.result.objective,
+        "attempts": c.attempts,
+        "check": c.check,
+        "predict_s": c.predict_s,
+        "worst_constraint": c.result.worst_constraint,
+        "swing": c.problem.swing,
+        "feet": c.problem.feet,
+        "horizon": (c.index..c.index + lookahead).collect::<Vec<_>>(),
+        "plan": c.result.plan,
+    })
+}
+
+impl State {
+    fn locked(&self) -> usize {
+        self.next_cycle + usize::from(self.stepping)
+    }
+
+    fn robot(&self) -> Value {
+        let running = self.run.is_some();
+        match &self.episode {
+            Some(ep) => {
+                let r = ep.robot();
+                json!({
+                    "cycle": self.next_cycle, "done": self.done, "stepping": self.stepping,
+                    "running": running, "locked": self.locked(),
+                    "com": r.state.com, "com_vel": r.state.com_vel, "feet": r.feet,
+                    "swing": r.swing(),
+                })
+            }
+            None => json!({
+                "cycle": self.next_cycle, "done": self.done, "stepping": self.stepping,
+                "running": running, "locked": self.locked(),
+            }),
+        }
+    }
+
+    /// Numbers the message and sends it to every client; a client whose queue is full is
+    /// dropped (and its connection closed).
+    fn broadcast(&mut self, id: &str, mut msg: Value) {
+        self.seq += 1;
+        msg["v"] = json!(PROTOCOL_VERSION);
+        msg["session"] = json!(id);
+        msg["seq"] = json!(self.seq);
+        let text: Arc<str> = Arc::from(msg.to_string());
+        let mut slow = vec![];
+        for (cid, c) in &self.clients {
+            if c.tx.try_send(text.clone()).is_err() {
+                slow.push(*cid);
+            }
+        }
+        for cid in slow {
+            if let Some(c) = self.clients.remove(&cid) {
+                c.close.notify_one();
+            }
+        }
+    }
+
+    fn snapshot(&self, id: &str, reason: &str, req: &Value) -> Value {
+        json!({
+            "v": PROTOCOL_VERSION,
+            "type": "session",
+            "req": req,
+            "session": id,
+            "reason": reason,
+            "seq": self.seq,
+            "terrain_id": self.terrain_id,
+            "terrain": self.file,
+            "revision": self.revision,
+            "config": self.config,
+            "cycles": self.history,
+            "state": self.robot(),
+            "clients": self.clients.len(),
+        })
+    }
+}
+
+impl Session {
+    fn lock(&self) -> std::sync::MutexGuard<'_, State> {
+        self.st.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    pub fn clients(&self) -> usize {
+        self.lock().clients.len()
+    }
+
+    /// Adds a client and sends it the snapshot first (so it misses nothing that follows).
+    pub fn join(&self, cid: u64, client: Client, reason: &str, req: &Value) {
+        let mut st = self.lock();
+        st.clients.insert(cid, client.clone());
+        let snap = st.snapshot(&self.id, reason, req);
+        let _ = client.tx.try_send(Arc::from(snap.to_string()));
+        let n = st.clients.len();
+        st.broadcast(&self.id, json!({"type": "clients", "clients": n}));
+    }
+
+    /// Removes a client; a run it started stops. `true` if no client is left.
+    pub fn leave(&self, cid: u64) -> bool {
+        let mut st = self.lock();
+        st.clients.remove(&cid);
+        if st.run.as_ref().is_some_and(|r| r.owner == cid) || st.clients.is_empty() {
+            if let Some(r) = &st.run {
+                r.cancel.store(true, Ordering::Relaxed);
+            }
+        }
+        let n = st.clients.len();
+        if n > 0 {
+            st.broadcast(&self.id, json!({"type": "clients", "clients": n}));
+        }
+        n == 0
+    }
+
+    fn cancel_run(&self) {
+        if let Some(r) = &self.lock().run {
+            r.cancel.store(true, Ordering::Relaxed);
+        }
+    }
+
+    /// Applies an edit (validated against the format, the server's limits and the episode), and
+    /// broadcasts the new terrain.
+    pub fn edit(&self, app: &AppState, edit: &Edit, req: &Value) -> Result<(), ApiError> {
+        let mut st = self.lock();
+        let locked = st.locked();
+        let new = apply(&st.file, edit, locked).map_err(ApiError::bad_request)?;
+        validate_terrain(app, &new)?;
+        let t = new
+            .validate()
+            .map_err(|e| ApiError::bad_request(e.to_string()))?;
+        t.require_patches(st.config.cycles, st.config.method.lookahead())
+            .map_err(|e| ApiError::bad_request(e.to_string()))?;
+        let revision = st.revision + 1;
+        if let Some(ep) = &mut st.episode {
+            ep.update_terrain(new.clone())
+                .map_err(|e| ApiError::bad_request(e.to_string()))?;
+            st.episode_revision = revision;
+        }
+        st.file = new;
+        st.revision = revision;
+        let msg = json!({
+            "type": "terrain", "req": req, "revision": revision, "terrain": st.file,
+            "edit": edit, "locked": locked,
+        });
+        st.broadcast(&self.id, msg);
+        Ok(())
+    }
+
+    /// Starts the episode again from the terrain's start (with a new configuration if given);
+    /// a run stops, a cycle being planned is dropped.
+    pub fn reset(&self, prepared: Option<Prepared>, req: &Value) -> Result<(), ApiError> {
+        let mut st = self.lock();
+        let episode = match prepared {
+            Some(p) => {
+                st.terrain_id = p.terrain_id;
+                st.file = p.file;
+                st.config = p.config;
+                st.oracle = p.oracle;
+                st.revision += 1;
+                p.episode
+            }
+            None => Episode::with_oracle(st.file.clone(), st.config.clone(), st.oracle.clone())
+                .map_err(|e| ApiError::bad_request(e.to_string()))?,
+        };
+        if let Some(r) = st.run.take() {
+            r.cancel.store(true, Ordering::Relaxed);
+            st.broadcast(
+                &self.id,
+                json!({"type": "run_end", "reason": "reset", "cycles_run": 0}),
+            );
+        }
+        st.generation += 1;
+        st.episode = Some(episode);
+        st.episode_revision = st.revision;
+        st.next_cycle = 0;
+        st.done = false;
+        st.stepping = false;
+        st.history.clear();
+        st.seq += 1;
+        let snap = st.snapshot(&self.id, "reset", req);
+        let text: Arc<str> = Arc::from(snap.to_string());
+        for c in st.clients.values() {
+            let _ = c.tx.try_send(text.clone());
+        }
+        Ok(())
+    }
+
+    /// Plans the next cycle on the worker pool and broadcasts it. `from_run` is the run's own
+    /// step (a plain step is refused while a run goes on).
+    pub async fn step(
+        &self,
+        app: &AppState,
+        req: &Value,
+        from_run: bool,
+    ) -> Result<StepEnd, ApiError> {
+        let (mut ep, generation, lookahead) = {
+            let mut st = self.lock();
+            if st.run.is_some() && !from_run {
+                return Err(ApiError::conflict("a run is in progress: stop it first"));
+            }
+            if st.stepping {
+                return Err(ApiError::conflict("a cycle is being planned already"));
+            }
+            if st.done {
+                return Err(ApiError::conflict(
+                    "the episode is over: reset to start again",
+                ));
+            }
+            let Some(mut ep) = st.episode.take() else {
+                return Err(ApiError::conflict("a cycle is being planned already"));
+            };
+            if st.episode_revision != st.revision {
+                if let Err(e) = ep.update_terrain(st.file.clone()) {
+                    st.episode = Some(ep);
+                    return Err(ApiError::bad_request(e.to_string()));
+                }
+                st.episode_revision = st.revision;
+            }
+            st.stepping = true;
+            (ep, st.generation, st.config.method.lookahead())
+        };
+        let asked = std::time::Instant::now();
+        let out = app
+            .pool
+            .run(move || {
+                let queue_s = asked.elapsed().as_secs_f64();
+                let started = std::time::Instant::now();
+                let r = ep.step().map(|c| {
+                    c.map(|c| {
+                        let mut p = cycle_payload(c, lookahead);
+                        p["queue_s"] = json!(queue_s);
+                        p["work_s"] = json!(started.elapsed().as_secs_f64());
+                        p
+                    })
+                });
+                (ep, r)
+            })
+            .await;
+        let mut st = self.lock();
+        if st.generation != generation {
+            return Ok(StepEnd::Discarded);
+        }
+        st.stepping = false;
+        let (mut ep, res) = match out {
+            Ok(x) => x,
+            Err(e) => {
+                // the solver panicked: the episode is lost, start it again
+                let fresh =
+                    Episode::with_oracle(st.file.clone(), st.config.clone(), st.oracle.clone());
+                st.episode = fresh.ok();
+                st.next_cycle = 0;
+                st.history.clear();
+                st.episode_revision = st.revision;
+                return Err(e);
+            }
+        };
+        // an edit made while the cycle was planned applies from the next cycle on
+        if st.episode_revision != st.revision {
+            match ep.update_terrain(st.file.clone()) {
+                Ok(()) => st.episode_revision = st.revision,
+                Err(e) => {
+                    let msg = json!({"type": "error", "code": 400, "request": "edit",
+                        "message": format!("an edit could not be applied: {e}")});
+                    st.broadcast(&self.id, msg);
+                }
+            }
+        }
+        let result = match res {
+            Ok(Some(payload)) => {
+                st.next_cycle = ep.robot().cycle;
+                st.done = ep.is_done();
+                st.history.push(payload.clone());
+                st.episode = Some(ep);
+                let robot = st.robot();
+                let done = st.done;
+                let msg = json!({"type": "cycle", "req": req, "cycle": payload, "state": robot, "done": done});
+                st.broadcast(&self.id, msg);
+                Ok(StepEnd::Planned { done })
+            }
+            Ok(None) => {
+                st.done = true;
+                st.episode = Some(ep);
+                Err(ApiError::conflict(
+                    "the episode is over: reset to start again",
+                ))
+            }
+            Err(e) => {
+                st.done = true;
+                st.episode = Some(ep);
+                Err(ApiError::bad_request(e.to_string()))
+            }
+        };
+        result
+    }
+
+    /// Plans up to `n` cycles in a background task, broadcasting each; `stop` ends it after the
+    /// cycle being planned.
+    pub fn start_run(
+        self: &Arc<Self>,
+        app: &AppState,
+        n: usize,
+        owner: u64,
+        req: &Value,
+    ) -> Result<(), ApiError> {
+        if n == 0 || n > app.limits.max_cycles {
+            return Err(ApiError::bad_request(format!(
+                "cycles: {n} is outside 1..={}",
+                app.limits.max_cycles
+            )));
+        }
+        let cancel = Arc::new(AtomicBool::new(false));
+        let generation = {
+            let mut st = self.lock();
+            if st.run.is_some() {
+                return Err(ApiError::conflict("a run is in progress already"));
+            }
+            if st.stepping {
+                return Err(ApiError::conflict("a cycle is being planned: wait for it"));
+            }
+            if st.done {
+                return Err(ApiError::conflict(
+                    "the episode is over: reset to start again",
+                ));
+            }
+            st.run = Some(Run {
+                owner,
+                cancel: cancel.clone(),
+            });
+            st.broadcast(
+                &self.id,
+                json!({"type": "run_started", "req": req, "cycles": n}),
+            );
+            st.generation
+        };
+        let me = self.clone();
+        let app = app.clone();
+        let req = req.clone();
+        tokio::spawn(async move {
+            let mut ran = 0;
+            let mut reason = "count".to_string();
+            let mut message = None;
+            for _ in 0..n {
+                if cancel.load(Ordering::Relaxed) {
+                    reason = "stopped".into();
+                    break;
+                }
+                match me.step(&app, &req, true).await {
+                    Ok(StepEnd::Planned { done }) => {
+                        ran += 1;
+                        if done {
+                            reason = "done".into();
+                            break;
+                        }
+                    }
+                    Ok(StepEnd::Discarded) => return,
+                    Err(e) => {
+                        reason = "error".into();
+                        message = Some(e.message);
+                        break;
+                    }
+                }
+            }
+            if reason == "count" && cancel.load(Ordering::Relaxed) {
+                reason = "stopped".into();
+            }
+            let mut st = me.lock();
+            if st.generation != generation {
+                return;
+            }
+            st.run = None;
+            let robot = st.robot();
+            st.broadcast(
+                &me.id,
+                json!({"type": "run_end", "req": req, "reason": reason, "cycles_run": ran,
+                       "message": message, "state": robot}),
+            );
+        });
+        Ok(())
+    }
+
+    /// Stops the run after the cycle being planned.
+    pub fn stop(&self) -> Result<(), ApiError> {
+        match &self.lock().run {
+            Some(r) => {
+                r.cancel.store(true, Ordering::Relaxed);
+                Ok(())
+            }
+            None => Err(ApiError::conflict("no run is in progress")),
+        }
+    }
+}
+
+/// The sessions of the server, by id.
+#[derive(Default)]
+pub struct Sessions {
+    map: Mutex<HashMap<String, Arc<Session>>>,
+    next: AtomicU64,
+}
+
+impl Sessions {
+    fn lock(&self) -> std::sync::MutexGuard<'_, HashMap<String, Arc<Session>>> {
+        self.map.lock().unwrap_or_else(|e| e.into_inner())
+    }
+    pub fn len(&self) -> usize {
+        self.lock().len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    pub fn get(&self, id: &str) -> Option<Arc<Session>> {
+        self.lock().get(id).cloned()
+    }
+    pub fn cancel_all(&self) {
+        for s in self.lock().values() {
+            s.cancel_run();
+        }
+    }
+
+    /// A new session from a prepared episode (429 beyond the limit).
+    pub fn create(&self, app: &AppState, p: Prepared) -> Result<Arc<Session>, ApiError> {
+        let mut map = self.lock();
+        if map.len() >= app.limits.max_sessions {
+            return Err(ApiError::too_many(format!(
+                "{} sessions are open (limit {}); join one or retry later",
+                map.len(),
+                app.limits.max_sessions
+            )));
+        }
+        let n = self.next.fetch_add(1, Ordering::Relaxed) + 1;
+        let id = format!("s{n}");
+        let s = Arc::new(Session {
+            id: id.clone(),
+            st: Mutex::new(State {
+                terrain_id: p.terrain_id,
+                file: p.file,
+                revision: 0,
+                episode_revision: 0,
+                config: p.config,
+                oracle: p.oracle,
+                episode: Some(p.episode),
+                next_cycle: 0,
+                done: false,
+                stepping: false,
+                run: None,
+                clients: BTreeMap::new(),
+                seq: 0,
+                generation: 0,
+                history: vec![],
+            }),
+        });
+        map.insert(id, s.clone());
+        Ok(s)
+    }
+
+    /// Removes a session that no client watches any more (its run, if any, was stopped).
+    pub fn remove_if_empty(&self, id: &str) {
+        let mut map = self.lock();
+        if map.get(id).is_some_and(|s| s.clients() == 0) {
+            if let Some(s) = map.remove(id) {
+                s.cancel_run();
+            }
+        }
+    }
+}
+
+/// The terrain of a session spec, defaulting to the session's own (for a reset with new
+/// settings).
+pub fn spec_with_terrain(mut spec: EpisodeSpec, file: &TerrainFile) -> EpisodeSpec {
+    if spec.terrain.is_none() && spec.terrain_id.is_none() {
+        spec.terrain = serde_json::to_value(file).ok();
+    }
+    spec
+}
+
+impl Session {
+    /// The session's terrain file and its saved id.
+    pub fn terrain(&self) -> (TerrainFile, Option<i64>) {
+        let st = self.lock();
+        (st.file.clone(), st.terrain_id)
+    }
+}
