@@ -5,7 +5,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use lgrhp_ocp::check::check_plan;
-use lgrhp_ocp::io::{CycleProblemJson, PlanJson};
+use lgrhp_ocp::io::{CycleProblemJson, CycleResultJson, PlanJson};
 use lgrhp_ocp::spec::MAX_HORIZON;
 use lgrhp_ocp::warm::{shift_plan, translate_plan};
 use lgrhp_ocp::{solve_problem, FrictionModel, SolveOptions};
@@ -13,7 +13,7 @@ use lgrhp_sqp::SqpSettings;
 use lgrhp_terrain::file::{Terrain, TerrainFile};
 use serde::{Deserialize, Serialize};
 
-use crate::features::{features, local_objective, INPUT_DIM, OUTPUT_DIM};
+use crate::features::{features, local_objective, PredictionError, INPUT_DIM, OUTPUT_DIM};
 use crate::record::*;
 use crate::state::{step_duration, RobotState};
 
@@ -408,12 +408,27 @@ impl Episode {
                 message: format!("oracle: {e}"),
             })?;
             let slack = slack.unwrap_or_else(|| default_slack(&self.terrain));
-            let lo = local_objective(&self.state, &self.terrain, &y, slack).map_err(|e| {
-                EpisodeError::Problem {
-                    cycle: r,
-                    message: e.to_string(),
+            let lo = match local_objective(&self.state, &self.terrain, &y, slack) {
+                Ok(lo) => lo,
+                // a finite prediction the TO cannot use (a non-positive phase duration) is a
+                // failure of LG-RHP at this cycle, as it was for the authors (their timing rows
+                // were infeasible then), not malformed input
+                Err(e @ PredictionError::Duration { .. }) => {
+                    return Ok(Some(self.fail_cycle(
+                        base,
+                        "invalid_prediction",
+                        e.to_string(),
+                        t0.elapsed().as_secs_f64(),
+                        Some(tp.elapsed().as_secs_f64()),
+                    )));
                 }
-            })?;
+                Err(e) => {
+                    return Err(EpisodeError::Problem {
+                        cycle: r,
+                        message: e.to_string(),
+                    })
+                }
+            };
             base.local_objective = Some(lo);
             predict_s = Some(tp.elapsed().as_secs_f64());
         }
@@ -500,6 +515,55 @@ impl Episode {
         }
         self.cycles.push(record);
         Ok(self.cycles.last())
+    }
+
+    /// Ends the episode with a cycle that failed before any solve (`status`, `why`).
+    fn fail_cycle(
+        &mut self,
+        problem: CycleProblemJson,
+        status: &str,
+        why: String,
+        compute_s: f64,
+        predict_s: Option<f64>,
+    ) -> &CycleRecord {
+        let r = self.state.cycle;
+        let budget_s = match self.cycles.last() {
+            Some(prev) if r >= 2 => Some(prev.motion_s * self.config.budget_scale),
+            _ => None,
+        };
+        let result = CycleResultJson {
+            status: status.to_string(),
+            // finite values: records must read back (JSON has no NaN)
+            objective: 0.0,
+            iterations: 0,
+            solve_ms: 0.0,
+            plan: PlanJson {
+                durations: Vec::new(),
+                landings: Vec::new(),
+                knots: Vec::new(),
+            },
+            objective_terms: None,
+            kkt: None,
+            worst_constraint: Some(lgrhp_ocp::io::WorstConstraintJson {
+                name: why,
+                violation: f64::MAX,
+            }),
+            solver: None,
+        };
+        self.cycles.push(CycleRecord {
+            index: r,
+            problem,
+            result,
+            budget_s,
+            online: budget_s.map(|b| compute_s <= b),
+            compute_s,
+            motion_s: 0.0,
+            attempts: Vec::new(),
+            check: None,
+            predict_s,
+        });
+        self.done = true;
+        self.cycles.last().expect("just pushed")
     }
 
     /// Runs to the end (or until `cancel` is set), calling `on_cycle` after each cycle.
