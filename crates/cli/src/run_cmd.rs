@@ -18,6 +18,8 @@ lgrhp episode --terrain FILE --method long --lookahead N [OPTIONS]
     --oracle MODEL_DIR      LG-RHP's oracle (default: the shipped oracles/default)
     --slack E               LG-RHP timing slack: durations within (1 +- E) x predicted
                             (default 0.6 on moderate terrain, 0.15 with a patch steeper than 15 deg)
+    --phase-limits          LG-RHP: also keep every phase within the long horizon's limits (double
+                            support 0.05-0.5 s, swing 0.7-1.2 s); the authors dropped them
     --lookahead N           steps per cycle, 1..8 (default 2)
     --cycles C              cycles to plan (default 30; 8 on large-slope terrains)
     --out FILE              write the episode record there
@@ -59,6 +61,7 @@ struct Common {
     quiet: bool,
     oracle: Option<String>,
     slack: Option<f64>,
+    phase_limits: bool,
 }
 
 impl Default for Common {
@@ -72,6 +75,7 @@ impl Default for Common {
             quiet: false,
             oracle: None,
             slack: None,
+            phase_limits: false,
         }
     }
 }
@@ -99,6 +103,7 @@ fn common_option(args: &[String], i: &mut usize, c: &mut Common) -> Result<bool,
         "--preset" => c.preset = val(i)?,
         "--quiet" => c.quiet = true,
         "--oracle" => c.oracle = Some(val(i)?),
+        "--phase-limits" => c.phase_limits = true,
         "--slack" => {
             let v = val(i)?;
             c.slack = Some(
@@ -122,6 +127,7 @@ fn config(method: Method, cycles: usize, c: &Common) -> EpisodeConfig {
         cold_fallback: c.fallback,
         friction: c.friction.clone(),
         preset: c.preset.clone(),
+        phase_limits: c.phase_limits,
     }
 }
 

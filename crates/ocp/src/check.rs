@@ -39,9 +39,9 @@ use nalgebra::Vector3;
 
 use crate::io::{CycleProblemJson, PlanJson, Vec3};
 use crate::robot::{
-    Foot, KinematicModel, COM_HEIGHT_MAX, COM_HEIGHT_MIN, COM_VEL_BOUNDS, DS_DURATION, FORCE_MAX,
-    GOAL_WEIGHT, GRAVITY, KNOTS_PER_PHASE, LDOT_MAX, LOCAL_OBJECTIVE_WEIGHT, L_MAX, MASS, MU,
-    SS_DURATION, TS_MAX_LEVEL1,
+    lg_duration_bounds, Foot, KinematicModel, COM_HEIGHT_MAX, COM_HEIGHT_MIN, COM_VEL_BOUNDS,
+    DS_DURATION, FORCE_MAX, GOAL_WEIGHT, GRAVITY, KNOTS_PER_PHASE, LDOT_MAX,
+    LOCAL_OBJECTIVE_WEIGHT, L_MAX, MASS, MU, SS_DURATION, TS_MAX_LEVEL1,
 };
 
 /// The constraint families, named as in `check_plan.py` (alphabetical order, as it prints them).
@@ -444,12 +444,12 @@ pub fn check_plan(problem: &CycleProblemJson, plan: &PlanJson) -> Result<CheckRe
         }
         Some(lo) => {
             let eps = lo.slack.unwrap_or(DEFAULT_SLACK);
+            let limits = lo.phase_limits.unwrap_or(false);
             for (j, (&dj, &ds)) in d.iter().zip(lo.durations.iter()).enumerate() {
-                t.note(
-                    "phase_durations",
-                    max_of([(1.0 - eps) * ds - dj, dj - (1.0 + eps) * ds]),
-                    || format!("step 1 {} (predicted {ds:.4} s)", PHASE_NAMES[j]),
-                );
+                let (lo_b, hi_b) = lg_duration_bounds(j, ds, eps, limits);
+                t.note("phase_durations", max_of([lo_b - dj, dj - hi_b]), || {
+                    format!("step 1 {} (predicted {ds:.4} s)", PHASE_NAMES[j])
+                });
             }
         }
     }

@@ -269,10 +269,7 @@ impl CycleNlp {
         }
         for j in 0..3 * l.num_steps() {
             let (a, b) = match &self.spec.local_objective {
-                Some(lo) => {
-                    let d = lo.durations[j];
-                    (((1.0 - lo.slack) * d).max(TS_MIN), (1.0 + lo.slack) * d)
-                }
+                Some(lo) => lg_duration_bounds(j, lo.durations[j], lo.slack, lo.phase_limits),
                 None => {
                     if j % 3 == 1 {
                         SS_DURATION

@@ -33,6 +33,10 @@ pub struct LocalObjectiveJson {
     /// ε: each duration stays within (1 ± ε)·predicted. Default 0.15 (the authors' code).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub slack: Option<f64>,
+    /// Also keep each phase within the long horizon's limits (double support 0.05–0.5 s, swing
+    /// 0.7–1.2 s), which the authors' LG-RHP dropped. Default false.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub phase_limits: Option<bool>,
 }
 
 /// One planning cycle. Patches are 4 vertices p1 (x+,y+), p2 (x−,y+), p3 (x−,y−), p4 (x+,y−).

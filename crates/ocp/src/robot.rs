@@ -36,6 +36,24 @@ pub const SS_DURATION: (f64, f64) = (0.7, 1.2);
 pub const TS_MAX_LEVEL1: f64 = 3.3;
 /// Lower bound (s) on every phase duration.
 pub const TS_MIN: f64 = 0.005;
+
+/// Bounds of phase `j` (0 pre-swing DS, 1 swing, 2 landing DS) of an LG-RHP step predicted to
+/// last `d`: `(1 ± slack)·d` (floored at [`TS_MIN`]); with `phase_limits`, intersected with the
+/// long horizon's limits ([`DS_DURATION`], [`SS_DURATION`]), or those limits alone when the
+/// band misses them.
+pub fn lg_duration_bounds(j: usize, d: f64, slack: f64, phase_limits: bool) -> (f64, f64) {
+    let band = (((1.0 - slack) * d).max(TS_MIN), (1.0 + slack) * d);
+    if !phase_limits {
+        return band;
+    }
+    let lim = if j % 3 == 1 { SS_DURATION } else { DS_DURATION };
+    let (a, b) = (band.0.max(lim.0), band.1.min(lim.1));
+    if a <= b {
+        (a, b)
+    } else {
+        lim
+    }
+}
 /// CoM position bounds (m), x, y, z, world frame.
 pub const COM_POS_BOUNDS: [(f64, f64); 3] = [(0.0, 50.0), (-1.0, 1.0), (-5.0, 5.0)];
 /// CoM velocity bounds (m/s), x, y, z, world frame (no backward motion).
@@ -446,5 +464,29 @@ mod tests {
     #[should_panic(expected = "both left")]
     fn foot_polytope_same_foot_panics() {
         let _ = KinematicModel::talos().foot_polytope(Foot::Left, Foot::Left);
+    }
+}
+
+#[cfg(test)]
+mod lg_bounds_tests {
+    use super::*;
+
+    #[test]
+    fn phase_limits_intersect_the_slack_band() {
+        // the authors': the band alone, floored at TS_MIN
+        assert_eq!(
+            lg_duration_bounds(0, 0.5, 0.6, false),
+            (0.5 * 0.4, 0.5 * 1.6)
+        );
+        assert_eq!(lg_duration_bounds(1, 0.004, 0.6, false).0, TS_MIN);
+        // with the limits: double support at most 0.5 s, swing within 0.7-1.2 s
+        let (a, b) = lg_duration_bounds(0, 0.5, 0.6, true);
+        assert!((a - 0.2).abs() < 1e-12 && b == 0.5);
+        let (a, b) = lg_duration_bounds(1, 1.0, 0.6, true);
+        assert_eq!((a, b), (0.7, 1.2));
+        let (a, b) = lg_duration_bounds(2, 0.1, 0.15, true);
+        assert!((a - 0.085).abs() < 1e-12 && (b - 0.115).abs() < 1e-12);
+        // a band that misses the limits falls back on the limits
+        assert_eq!(lg_duration_bounds(1, 0.3, 0.15, true), SS_DURATION);
     }
 }

@@ -70,6 +70,8 @@ pub struct LocalObjective {
     pub landing: Vector3<f64>,
     pub durations: [f64; 3],
     pub slack: f64,
+    /// Intersect the timing band with the long horizon's phase limits.
+    pub phase_limits: bool,
 }
 
 /// A cycle problem after validation.
@@ -163,6 +165,7 @@ impl CycleSpec {
                     landing: vec3("local_objective.landing", &lo.landing)?,
                     durations: lo.durations,
                     slack,
+                    phase_limits: lo.phase_limits.unwrap_or(false),
                 })
             }
         };

@@ -157,6 +157,11 @@ pub struct EpisodeConfig {
     /// Solver preset: `realtime` or `offline`.
     #[serde(default = "default_preset")]
     pub preset: String,
+    /// LG-RHP: keep every phase within the long horizon's duration limits as well as within
+    /// the slack band (the authors' LG-RHP dropped the limits). Omitted from the JSON when
+    /// false, so older configurations keep their hash.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub phase_limits: bool,
 }
 
 impl EpisodeConfig {
@@ -170,6 +175,7 @@ impl EpisodeConfig {
             cold_fallback: true,
             friction: default_friction(),
             preset: default_preset(),
+            phase_limits: false,
         }
     }
 
@@ -429,6 +435,10 @@ impl Episode {
                     })
                 }
             };
+            let mut lo = lo;
+            if self.config.phase_limits {
+                lo.phase_limits = Some(true);
+            }
             base.local_objective = Some(lo);
             predict_s = Some(tp.elapsed().as_secs_f64());
         }

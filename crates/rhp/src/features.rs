@@ -167,6 +167,7 @@ pub fn local_objective(
         landing: arr(patch.from_alpha([y[9], y[10]])),
         durations: [y[11], y[12], y[13]],
         slack: Some(slack),
+        phase_limits: None,
     })
 }
 

@@ -158,3 +158,49 @@ fn an_unusable_prediction_is_a_failed_cycle_not_an_aborted_episode() {
     let back: lgrhp_rhp::EpisodeRecord = serde_json::from_str(&text).unwrap();
     assert_eq!(back.cycles[0].result.status, "invalid_prediction");
 }
+
+#[test]
+fn phase_limits_keep_lg_rhp_durations_within_the_long_horizons_limits() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../oracles/default");
+    let oracle = lgrhp_oracle::Oracle::load(&dir).expect("the shipped oracle");
+    let run = |limits: bool| {
+        let mut cfg = EpisodeConfig::long(1, 3);
+        cfg.method = lgrhp_rhp::Method::LgRhp {
+            oracle: "default".into(),
+            slack: None,
+        };
+        cfg.preset = "data".into();
+        cfg.phase_limits = limits;
+        let mut ep = Episode::with_oracle(
+            terrain("moderate.json"),
+            cfg,
+            Some(std::sync::Arc::new(oracle.clone())),
+        )
+        .unwrap();
+        ep.run(None, |_| {}).unwrap();
+        ep.record()
+    };
+    let within = |d: &[f64]| {
+        (0.05 - 1e-9..=0.5 + 1e-9).contains(&d[0])
+            && (0.7 - 1e-9..=1.2 + 1e-9).contains(&d[1])
+            && (0.05 - 1e-9..=0.5 + 1e-9).contains(&d[2])
+    };
+    let limited = run(true);
+    assert!(limited.summary.completed, "{:?}", limited.summary);
+    for c in &limited.cycles {
+        assert_eq!(
+            c.problem.local_objective.as_ref().unwrap().phase_limits,
+            Some(true)
+        );
+        let d = &c.result.plan.durations;
+        assert!(within(d), "cycle {}: durations {d:?}", c.index);
+        assert!(c.check.as_ref().unwrap().passes, "{:?}", c.check);
+    }
+    // without them (the authors'), the 1-step TO stretches the phases beyond the limits
+    let free = run(false);
+    assert!(free
+        .cycles
+        .iter()
+        .filter(|c| c.converged())
+        .any(|c| !within(&c.result.plan.durations)));
+}

@@ -162,6 +162,7 @@ impl EpisodeSpec {
             cold_fallback: true,
             friction: self.friction.clone().unwrap_or_else(|| "pyramid".into()),
             preset: self.preset.clone().unwrap_or_else(|| "realtime".into()),
+            phase_limits: false,
         };
         let episode = Episode::with_oracle(file.clone(), config.clone(), oracle.clone())
             .map_err(|e| ApiError::bad_request(e.to_string()))?;
