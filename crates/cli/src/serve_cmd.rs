@@ -16,7 +16,8 @@ lgrhp serve [--addr 127.0.0.1:8080] [--db lgrhp.sqlite] [OPTIONS]
     --db FILE               the SQLite database (default lgrhp.sqlite in the working directory)
     --token TOKEN           required on every route but loopback binds need none (default
                             $LGRHP_TOKEN); binding a non-loopback address without one is refused
-    --workers N             solver threads (default 2)
+    --workers N             solver threads (default: the cores less one, at least 1, so that
+                            the async runtime keeps a core: step overhead p99 ~6 ms vs ~10 ms)
     --oracle MODEL_DIR      the oracle named `default` (default $LGRHP_ORACLE_DIR or the
                             shipped oracles/default); other oracles are directories beside it
     --max-cycles N          most cycles of an episode or a run (default 200)
@@ -38,7 +39,10 @@ pub fn run(args: &[String]) -> Result<(), String> {
     let mut addr: SocketAddr = ([127, 0, 0, 1], 8080).into();
     let mut db = PathBuf::from("lgrhp.sqlite");
     let mut token = std::env::var("LGRHP_TOKEN").ok().filter(|t| !t.is_empty());
-    let mut workers = 2;
+    // one core stays with the async runtime (docs/server.md, Load)
+    let mut workers = std::thread::available_parallelism()
+        .map(|n| n.get().saturating_sub(1).max(1))
+        .unwrap_or(1);
     let mut oracle = crate::run_cmd::default_oracle_dir();
     let mut limits = Limits::default();
     let mut i = 0;
