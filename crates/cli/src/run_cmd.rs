@@ -15,7 +15,8 @@ lgrhp episode --terrain FILE --method long --lookahead N [OPTIONS]
     --terrain FILE          terrain file (see terrains/README.md)
     --method long|lg-rhp    the long-horizon planner (n-step TO with the goal cost), or LG-RHP
                             (a 1-step TO guided by the oracle's local objective)
-    --oracle MODEL_DIR      LG-RHP's oracle (default: the shipped oracles/default)
+    --oracle MODEL_DIR      LG-RHP's oracle (default: the shipped oracles/default); DIR1,DIR2,...
+                            averages the predictions of several oracles (an ensemble)
     --slack E               LG-RHP timing slack: durations within (1 +- E) x predicted
                             (default 0.6 on moderate terrain, 0.15 with a patch steeper than 15 deg)
     --phase-limits          LG-RHP: also keep every phase within the long horizon's limits (double
@@ -146,14 +147,24 @@ fn lg_rhp(c: &Common) -> Result<(Method, Arc<dyn Predictor>), String> {
         Some(d) => (d.clone(), PathBuf::from(d)),
         None => ("default".to_string(), default_oracle_dir()),
     };
-    let oracle =
-        lgrhp_oracle::Oracle::load(&dir).map_err(|e| format!("--oracle {}: {e}", dir.display()))?;
+    // DIR1,DIR2,...: an ensemble whose predictions are averaged
+    let mut members: Vec<Arc<dyn Predictor>> = Vec::new();
+    for d in dir.to_string_lossy().split(',') {
+        let o = lgrhp_oracle::Oracle::load(std::path::Path::new(d))
+            .map_err(|e| format!("--oracle {d}: {e}"))?;
+        members.push(Arc::new(o));
+    }
+    let oracle: Arc<dyn Predictor> = if members.len() == 1 {
+        members.pop().expect("one member")
+    } else {
+        Arc::new(lgrhp_rhp::Ensemble(members))
+    };
     Ok((
         Method::LgRhp {
             oracle: name,
             slack: c.slack,
         },
-        Arc::new(oracle),
+        oracle,
     ))
 }
 

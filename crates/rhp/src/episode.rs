@@ -67,6 +67,26 @@ impl Predictor for lgrhp_oracle::Oracle {
     }
 }
 
+/// Several oracles, their predictions averaged (variance reduction: oracles trained on the same
+/// data from different seeds or incremental iterations disagree in the closed loop).
+pub struct Ensemble(pub Vec<std::sync::Arc<dyn Predictor>>);
+
+impl Predictor for Ensemble {
+    fn predict(&self, x: &[f64; INPUT_DIM]) -> Result<[f64; OUTPUT_DIM], String> {
+        if self.0.is_empty() {
+            return Err("an ensemble needs at least one oracle".into());
+        }
+        let mut y = [0.0; OUTPUT_DIM];
+        for o in &self.0 {
+            for (a, b) in y.iter_mut().zip(o.predict(x)?) {
+                *a += b;
+            }
+        }
+        let n = self.0.len() as f64;
+        Ok(y.map(|v| v / n))
+    }
+}
+
 impl Method {
     /// Short name used in reports and file names, e.g. `long-n2`.
     pub fn name(&self) -> String {

@@ -28,5 +28,5 @@ pub mod report;
 pub mod state;
 pub mod svg;
 
-pub use episode::{Episode, EpisodeConfig, EpisodeError, Method, Predictor, WarmStart};
+pub use episode::{Ensemble, Episode, EpisodeConfig, EpisodeError, Method, Predictor, WarmStart};
 pub use record::{CycleRecord, EpisodeRecord};

@@ -204,3 +204,33 @@ fn phase_limits_keep_lg_rhp_durations_within_the_long_horizons_limits() {
         .filter(|c| c.converged())
         .any(|c| !within(&c.result.plan.durations)));
 }
+
+/// A predictor that answers `v` everywhere.
+struct Constant(f64);
+
+impl lgrhp_rhp::Predictor for Constant {
+    fn predict(&self, _x: &[f64; 85]) -> Result<[f64; 14], String> {
+        Ok([self.0; 14])
+    }
+}
+
+#[test]
+fn an_ensemble_averages_its_members_and_passes_errors_on() {
+    use lgrhp_rhp::{Ensemble, Predictor};
+    use std::sync::Arc;
+    let e = Ensemble(vec![
+        Arc::new(Constant(1.0)),
+        Arc::new(Constant(2.0)),
+        Arc::new(Constant(6.0)),
+    ]);
+    assert_eq!(e.predict(&[0.0; 85]).unwrap(), [3.0; 14]);
+    assert!(Ensemble(Vec::new()).predict(&[0.0; 85]).is_err());
+    struct Failing;
+    impl Predictor for Failing {
+        fn predict(&self, _x: &[f64; 85]) -> Result<[f64; 14], String> {
+            Err("broken".into())
+        }
+    }
+    let e = Ensemble(vec![Arc::new(Constant(1.0)), Arc::new(Failing)]);
+    assert_eq!(e.predict(&[0.0; 85]).unwrap_err(), "broken");
+}
