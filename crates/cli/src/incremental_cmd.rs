@@ -352,33 +352,44 @@ fn lg_rhp_rollouts(
     quiet: bool,
 ) -> Result<Vec<EpisodeRecord>, String> {
     let method = config.method.name();
-    let mut todo = Vec::new();
-    for (seed, t) in terrains {
-        let p = record_path(dir, &method, &t.name);
-        let reusable = p.exists()
-            && EpisodeRecord::read(&p).is_ok_and(|r| {
-                r.config_hash == lgrhp_rhp::record::config_hash(config)
-                    && r.summary.cycles_requested == config.cycles
-            });
-        if !reusable {
-            todo.push((format!("seed {seed}"), t.clone()));
-        }
-    }
+    let hash = lgrhp_rhp::record::config_hash(config);
+    // records already written by this configuration are kept (resume); the rest are run
+    let mut records: Vec<Option<EpisodeRecord>> = terrains
+        .iter()
+        .map(|(_, t)| {
+            EpisodeRecord::read(&record_path(dir, &method, &t.name))
+                .ok()
+                .filter(|r| r.config_hash == hash && r.summary.cycles_requested == config.cycles)
+        })
+        .collect();
+    let todo: Vec<usize> = (0..terrains.len())
+        .filter(|&k| records[k].is_none())
+        .collect();
     if !todo.is_empty() {
         let job = EvalJob {
             methods: vec![config.clone()],
-            terrains: todo,
+            terrains: todo
+                .iter()
+                .map(|&k| (format!("seed {}", terrains[k].0), terrains[k].1.clone()))
+                .collect(),
             jobs,
             out_dir: Some(dir.to_path_buf()),
             quiet,
             cancel: None,
             oracle: Some(oracle.clone()),
         };
-        run_eval(&job)?;
+        let out = run_eval(&job)?;
+        for (&k, rec) in todo
+            .iter()
+            .zip(out.records.into_iter().next().unwrap_or_default())
+        {
+            records[k] = Some(rec);
+        }
     }
-    terrains
-        .iter()
-        .map(|(_, t)| EpisodeRecord::read(&record_path(dir, &method, &t.name)))
+    records
+        .into_iter()
+        .zip(terrains)
+        .map(|(r, (_, t))| r.ok_or_else(|| format!("{}: no LG-RHP record", t.name)))
         .collect()
 }
 

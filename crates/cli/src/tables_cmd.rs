@@ -118,7 +118,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
             ));
         }
     }
-    let mut results: Vec<(&str, Vec<MethodMetrics>)> = Vec::new();
+    let mut results: Vec<(String, Vec<MethodMetrics>)> = Vec::new();
     let mut runs: Vec<(String, String, String, Option<String>)> = Vec::new();
     for s in [&cs1, &cs2] {
         if s.manifest != "none" {
@@ -175,13 +175,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
             .map_err(|e| format!("{}: {e}", dir.display()))?;
         let m: Vec<MethodMetrics> = serde_json::from_str(&text)
             .map_err(|e| format!("{}/metrics.json: {e}", dir.display()))?;
-        let key: &str = match name.as_str() {
-            "cs1" => "cs1",
-            "cs2" => "cs2",
-            "cs1-both" => "cs1-both",
-            _ => "cs2-both",
-        };
-        results.push((key, m));
+        results.push((name.clone(), m));
     }
     let md = report(&results, inc1.as_deref(), inc2.as_deref(), &both)?;
     std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
@@ -222,7 +216,7 @@ fn cycle_table(s: &mut String, ms: &[MethodMetrics], paper: &[(&str, [f64; 4])])
 }
 
 fn report(
-    results: &[(&str, Vec<MethodMetrics>)],
+    results: &[(String, Vec<MethodMetrics>)],
     inc1: Option<&Path>,
     inc2: Option<&Path>,
     both: &Option<String>,

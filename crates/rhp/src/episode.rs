@@ -511,10 +511,7 @@ impl Episode {
                 },
             }
         });
-        let budget_s = match self.cycles.last() {
-            Some(prev) if r >= 2 => Some(prev.motion_s * self.config.budget_scale),
-            _ => None,
-        };
+        let budget_s = self.budget();
         let online = budget_s.map(|b| compute_s <= b);
         let motion_s = if converged {
             step_duration(&result.plan)
@@ -547,6 +544,15 @@ impl Episode {
         Ok(self.cycles.last())
     }
 
+    /// The budget of the cycle about to be planned: the previous cycle's motion × the budget
+    /// scale, none for cycles 0 and 1 (not scored) or the first cycle of the episode.
+    fn budget(&self) -> Option<f64> {
+        match self.cycles.last() {
+            Some(prev) if self.state.cycle >= 2 => Some(prev.motion_s * self.config.budget_scale),
+            _ => None,
+        }
+    }
+
     /// Ends the episode with a cycle that failed before any solve (`status`, `why`).
     fn fail_cycle(
         &mut self,
@@ -557,10 +563,7 @@ impl Episode {
         predict_s: Option<f64>,
     ) -> &CycleRecord {
         let r = self.state.cycle;
-        let budget_s = match self.cycles.last() {
-            Some(prev) if r >= 2 => Some(prev.motion_s * self.config.budget_scale),
-            _ => None,
-        };
+        let budget_s = self.budget();
         let result = CycleResultJson {
             status: status.to_string(),
             // finite values: records must read back (JSON has no NaN)
