@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 use std::sync::Arc;
 
+use lgrhp_ocp::robot::MAX_TERMINAL_VIABILITY_S;
 use lgrhp_rhp::eval::{run_eval, write_json_compact, EvalJob};
 use lgrhp_rhp::report::{write_report, ReportContext};
 use lgrhp_rhp::{Episode, EpisodeConfig, Method, Predictor, WarmStart};
@@ -21,6 +22,9 @@ lgrhp episode --terrain FILE --method long --lookahead N [OPTIONS]
                             (default 0.6 on moderate terrain, 0.15 with a patch steeper than 15 deg)
     --phase-limits          LG-RHP: also keep every phase within the long horizon's limits (double
                             support 0.05-0.5 s, swing 0.7-1.2 s); the authors dropped them
+    --viability TAU         LG-RHP, beyond the authors: the last knot's CoM moved on by TAU s at
+                            its velocity must also satisfy the CoM kinematic and height limits,
+                            so that the next cycle can start from it (e.g. 0.1)
     --lookahead N           steps per cycle, 1..8 (default 2)
     --cycles C              cycles to plan (default 30; 8 on large-slope terrains)
     --out FILE              write the episode record there
@@ -49,7 +53,8 @@ lgrhp eval --terrains DIR|GLOB|MANIFEST[#split] --method M[,M...] [OPTIONS]
     --jobs J                worker threads (default: the machine's cores)
     --out DIR               output directory (default eval-out)
     --title T               report title
-    --budget-scale S, --warm W, --no-fallback, --friction F, --preset P: as for `episode`
+    --budget-scale S, --warm W, --no-fallback, --friction F, --preset P, --phase-limits,
+    --viability TAU: as for `episode`
     --quiet                 no progress bar
 ";
 
@@ -63,6 +68,7 @@ struct Common {
     oracle: Option<String>,
     slack: Option<f64>,
     phase_limits: bool,
+    viability: Option<f64>,
 }
 
 impl Default for Common {
@@ -77,6 +83,7 @@ impl Default for Common {
             oracle: None,
             slack: None,
             phase_limits: false,
+            viability: None,
         }
     }
 }
@@ -105,6 +112,19 @@ fn common_option(args: &[String], i: &mut usize, c: &mut Common) -> Result<bool,
         "--quiet" => c.quiet = true,
         "--oracle" => c.oracle = Some(val(i)?),
         "--phase-limits" => c.phase_limits = true,
+        "--viability" => {
+            let v = val(i)?;
+            c.viability = Some(
+                v.parse::<f64>()
+                    .ok()
+                    .filter(|s| s.is_finite() && *s > 0.0 && *s <= MAX_TERMINAL_VIABILITY_S)
+                    .ok_or_else(|| {
+                        format!(
+                            "--viability: `{v}` is not a time in (0, {MAX_TERMINAL_VIABILITY_S}] s"
+                        )
+                    })?,
+            );
+        }
         "--slack" => {
             let v = val(i)?;
             c.slack = Some(
@@ -129,6 +149,7 @@ fn config(method: Method, cycles: usize, c: &Common) -> EpisodeConfig {
         friction: c.friction.clone(),
         preset: c.preset.clone(),
         phase_limits: c.phase_limits,
+        viability: c.viability,
     }
 }
 

@@ -529,6 +529,22 @@ pub fn check_plan(problem: &CycleProblemJson, plan: &PlanJson) -> Result<CheckRe
                         max_of([COM_HEIGHT_MIN - rel.z, rel.z - COM_HEIGHT_MAX]),
                         || format!("k{k} {foot}"),
                     );
+                    // LG-RHP's terminal viability: the same sets for c + τ ċ at the last knot
+                    let tau = lo.and_then(|lo| lo.terminal_viability);
+                    if let (true, Some(tau)) = (k == last_k, tau) {
+                        let ahead = patch.to_local(&(c + cd * tau - pos));
+                        t.note(
+                            "terminal_viability",
+                            max_of([
+                                model
+                                    .com_polytope(foot)
+                                    .violation(&[ahead.x, ahead.y, ahead.z]),
+                                COM_HEIGHT_MIN - ahead.z,
+                                ahead.z - COM_HEIGHT_MAX,
+                            ]),
+                            || format!("k{k} {foot} (tau {tau} s)"),
+                        );
+                    }
                 }
                 None => {
                     let m = max_of(fl.iter().map(|f| max_abs(&v3(f))));

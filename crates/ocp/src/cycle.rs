@@ -9,7 +9,7 @@ use lgrhp_sqp::{Cone, ConeBlock, Evaluation, HessianElement, Nlp};
 use lgrhp_terrain::{Matrix3, Vector3};
 use nalgebra::DMatrix;
 
-use crate::layout::{Contact, FootPos, Layout, FORCE_SCALE};
+use crate::layout::{Contact, FootPos, Knot, Layout, FORCE_SCALE};
 use crate::robot::*;
 use crate::spec::{CycleSpec, FrictionModel};
 
@@ -288,6 +288,71 @@ impl CycleNlp {
     }
 
     /// Positions of the 4 corners of a contact and the patch rotation.
+    /// The CoM-in-polytope and CoM-height rows of one contact at knot `kn`, on the point
+    /// `c + τ ċ` of that knot (τ = 0: the knot's CoM itself; τ > 0 also depends on ċ).
+    #[allow(clippy::too_many_arguments)]
+    fn com_contact_rows(
+        &self,
+        rows: &mut Rows<'_>,
+        jac: &mut Jac<'_>,
+        x: &[f64],
+        kn: &Knot,
+        ct: &Contact,
+        (kin_name, height_name): (&str, &str),
+        tag: &str,
+        tau: f64,
+    ) {
+        let l = &self.layout;
+        let kin = KinematicModel::talos();
+        let mut c = v3(x, kn.com);
+        if tau > 0.0 {
+            c += v3(x, kn.com_vel) * tau;
+        }
+        let patch = l.patch(ct);
+        let rot = patch.rotation();
+        let p = l.foot_position(ct.pos, x);
+        let rel = rot.transpose() * (c - p);
+        // ∂/∂c of a row linear in c, and the same through c + τ ċ for ċ and the landing
+        let put_point = |jac: &mut Jac<'_>, r: usize, w: &Vector3<f64>| {
+            for d in 0..3 {
+                jac.put(r, kn.com + d, w[d]);
+            }
+            if tau > 0.0 {
+                for d in 0..3 {
+                    jac.put(r, kn.com_vel + d, tau * w[d]);
+                }
+            }
+            if let FootPos::Landing(j) = ct.pos {
+                for d in 0..3 {
+                    jac.put(r, l.landing(j) + d, -w[d]);
+                }
+            }
+        };
+        let poly = kin.com_polytope(ct.foot);
+        let r = rows.block(
+            kin_name,
+            tag,
+            Cone::Nonnegative,
+            poly.rows(),
+            Some(MARGIN_LENGTH),
+        );
+        for (q, (a, b)) in poly.a.iter().zip(poly.b.iter()).enumerate() {
+            let av = Vector3::new(a[0], a[1], a[2]);
+            rows.set(r + q, b - av.dot(&rel));
+            if jac.on() {
+                put_point(jac, r + q, &-(rot * av)); // ∂(b − a·Rᵀ(c−p))/∂c
+            }
+        }
+        let r = rows.block(height_name, tag, Cone::Nonnegative, 2, Some(MARGIN_LENGTH));
+        let nrm = patch.normal();
+        rows.set(r, rel.z - COM_HEIGHT_MIN);
+        rows.set(r + 1, COM_HEIGHT_MAX - rel.z);
+        if jac.on() {
+            put_point(jac, r, &nrm);
+            put_point(jac, r + 1, &-nrm);
+        }
+    }
+
     fn corners(&self, c: &Contact, x: &[f64]) -> ([Vector3<f64>; 4], Matrix3<f64>) {
         let patch = self.layout.patch(c);
         let p = self.layout.foot_position(c.pos, x);
@@ -514,54 +579,30 @@ impl CycleNlp {
             }
             // CoM kinematics and height relative to every foot in contact (every knot)
             for ct in &kn.contacts {
-                let foot = ct.foot.name();
-                let patch = l.patch(ct);
-                let rot = patch.rotation();
-                let p = l.foot_position(ct.pos, x);
-                let rel = rot.transpose() * (c - p);
-                let poly = kin.com_polytope(ct.foot);
-                let r = rows.block(
-                    &format!("com_kinematics_{foot}"),
-                    &tag,
-                    Cone::Nonnegative,
-                    poly.rows(),
-                    Some(MARGIN_LENGTH),
-                );
-                for (q, (a, b)) in poly.a.iter().zip(poly.b.iter()).enumerate() {
-                    let av = Vector3::new(a[0], a[1], a[2]);
-                    rows.set(r + q, b - av.dot(&rel));
-                    if jac.on() {
-                        let w = rot * av; // ∂(a·Rᵀ(c−p))/∂c
-                        for d in 0..3 {
-                            jac.put(r + q, kn.com + d, -w[d]);
-                        }
-                        if let FootPos::Landing(j) = ct.pos {
-                            for d in 0..3 {
-                                jac.put(r + q, l.landing(j) + d, w[d]);
-                            }
-                        }
-                    }
-                }
-                let r = rows.block(
-                    &format!("com_height_{foot}"),
-                    &tag,
-                    Cone::Nonnegative,
-                    2,
-                    Some(MARGIN_LENGTH),
-                );
-                let nrm = patch.normal();
-                rows.set(r, rel.z - COM_HEIGHT_MIN);
-                rows.set(r + 1, COM_HEIGHT_MAX - rel.z);
-                for d in 0..3 {
-                    jac.put(r, kn.com + d, nrm[d]);
-                    jac.put(r + 1, kn.com + d, -nrm[d]);
-                }
-                if let FootPos::Landing(j) = ct.pos {
-                    for d in 0..3 {
-                        jac.put(r, l.landing(j) + d, -nrm[d]);
-                        jac.put(r + 1, l.landing(j) + d, nrm[d]);
-                    }
-                }
+                let names = match ct.foot {
+                    Foot::Left => ("com_kinematics_left", "com_height_left"),
+                    Foot::Right => ("com_kinematics_right", "com_height_right"),
+                };
+                self.com_contact_rows(&mut rows, &mut jac, x, kn, ct, names, &tag, 0.0);
+            }
+        }
+
+        // LG-RHP's terminal viability: the CoM one interval of the next cycle ahead,
+        // c_N + τ ċ_N, also satisfies the kinematic and height rows of the feet in contact
+        // (the next cycle's first knots are c_N + h ċ_N with h ≤ τ, fixed by the state alone)
+        if let Some(tau) = spec
+            .local_objective
+            .as_ref()
+            .and_then(|lo| lo.terminal_viability)
+        {
+            let kn = &l.knots[nk - 1];
+            let tag = format!("k{}", nk - 1);
+            for ct in &kn.contacts {
+                let names = match ct.foot {
+                    Foot::Left => ("terminal_kinematics_left", "terminal_height_left"),
+                    Foot::Right => ("terminal_kinematics_right", "terminal_height_right"),
+                };
+                self.com_contact_rows(&mut rows, &mut jac, x, kn, ct, names, &tag, tau);
             }
         }
 

@@ -37,6 +37,12 @@ pub struct LocalObjectiveJson {
     /// 0.7–1.2 s), which the authors' LG-RHP dropped. Default false.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub phase_limits: Option<bool>,
+    /// Terminal viability τ (s), beyond the authors: the last knot's CoM moved on by τ at its
+    /// velocity, `c_N + τ ċ_N`, must also satisfy the CoM-in-polytope and CoM-height rows of
+    /// both feet, so that the next cycle's first knots (fixed by the state alone) can satisfy
+    /// them. Default: none (the authors' formulation).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub terminal_viability: Option<f64>,
 }
 
 /// One planning cycle. Patches are 4 vertices p1 (x+,y+), p2 (x−,y+), p3 (x−,y−), p4 (x+,y−).

@@ -36,6 +36,9 @@ pub const SS_DURATION: (f64, f64) = (0.7, 1.2);
 pub const TS_MAX_LEVEL1: f64 = 3.3;
 /// Lower bound (s) on every phase duration.
 pub const TS_MIN: f64 = 0.005;
+/// Largest τ accepted for LG-RHP's terminal viability rows (s): one knot interval of the
+/// longest phase the timing band allows is well under it.
+pub const MAX_TERMINAL_VIABILITY_S: f64 = 0.5;
 
 /// Bounds of phase `j` (0 pre-swing DS, 1 swing, 2 landing DS) of an LG-RHP step predicted to
 /// last `d`: `(1 ± slack)·d` (floored at [`TS_MIN`]); with `phase_limits`, intersected with the

@@ -5,7 +5,7 @@ use lgrhp_terrain::{Patch, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::io::{CycleProblemJson, Vec3};
-use crate::robot::{Foot, TS_MAX_LEVEL1};
+use crate::robot::{Foot, MAX_TERMINAL_VIABILITY_S, TS_MAX_LEVEL1};
 
 /// Longest horizon accepted (steps). The authors' longest is 4.
 pub const MAX_HORIZON: usize = 8;
@@ -72,6 +72,8 @@ pub struct LocalObjective {
     pub slack: f64,
     /// Intersect the timing band with the long horizon's phase limits.
     pub phase_limits: bool,
+    /// τ of the terminal viability rows (see [`crate::io::LocalObjectiveJson`]).
+    pub terminal_viability: Option<f64>,
 }
 
 /// A cycle problem after validation.
@@ -166,6 +168,18 @@ impl CycleSpec {
                     durations: lo.durations,
                     slack,
                     phase_limits: lo.phase_limits.unwrap_or(false),
+                    terminal_viability: match lo.terminal_viability {
+                        None => None,
+                        Some(t) if t.is_finite() && t > 0.0 && t <= MAX_TERMINAL_VIABILITY_S => {
+                            Some(t)
+                        }
+                        Some(t) => {
+                            return Err(err(
+                                "local_objective.terminal_viability",
+                                format!("is {t}; it must lie in (0, {MAX_TERMINAL_VIABILITY_S}] s"),
+                            ))
+                        }
+                    },
                 })
             }
         };

@@ -36,7 +36,13 @@ fn eval(nlp: &CycleNlp, x: &[f64]) -> Evaluation {
 }
 
 fn check(problem: &str, friction: FrictionModel) {
-    let spec = CycleSpec::from_json(&case(problem)).unwrap();
+    check_with(problem, friction, |_| {})
+}
+
+fn check_with(problem: &str, friction: FrictionModel, edit: impl Fn(&mut CycleProblemJson)) {
+    let mut json = case(problem);
+    edit(&mut json);
+    let spec = CycleSpec::from_json(&json).unwrap();
     let nlp = CycleNlp::with_hessian_model(spec, friction, true);
     let n = nlp.num_vars();
     let m = nlp.num_rows();
@@ -82,6 +88,15 @@ fn check(problem: &str, friction: FrictionModel) {
     );
     // every family was exercised and is right
     assert!(worst.len() >= 12, "families: {:?}", worst.keys());
+    if json
+        .local_objective
+        .as_ref()
+        .is_some_and(|lo| lo.terminal_viability.is_some())
+    {
+        for f in ["terminal_kinematics_left", "terminal_height_right"] {
+            assert!(worst.contains_key(f), "no {f} rows: {:?}", worst.keys());
+        }
+    }
     for (f, e) in &worst {
         assert!(
             *e < 1e-6,
@@ -144,6 +159,14 @@ fn check(problem: &str, friction: FrictionModel) {
 #[test]
 fn derivatives_one_step_with_local_objective() {
     check("seed0_n1.problem.json", FrictionModel::Pyramid);
+}
+
+/// LG-RHP's terminal viability rows (on c_N + τ ċ_N) as well.
+#[test]
+fn derivatives_one_step_with_terminal_viability() {
+    check_with("seed0_n1.problem.json", FrictionModel::Pyramid, |p| {
+        p.local_objective.as_mut().unwrap().terminal_viability = Some(0.1);
+    });
 }
 
 #[test]

@@ -182,6 +182,10 @@ pub struct EpisodeConfig {
     /// false, so older configurations keep their hash.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub phase_limits: bool,
+    /// LG-RHP: terminal viability rows with this τ (s), beyond the authors (see
+    /// `LocalObjectiveJson::terminal_viability`). Omitted from the JSON when none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub viability: Option<f64>,
 }
 
 impl EpisodeConfig {
@@ -196,6 +200,7 @@ impl EpisodeConfig {
             friction: default_friction(),
             preset: default_preset(),
             phase_limits: false,
+            viability: None,
         }
     }
 
@@ -459,6 +464,7 @@ impl Episode {
             if self.config.phase_limits {
                 lo.phase_limits = Some(true);
             }
+            lo.terminal_viability = self.config.viability;
             base.local_objective = Some(lo);
             predict_s = Some(tp.elapsed().as_secs_f64());
         }

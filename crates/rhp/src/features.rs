@@ -168,6 +168,7 @@ pub fn local_objective(
         durations: [y[11], y[12], y[13]],
         slack: Some(slack),
         phase_limits: None,
+        terminal_viability: None,
     })
 }
 

@@ -163,6 +163,7 @@ impl EpisodeSpec {
             friction: self.friction.clone().unwrap_or_else(|| "pyramid".into()),
             preset: self.preset.clone().unwrap_or_else(|| "realtime".into()),
             phase_limits: false,
+            viability: None,
         };
         let episode = Episode::with_oracle(file.clone(), config.clone(), oracle.clone())
             .map_err(|e| ApiError::bad_request(e.to_string()))?;
