@@ -1,0 +1,228 @@
+"""Sharing a result without a running server: a static HTML page of the scene, the terrain as a mesh
+file (:func:`lgrhp_viewer.terrain_mesh.export_terrain_mesh`) and PNG snapshots taken with headless
+Chromium over the DevTools protocol.
+
+Chromium is started as the notes of this machine say works for viser (software WebGL):
+``--headless --disable-gpu --no-sandbox`` and friends, a fresh profile, ``--remote-debugging-port=0``
+(the DevTools URL is read from its stderr). ``LGRHP_CHROMIUM`` names another binary.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import base64
+import io
+import json
+import os
+import shutil
+import subprocess
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Callable
+
+CHROMIUM_FLAGS = [
+    "--headless",
+    "--disable-gpu",
+    "--no-sandbox",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--hide-scrollbars",
+    "--mute-audio",
+    "--remote-debugging-port=0",
+]
+
+
+class ExportError(RuntimeError):
+    """An export that could not be made (no Chromium, a page that never rendered, ...)."""
+
+
+def export_html(viewer, path: str | Path) -> Path:
+    """Write the viewer's current scene as a self-contained HTML page (viser's ``scene.as_html``)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with viewer.lock:
+        page = viewer.server.scene.as_html()
+    path.write_text(page, encoding="utf-8")
+    return path
+
+
+def find_chromium() -> str | None:
+    """``$LGRHP_CHROMIUM``, else ``chromium`` / ``chromium-browser`` / ``google-chrome`` on PATH."""
+    env = os.environ.get("LGRHP_CHROMIUM")
+    if env:
+        return env if Path(env).is_file() else shutil.which(env)
+    for name in ("chromium", "chromium-browser", "google-chrome"):
+        p = shutil.which(name)
+        if p:
+            return p
+    return None
+
+
+class Chromium:
+    """A headless Chromium driven over the DevTools protocol (one page)."""
+
+    def __init__(self, binary: str | None = None, width: int = 1400, height: int = 900):
+        self.binary = binary or find_chromium()
+        if self.binary is None:
+            raise ExportError("no Chromium found (apt-get install chromium, or set LGRHP_CHROMIUM)")
+        self.width, self.height = width, height
+        self._profile = tempfile.TemporaryDirectory(prefix="lgrhp-chromium-")
+        self.proc = subprocess.Popen(
+            [self.binary, *CHROMIUM_FLAGS, f"--window-size={width},{height}", f"--user-data-dir={self._profile.name}", "about:blank"],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        self.devtools_url = self._read_devtools_url(60.0)
+        self._loop = asyncio.new_event_loop()
+        self._thread = threading.Thread(target=self._loop.run_forever, daemon=True, name="cdp")
+        self._thread.start()
+        self._ws = None
+        self._next = 0
+        self._session: str | None = None
+        self._call_sync(self._connect())
+
+    def _read_devtools_url(self, timeout: float) -> str:
+        found: list[str] = []
+        done = threading.Event()
+
+        def reader() -> None:
+            assert self.proc.stderr is not None
+            for line in self.proc.stderr:
+                if not found and "ws://" in line:
+                    found.append(line[line.index("ws://") :].strip())
+                    done.set()
+            done.set()
+
+        threading.Thread(target=reader, daemon=True).start()
+        done.wait(timeout)
+        if not found:
+            self.close()
+            raise ExportError(f"{self.binary} did not print its DevTools URL")
+        return found[0]
+
+    def _call_sync(self, coro, timeout: float = 120.0):
+        return asyncio.run_coroutine_threadsafe(coro, self._loop).result(timeout)
+
+    async def _connect(self) -> None:
+        import websockets
+
+        self._ws = await websockets.connect(self.devtools_url, max_size=64 * 1024 * 1024)
+        target = await self._cmd("Target.createTarget", {"url": "about:blank"}, session=False)
+        att = await self._cmd("Target.attachToTarget", {"targetId": target["targetId"], "flatten": True}, session=False)
+        self._session = att["sessionId"]
+        await self._cmd("Page.enable", {})
+        await self._cmd(
+            "Emulation.setDeviceMetricsOverride",
+            {"width": self.width, "height": self.height, "deviceScaleFactor": 1, "mobile": False},
+        )
+
+    async def _cmd(self, method: str, params: dict, session: bool = True) -> dict:
+        assert self._ws is not None
+        self._next += 1
+        mid = self._next
+        msg = {"id": mid, "method": method, "params": params}
+        if session and self._session:
+            msg["sessionId"] = self._session
+        await self._ws.send(json.dumps(msg))
+        while True:
+            reply = json.loads(await asyncio.wait_for(self._ws.recv(), 120))
+            if reply.get("id") == mid:
+                if "error" in reply:
+                    raise ExportError(f"DevTools {method}: {reply['error'].get('message')}")
+                return reply.get("result", {})
+
+    def navigate(self, url: str) -> None:
+        self._call_sync(self._cmd("Page.navigate", {"url": url}))
+
+    def evaluate(self, expression: str):
+        r = self._call_sync(self._cmd("Runtime.evaluate", {"expression": expression, "returnByValue": True}))
+        return r.get("result", {}).get("value")
+
+    def screenshot(self) -> bytes:
+        r = self._call_sync(self._cmd("Page.captureScreenshot", {"format": "png"}))
+        return base64.b64decode(r["data"])
+
+    def close(self) -> None:
+        try:
+            if getattr(self, "_ws", None) is not None:
+                self._call_sync(self._ws.close(), timeout=5)
+        except Exception:  # noqa: BLE001 - the browser may be gone already
+            pass
+        if getattr(self, "_loop", None) is not None:
+            self._loop.call_soon_threadsafe(self._loop.stop)
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        self._profile.cleanup()
+
+    def __enter__(self) -> "Chromium":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def drawn_fraction(png: bytes, box: tuple[float, float, float, float] = (0.0, 0.0, 1.0, 1.0), tol: int = 12) -> float:
+    """Fraction of the pixels in ``box`` (fractions x0, y0, x1, y1 of the image) that differ from
+    the image's most common colour (the background) by more than ``tol`` in some channel."""
+    import numpy as np
+    from PIL import Image
+
+    img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
+    h, w, _ = img.shape
+    flat = img.reshape(-1, 3)
+    colours, counts = np.unique(flat[:: max(len(flat) // 50000, 1)], axis=0, return_counts=True)
+    bg = colours[np.argmax(counts)]
+    x0, y0, x1, y1 = box
+    sub = img[int(y0 * h) : int(y1 * h), int(x0 * w) : int(x1 * w)]
+    return float((np.abs(sub - bg).max(axis=2) > tol).mean())
+
+
+def capture_png(
+    url: str,
+    path: str | Path,
+    *,
+    width: int = 1400,
+    height: int = 900,
+    ready: Callable[[bytes], bool] | None = None,
+    timeout: float = 120.0,
+    settle: float = 2.0,
+    chromium: Chromium | None = None,
+) -> bytes:
+    """Open ``url`` in headless Chromium and save a PNG screenshot to ``path``.
+
+    Screenshots are taken every ``settle`` seconds until ``ready(png)`` holds (by default: a
+    scene is drawn, more than 5 % of the pixels differ from the background, and two consecutive
+    shots are identical) or ``timeout`` passes (then :class:`ExportError`)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    own = chromium is None
+    br = chromium or Chromium(width=width, height=height)
+    try:
+        br.navigate(url)
+        deadline = time.monotonic() + timeout
+        prev: bytes | None = None
+        while True:
+            time.sleep(settle)
+            png = br.screenshot()
+            ok = ready(png) if ready is not None else (drawn_fraction(png) > 0.05 and png == prev)
+            if ok:
+                path.write_bytes(png)
+                return png
+            prev = png
+            if time.monotonic() > deadline:
+                path.write_bytes(png)
+                raise ExportError(f"{url} did not render within {timeout:.0f} s (last screenshot saved to {path})")
+    finally:
+        if own:
+            br.close()

@@ -1,0 +1,148 @@
+"""The whole-body tracking check (lgrhp_viewer.track, issue 7).
+
+A 2-cycle LG-RHP episode on the moderate demo terrain is planned by the `lgrhp` binary inside the test,
+then tracked in MuJoCo. The feasible plan must be tracked without a fall and within 3 cm CoM RMS; the
+same plan with its forces halved (a deliberately infeasible plan) must make the checker fail, and must
+do so in simulation (fall or CoM error), not only in the plan's own algebra.
+
+The binary is looked for in $LGRHP_BIN, target/release, target/debug; failing that it is built with
+`cargo build --release -p lgrhp-cli`. Each tracking run takes about 10-20 s on one core.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mujoco")
+pytest.importorskip("clarabel")
+pytest.importorskip("pinocchio")
+
+from lgrhp_viewer import record as rec  # noqa: E402
+from lgrhp_viewer.track import SimOptions, track_episode  # noqa: E402
+from lgrhp_viewer.track.reference import TrackingReference  # noqa: E402
+from lgrhp_viewer.track.report import Criteria  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[2]
+CYCLES = 2
+
+
+def _lgrhp() -> Path:
+    env = os.environ.get("LGRHP_BIN")
+    if env:
+        return Path(env)
+    for sub in ("release", "debug"):
+        p = ROOT / "target" / sub / "lgrhp"
+        if p.is_file():
+            return p
+    cargo = shutil.which("cargo")
+    if cargo is None:
+        pytest.fail("no lgrhp binary (set LGRHP_BIN or run `cargo build --release -p lgrhp-cli`) and no cargo")
+    subprocess.run([cargo, "build", "--release", "-q", "-p", "lgrhp-cli"], cwd=ROOT, check=True)
+    return ROOT / "target" / "release" / "lgrhp"
+
+
+@pytest.fixture(scope="module")
+def episode_path(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("track") / "lg2.json"
+    subprocess.run(
+        [str(_lgrhp()), "episode", "--terrain", str(ROOT / "terrains/demo/moderate.json"), "--method", "lg-rhp",
+         "--cycles", str(CYCLES), "--out", str(out), "--quiet"],
+        check=True,
+        cwd=ROOT,
+        capture_output=True,
+    )
+    return out
+
+
+@pytest.fixture(scope="module")
+def episode(episode_path) -> rec.Episode:
+    return rec.load_record(episode_path)
+
+
+def test_models_agree():
+    """MuJoCo's Talos (converted at run time) is the controller's Pinocchio Talos: same mass, same
+    mass matrix at a random configuration, same sole frames."""
+    import mujoco
+    import pinocchio as pin
+
+    from lgrhp_viewer.track.robot import FEET, build_mujoco, load_pinocchio
+
+    pt = load_pinocchio()
+    terrain = rec.Terrain.from_json(json.loads((ROOT / "terrains/demo/moderate.json").read_text()))
+    mj, idx = build_mujoco([terrain.start_patches["left"], terrain.start_patches["right"]])
+    assert abs(mj.body_mass.sum() - pt.mass) < 1e-6
+    d = mujoco.MjData(mj)
+    rng = np.random.default_rng(3)
+    q = pt.q_half_sitting.copy()
+    q[7:] += rng.uniform(-0.2, 0.2, size=len(q) - 7)
+    q[3:7] = pin.Quaternion(pin.utils.rpyToMatrix(0.1, -0.2, 0.3)).coeffs()
+    d.qpos[0:3] = q[0:3]
+    d.qpos[3:7] = [q[6], q[3], q[4], q[5]]
+    for n, j in zip(pt.joint_names, range(7, len(q))):
+        d.qpos[idx["qpos"][n]] = q[j]
+    mujoco.mj_forward(mj, d)
+    Mm = np.zeros((mj.nv, mj.nv))
+    mujoco.mj_fullM(mj, d, Mm)
+    R = pin.Quaternion(q[6], q[3], q[4], q[5]).toRotationMatrix()
+    T = np.zeros((mj.nv, pt.model.nv))
+    T[0:3, 0:3] = R
+    T[3:6, 3:6] = np.eye(3)
+    for i, n in enumerate(pt.joint_names):
+        T[idx["dof"][n], 6 + i] = 1.0
+    M = pin.crba(pt.model, pt.data, q)
+    M = np.triu(M) + np.triu(M, 1).T
+    assert np.abs(T.T @ Mm @ T - M).max() < 1e-9
+    pin.framesForwardKinematics(pt.model, pt.data, q)
+    for f in FEET:
+        assert np.allclose(pt.data.oMf[pt.sole_ids[f]].translation, d.xpos[mj.body(f"{f}_sole_link").id], atol=1e-9)
+
+
+def test_reference_follows_the_plan(episode):
+    """The reference passes through every planned knot, its feed-forward acceleration is the plan's
+    forces' (so halving them changes it), and the swing arc lands on the planned point."""
+    ref = TrackingReference(episode, 90.27)
+    for i, c in enumerate(ref.cycles):
+        kt = ref.knot_t[i]
+        for k in range(0, 24, 5):
+            r = ref.at(kt[k] + 1e-9)
+            assert np.allclose(r.com, c.plan.com[k], atol=1e-6)
+        # velocity is the derivative of the position
+        t = 0.5 * (kt[3] + kt[4])
+        dc = (ref.at(t + 1e-6).com - ref.at(t - 1e-6).com) / 2e-6
+        assert np.allclose(dc, ref.at(t).com_vel, atol=1e-5)
+        s = ref.swings[i]
+        p, *_ = s.pose(s.t1)
+        assert np.linalg.norm(p - c.plan.landings[0]) < 2e-3
+    half = TrackingReference(episode, 90.27, force_scale=0.5)
+    r1, r2 = ref.at(1.0), half.at(1.0)
+    assert abs((r1.com_acc[2] + 9.80665) - 2 * (r2.com_acc[2] + 9.80665)) < 1e-9
+    assert ref.plan_consistency()["max_velocity_residual"] < 1e-6
+    assert half.plan_consistency()["max_velocity_residual"] > 0.1
+
+
+def test_short_episode_is_tracked(episode):
+    m = track_episode(episode, options=SimOptions())
+    assert m["fall"] is None, m["fall"]
+    assert m["com_rms_m"] <= 0.03, m["com_rms_m"]
+    assert m["com_max_m"] <= 0.06, m["com_max_m"]
+    assert m["missed_landings"] == 0
+    assert all(l["error"] is not None and l["error"] < 0.05 for l in m["landings"]), m["landings"]
+    assert m["slip_max_m"] < 0.02
+    assert m["qp"]["fallbacks"] == 0
+    assert m["passed"], m["failures"]
+
+
+def test_infeasible_plan_fails_the_check(episode):
+    """Forces scaled by 0.5: the plan's forces no longer explain its motion. The checker must fail,
+    and the simulation itself must show it (a fall or a CoM error beyond the bound)."""
+    m = track_episode(episode, options=SimOptions(force_scale=0.5), criteria=Criteria())
+    assert not m["passed"]
+    assert m["tracking_failures"], m["failures"]
+    assert m["fall"] is not None or m["com_rms_m"] > 0.03
