@@ -5,14 +5,13 @@ then tracked in MuJoCo. The feasible plan must be tracked without a fall and wit
 same plan with its forces halved (a deliberately infeasible plan) must make the checker fail, and must
 do so in simulation (fall or CoM error), not only in the plan's own algebra.
 
-The binary is looked for in $LGRHP_BIN, target/release, target/debug; failing that it is built with
-`cargo build --release -p lgrhp-cli`. Each tracking run takes about 10-20 s on one core.
+The binary comes from conftest's ``lgrhp`` fixture ($LGRHP_BIN or target/release/lgrhp, built if
+missing). Each tracking run simulates 5.4 s and takes about 15-30 s on one core.
 """
 
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import subprocess
 from pathlib import Path
@@ -33,26 +32,12 @@ ROOT = Path(__file__).resolve().parents[2]
 CYCLES = 2
 
 
-def _lgrhp() -> Path:
-    env = os.environ.get("LGRHP_BIN")
-    if env:
-        return Path(env)
-    for sub in ("release", "debug"):
-        p = ROOT / "target" / sub / "lgrhp"
-        if p.is_file():
-            return p
-    cargo = shutil.which("cargo")
-    if cargo is None:
-        pytest.fail("no lgrhp binary (set LGRHP_BIN or run `cargo build --release -p lgrhp-cli`) and no cargo")
-    subprocess.run([cargo, "build", "--release", "-q", "-p", "lgrhp-cli"], cwd=ROOT, check=True)
-    return ROOT / "target" / "release" / "lgrhp"
-
-
 @pytest.fixture(scope="module")
-def episode_path(tmp_path_factory) -> Path:
+def episode_path(lgrhp, tmp_path_factory) -> Path:
+    """A 2-cycle LG-RHP record on the moderate demo terrain, planned now (``lgrhp`` is conftest's)."""
     out = tmp_path_factory.mktemp("track") / "lg2.json"
     subprocess.run(
-        [str(_lgrhp()), "episode", "--terrain", str(ROOT / "terrains/demo/moderate.json"), "--method", "lg-rhp",
+        [str(lgrhp), "episode", "--terrain", str(ROOT / "terrains/demo/moderate.json"), "--method", "lg-rhp",
          "--cycles", str(CYCLES), "--out", str(out), "--quiet"],
         check=True,
         cwd=ROOT,
@@ -127,8 +112,14 @@ def test_reference_follows_the_plan(episode):
     assert half.plan_consistency()["max_velocity_residual"] > 0.1
 
 
-def test_short_episode_is_tracked(episode):
-    m = track_episode(episode, options=SimOptions())
+@pytest.fixture(scope="module")
+def tracked(episode, tmp_path_factory):
+    """The 2-cycle episode tracked once, without plots (the report's plots need matplotlib)."""
+    return track_episode(episode, options=SimOptions())
+
+
+def test_short_episode_is_tracked(tracked):
+    m = tracked
     assert m["fall"] is None, m["fall"]
     assert m["com_rms_m"] <= 0.03, m["com_rms_m"]
     assert m["com_max_m"] <= 0.06, m["com_max_m"]
@@ -146,3 +137,46 @@ def test_infeasible_plan_fails_the_check(episode):
     assert not m["passed"]
     assert m["tracking_failures"], m["failures"]
     assert m["fall"] is not None or m["com_rms_m"] > 0.03
+
+
+def test_eval_step_writes_a_table(episode_path, tmp_path):
+    """`python -m lgrhp_viewer.track.eval`: a fake eval directory with one record per method, one
+    cycle tracked each; the table names both and the per-episode reports exist."""
+    from lgrhp_viewer.track import eval as track_eval
+
+    for method in ("lg-rhp", "long-n2"):
+        d = tmp_path / "records" / method
+        d.mkdir(parents=True)
+        shutil.copy(episode_path, d / "moderate-seed-1.json")
+    doc = track_eval.run(tmp_path, k=1, cycles=1, force_scale=1.0, command="test", plots=False)
+    assert set(doc["summary"]) == {"lg-rhp", "long-n2"}
+    for method in ("lg-rhp", "long-n2"):
+        row = doc["episodes"][method]["moderate-seed-1"]
+        assert row["cycles"] == 1 and row["passed"], row
+        assert (tmp_path / "tracking" / method / "moderate-seed-1" / "track.json").is_file()
+    md = (tmp_path / "tracking" / "tracking.md").read_text()
+    assert "| lg-rhp | 1 | 1 | 0 |" in md
+
+
+def test_view_replays_beside_the_plan(episode, tracked):
+    """--view: the tracked robot is added to the viewer's scene and follows its time."""
+    viser = pytest.importorskip("viser")
+    from lgrhp_viewer.__main__ import free_port
+    from lgrhp_viewer.ik import Talos
+    from lgrhp_viewer.scene import Viewer
+    from lgrhp_viewer.track.view import ReplayMotion, attach_replay
+
+    replay = ReplayMotion(tracked["replay"])
+    q = replay.at(1.0)
+    assert q.shape == (39,) and abs(np.linalg.norm(q[3:7]) - 1) < 1e-9
+    server = viser.ViserServer(host="127.0.0.1", port=free_port("127.0.0.1"), verbose=False)
+    try:
+        v = Viewer(server, talos=Talos.load())
+        v.show_episode(episode)
+        robot = attach_replay(v, replay)
+        v.show_time(1.0)
+        i = next(i for i, h in enumerate(robot.handles) if h is not None)
+        placements = robot.talos.visual_placements(replay.at(1.0))
+        assert np.allclose(robot.handles[i].position, placements[i][0], atol=1e-6)
+    finally:
+        server.stop()

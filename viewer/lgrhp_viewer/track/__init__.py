@@ -32,9 +32,11 @@ def track_episode(
     criteria: Criteria | None = None,
     title: str | None = None,
     command: str | None = None,
+    plots: bool = True,
 ) -> dict:
     """Track one episode; returns the metrics (with ``passed`` / ``failures``) and, with ``out_dir``,
-    writes ``track.json``, ``track.md``, ``replay.json`` and the plots there (``metrics["files"]``)."""
+    writes ``track.json``, ``track.md``, ``replay.json`` and the plots there (``metrics["files"]``);
+    ``metrics["replay"]`` is the replay document (:func:`replay_document`)."""
     if not isinstance(episode, rec.Episode):
         src = str(episode)
         episode = rec.load_record(episode)
@@ -48,10 +50,13 @@ def track_episode(
         title = f"{episode.method or 'episode'} on {episode.terrain.name} ({len(tracker.ref.cycles)} cycles)"
         if tracker.opt.force_scale != 1.0:
             title += f", forces x {tracker.opt.force_scale:g}"
+        if abs(tracker.opt.mu - 0.3) > 1e-12:
+            title += f", simulated mu = {tracker.opt.mu:g}"
     m["title"] = title
     m["record"] = src
     if out_dir is not None:
-        m["files"] = write_report(out, m, Path(out_dir), title, command)
+        m["files"] = write_report(out, m, Path(out_dir), title, command, plots=plots)
+    m["replay"] = out["replay_doc"]  # not written into track.json (replay.json has it)
     return m
 
 
@@ -85,8 +90,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cycles", type=int, help="track only the first N cycles")
     ap.add_argument("--force-scale", type=float, default=1.0,
                     help="scale the plan's forces (0.5: a deliberately infeasible plan)")
+    ap.add_argument("--mu", type=float, default=0.3,
+                    help="friction coefficient of the simulation and the controller (default 0.3, the planner's)")
     ap.add_argument("--view", action="store_true", help="then replay the tracked motion beside the plan in viser")
     ap.add_argument("--port", type=int, default=8080, help="viser port for --view")
+    ap.add_argument("--snapshot", metavar="FILE.png", help="also save a PNG of the viewer (plan and tracked robot; headless Chromium)")
+    ap.add_argument("--snapshot-time", type=float, default=None, help="time of the snapshot (s; default: the middle of the motion)")
     ap.add_argument("--progress", action="store_true", help="print the CoM error every second of simulated time")
     a = ap.parse_args(argv)
     out_dir = Path(a.out) if a.out else Path(a.record).with_suffix(".track")
@@ -99,13 +108,18 @@ def main(argv: list[str] | None = None) -> int:
     m = track_episode(
         episode,
         out_dir,
-        SimOptions(max_cycles=a.cycles, force_scale=a.force_scale, progress=a.progress),
+        SimOptions(max_cycles=a.cycles, force_scale=a.force_scale, progress=a.progress, mu=a.mu),
         command=command,
     )
     summary = {k: m[k] for k in ("title", "passed", "failures", "com_rms_m", "com_max_m", "landing_error_max_m", "slip_max_m", "fall")}
     summary["torque_saturation_fraction"] = m["torque_saturation"]["fraction"]
     print(json.dumps(summary, indent=2))
     print(f"report: {m['files']['markdown']}")
+    if a.snapshot:
+        from .view import snapshot_replay
+
+        t_snap = a.snapshot_time if a.snapshot_time is not None else 0.5 * m["simulated_s"]
+        print(f"snapshot: {snapshot_replay(a.record, m['files']['replay'], a.snapshot, t_snap)}")
     if a.view:
         from .view import view_replay
 

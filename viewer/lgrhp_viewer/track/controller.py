@@ -82,7 +82,7 @@ class Command:
 
 
 class WholeBodyController:
-    def __init__(self, robot: PinTalos, gains: Gains | None = None):
+    def __init__(self, robot: PinTalos, gains: Gains | None = None, mu: float = MU):
         self.r = robot
         self.g = gains or Gains()
         self.m = robot.mass
@@ -102,7 +102,7 @@ class WholeBodyController:
         self.settings.tol_gap_abs = 1e-7
         self.settings.tol_gap_rel = 1e-7
         self.settings.tol_feas = 1e-7
-        self.mu_c = MU * self.g.friction_margin
+        self.mu_c = mu * self.g.friction_margin
 
     # ------------------------------------------------------------------------------------------
     def compute(
@@ -191,7 +191,7 @@ class WholeBodyController:
         rows_cost.append((A, g.post_kp * dq - g.post_kd * v[6:], self.w_post))
 
         # forces towards the plan's
-        Gmap, surf = {}, {}
+        Gmap = {}
         for i, f in enumerate(feet_c):
             p, R = pose[f]
             G = np.zeros((6, 12))

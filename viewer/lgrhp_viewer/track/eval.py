@@ -55,7 +55,7 @@ def _row(m: dict) -> dict:
     }
 
 
-def run(eval_dir: Path, k: int, cycles: int | None, force_scale: float, command: str, progress: bool = False) -> dict:
+def run(eval_dir: Path, k: int, cycles: int | None, force_scale: float, command: str, progress: bool = False, plots: bool = True) -> dict:
     sample = sample_records(eval_dir, k)
     out_root = eval_dir / "tracking"
     rows: dict[str, dict[str, dict]] = {}
@@ -76,6 +76,7 @@ def run(eval_dir: Path, k: int, cycles: int | None, force_scale: float, command:
                 SimOptions(max_cycles=n, force_scale=force_scale),
                 command=f"python -m lgrhp_viewer.track {shlex.quote(str(p))} --cycles {n}"
                 + (f" --force-scale {force_scale:g}" if force_scale != 1.0 else ""),
+                plots=plots,
             )
             m["cycles_tracked"] = n
             rows[method][p.stem] = _row(m)

@@ -129,7 +129,8 @@ def series(out: dict) -> dict:
     return {k: v for k, v in out["log"].items()}
 
 
-def write_report(out: dict, m: dict, out_dir: Path, title: str, command: str | None = None) -> dict:
+def write_report(out: dict, m: dict, out_dir: Path, title: str, command: str | None = None, plots: bool = True) -> dict:
+    """Write track.json, track.md, replay.json and (with matplotlib and ``plots``) the three PNGs."""
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = {
         "json": out_dir / "track.json",
@@ -142,7 +143,10 @@ def write_report(out: dict, m: dict, out_dir: Path, title: str, command: str | N
     doc = {"title": title, "command": command, "metrics": m, "series": series(out)}
     paths["json"].write_text(json.dumps(doc, indent=None, separators=(",", ":")))
     paths["replay"].write_text(json.dumps(out["replay_doc"], separators=(",", ":")))
-    plot_all(out, m, paths, title)
+    drawn = plot_all(out, m, paths, title) if plots else False
+    if not drawn:
+        for k in ("com", "feet", "forces"):
+            paths.pop(k)
     paths["markdown"].write_text(markdown(m, title, command, {k: p.name for k, p in paths.items()}))
     return {k: str(p) for k, p in paths.items()}
 
@@ -187,13 +191,20 @@ def markdown(m: dict, title: str, command: str | None, files: dict) -> str:
             + " |"
         )
     L += [""]
-    for k in ("com", "feet", "forces"):
-        L += [f"![{k}]({files[k]})", ""]
+    if "com" in files:
+        for k in ("com", "feet", "forces"):
+            L += [f"![{k}]({files[k]})", ""]
+    else:
+        L += ["(no plots: matplotlib is not installed, or plots were turned off)", ""]
     return "\n".join(L)
 
 
-def plot_all(out: dict, m: dict, paths: dict, title: str) -> None:
-    import matplotlib
+def plot_all(out: dict, m: dict, paths: dict, title: str) -> bool:
+    """The three figures; False (nothing drawn) without matplotlib or without samples."""
+    try:
+        import matplotlib
+    except ImportError:
+        return False
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -201,7 +212,7 @@ def plot_all(out: dict, m: dict, paths: dict, title: str) -> None:
     log = out["log"]
     t = np.array(log["t"])
     if not len(t):
-        return
+        return False
     com, ref = np.array(log["com"]), np.array(log["com_ref"])
     fig, ax = plt.subplots(4, 1, figsize=(9, 9), sharex=True)
     for i, n in enumerate("xyz"):
@@ -256,3 +267,4 @@ def plot_all(out: dict, m: dict, paths: dict, title: str) -> None:
     fig.tight_layout()
     fig.savefig(paths["forces"], dpi=90)
     plt.close(fig)
+    return True

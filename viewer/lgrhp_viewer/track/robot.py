@@ -115,7 +115,7 @@ def _urdf_for_mujoco(urdf: Path, share: Path) -> str:
     return text
 
 
-def build_mujoco(patches: list, timestep: float = 0.001) -> tuple[mujoco.MjModel, dict]:
+def build_mujoco(patches: list, timestep: float = 0.001, mu: float = MU) -> tuple[mujoco.MjModel, dict]:
     """The MuJoCo model: Talos (free joint, motors, corner contact spheres) on the terrain patches
     (:class:`lgrhp_viewer.record.Patch`: ``vertices``, ``rotation``, ``centre``)."""
     share, urdf, _ = talos_paths()
@@ -158,7 +158,7 @@ def build_mujoco(patches: list, timestep: float = 0.001) -> tuple[mujoco.MjModel
             g.contype = 1
             g.conaffinity = 0
             g.condim = 3
-            g.friction = [MU, 0.005, 0.0001]
+            g.friction = [mu, 0.005, 0.0001]
             g.solref = [0.004, 1.0]
             g.rgba = [1, 0.2, 0.2, 1]
     world = spec.worldbody
@@ -178,7 +178,7 @@ def build_mujoco(patches: list, timestep: float = 0.001) -> tuple[mujoco.MjModel
         g.contype = 0
         g.conaffinity = 1
         g.condim = 3
-        g.friction = [MU, 0.005, 0.0001]
+        g.friction = [mu, 0.005, 0.0001]
         g.solref = [0.004, 1.0]
         g.rgba = [0.6, 0.6, 0.55 + 0.1 * (i % 2), 1]
     model = spec.compile()

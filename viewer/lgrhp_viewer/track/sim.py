@@ -25,7 +25,7 @@ import pinocchio as pin
 from .. import record as rec
 from .controller import Gains, WholeBodyController
 from .reference import TrackingReference
-from .robot import FEET, build_mujoco, load_pinocchio
+from .robot import FEET, MU, build_mujoco, load_pinocchio
 
 SIM_DT = 0.001
 DECIMATION = 2
@@ -46,6 +46,7 @@ class SimOptions:
     max_cycles: int | None = None
     settle: float = 0.0  # seconds of standing on the initial pose before the plan starts
     gains: Gains = field(default_factory=Gains)
+    mu: float = MU  # friction coefficient of the simulated contacts and of the controller's cones
     progress: bool = False
 
 
@@ -79,9 +80,9 @@ class Tracker:
         self.ref = TrackingReference(episode, self.robot.mass, self.opt.force_scale)
         terrain = episode.terrain
         self.patches = [terrain.start_patches["left"], terrain.start_patches["right"]] + list(terrain.patches)
-        self.mj, self.idx = build_mujoco(self.patches, SIM_DT)
+        self.mj, self.idx = build_mujoco(self.patches, SIM_DT, self.opt.mu)
         self.d = mujoco.MjData(self.mj)
-        self.ctrl = WholeBodyController(self.robot, self.opt.gains)
+        self.ctrl = WholeBodyController(self.robot, self.opt.gains, self.opt.mu)
         names = self.robot.joint_names
         self.qadr = np.array([self.idx["qpos"][n] for n in names])
         self.dadr = np.array([self.idx["dof"][n] for n in names])
@@ -286,15 +287,8 @@ class Tracker:
                             if lnd is not None and lnd.t_contact is None:
                                 lnd.t_contact = t
                                 lnd.actual = p
-                if not r.contact[FEET[0]] and not r.contact[FEET[1]]:
-                    pass
                 w0 = time.perf_counter()
-                r_ctrl = r
-                if any(contact[f] and not r.contact[f] for f in FEET) or any(
-                    (not contact[f]) and r.contact[f] for f in FEET
-                ):
-                    r_ctrl = r
-                cmd = self.ctrl.compute(q, v, r_ctrl, contact, anchors, swing_target)
+                cmd = self.ctrl.compute(q, v, r, contact, anchors, swing_target)
                 qp_time += time.perf_counter() - w0
                 statuses[cmd.status] = statuses.get(cmd.status, 0) + 1
                 if cmd.qp_fallback:

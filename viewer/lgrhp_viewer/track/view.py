@@ -65,7 +65,7 @@ def attach_replay(viewer, replay: ReplayMotion):
     if len(replay.com) > 1:
         pts = replay.com.astype(np.float32)
         segs = np.stack([pts[:-1], pts[1:]], axis=1)
-        server.scene.add_line_segments("/tracked/com", segs, colors=TRACKED_COM_COLOUR, line_width=3.0)
+        server.scene.add_line_segments("/tracked/com", segs, colors=TRACKED_COM_COLOUR, thickness=3.0, thickness_units="screen")
     if replay.fall is not None and len(replay.com):
         server.scene.add_label("/tracked/fall", f"fell at {replay.fall['t']:.2f} s", position=tuple(replay.com[-1]))
     original = viewer.show_time
@@ -105,3 +105,30 @@ def view_replay(record: str | Path, replay_path: str | Path, port: int = 8080, h
         pass
     finally:
         viewer.close()
+
+
+def snapshot_replay(record: str | Path, replay_path: str | Path, png: str | Path, t: float, host: str = "127.0.0.1") -> Path:
+    """A PNG of the viewer at time ``t`` with the tracked robot beside the plan (headless Chromium,
+    :func:`lgrhp_viewer.export.capture_png`)."""
+    import viser
+
+    from ..__main__ import free_port
+    from ..export import capture_png
+    from ..ik import Talos, configure_threads
+    from ..record import load_record
+    from ..scene import Viewer
+
+    configure_threads()
+    episode = load_record(record)
+    replay = ReplayMotion.load(replay_path)
+    port = free_port(host)
+    server = viser.ViserServer(host=host, port=port, verbose=False)
+    try:
+        viewer = Viewer(server, talos=Talos.load(), title="lgrhp tracking: plan (grey) and simulation (orange)")
+        viewer.show_episode(episode)
+        attach_replay(viewer, replay)
+        viewer.show_time(t)
+        capture_png(f"http://{host}:{port}", png)
+    finally:
+        server.stop()
+    return Path(png)
