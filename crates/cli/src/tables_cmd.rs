@@ -27,6 +27,10 @@ OPTIONS:
     --jobs J                  worker threads (default: the machine's cores)
     --limit K                 only the first K terrains of each suite (a quick look)
     --cycles C                cycles per episode (default: each suite's)
+    --viability TAU           also LG-RHP with terminal viability rows (beyond the authors, see
+                              `lgrhp episode --help`), as extra rows of every table
+                              (DIR/cs1-viability, DIR/cs2-viability)
+    --phase-limits            with --viability: that LG-RHP keeps the phase limits too
     --rerun                   run every evaluation again
 ";
 
@@ -77,6 +81,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
     };
     let (mut out, mut both, mut inc1, mut inc2) = (None, None, None, None);
     let (mut jobs, mut limit, mut cycles, mut rerun) = (None, None, None, false);
+    let (mut viability, mut phase_limits) = (None::<String>, false);
     let mut i = 0;
     while i < args.len() {
         let a = args[i].as_str();
@@ -101,6 +106,8 @@ pub fn run(args: &[String]) -> Result<(), String> {
             "--limit" => limit = Some(val()?),
             "--cycles" => cycles = Some(val()?),
             "--rerun" => rerun = true,
+            "--viability" => viability = Some(val()?),
+            "--phase-limits" => phase_limits = true,
             s => {
                 return Err(format!(
                     "tables: unknown option {s} (see lgrhp tables --help)"
@@ -110,6 +117,9 @@ pub fn run(args: &[String]) -> Result<(), String> {
         i += 1;
     }
     let out = out.ok_or("tables needs --out DIR")?;
+    if phase_limits && viability.is_none() {
+        return Err("tables: --phase-limits goes with --viability TAU".into());
+    }
     for d in [&inc1, &inc2].into_iter().flatten() {
         if !d.join("incremental.json").exists() {
             return Err(format!(
@@ -119,26 +129,54 @@ pub fn run(args: &[String]) -> Result<(), String> {
         }
     }
     let mut results: Vec<(String, Vec<MethodMetrics>)> = Vec::new();
-    let mut runs: Vec<(String, String, String, Option<String>)> = Vec::new();
+    let mut runs: Vec<Run> = Vec::new();
     for s in [&cs1, &cs2] {
         if s.manifest != "none" {
-            runs.push((
-                s.name.into(),
-                s.manifest.clone(),
-                s.methods.clone(),
-                s.oracle.clone(),
-            ));
+            runs.push(Run {
+                name: s.name.into(),
+                manifest: s.manifest.clone(),
+                methods: s.methods.clone(),
+                oracle: s.oracle.clone(),
+                extra: Vec::new(),
+                rows_of: None,
+            });
+            if let Some(tau) = &viability {
+                let mut extra = vec!["--viability".to_string(), tau.clone()];
+                let mut label = format!("lg-rhp + viability {tau} s");
+                if phase_limits {
+                    extra.push("--phase-limits".into());
+                    label.push_str(" + phase limits");
+                }
+                runs.push(Run {
+                    name: format!("{}-viability", s.name),
+                    manifest: s.manifest.clone(),
+                    methods: "lg-rhp".into(),
+                    oracle: s.oracle.clone(),
+                    extra,
+                    rows_of: Some((s.name.to_string(), label)),
+                });
+            }
             if let Some(b) = &both {
-                runs.push((
-                    format!("{}-both", s.name),
-                    s.manifest.clone(),
-                    "lg-rhp".into(),
-                    Some(b.clone()),
-                ));
+                runs.push(Run {
+                    name: format!("{}-both", s.name),
+                    manifest: s.manifest.clone(),
+                    methods: "lg-rhp".into(),
+                    oracle: Some(b.clone()),
+                    extra: Vec::new(),
+                    rows_of: None,
+                });
             }
         }
     }
-    for (name, manifest, methods, oracle) in &runs {
+    for Run {
+        name,
+        manifest,
+        methods,
+        oracle,
+        extra,
+        rows_of,
+    } in &runs
+    {
         let dir = out.join(name);
         if rerun || !dir.join("metrics.json").exists() {
             let mut a: Vec<String> = vec![
@@ -163,6 +201,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
             if let Some(c) = &cycles {
                 a.extend(["--cycles".into(), c.clone()]);
             }
+            a.extend(extra.iter().cloned());
             eprintln!("tables: {name}: lgrhp eval {}", a.join(" "));
             crate::run_cmd::eval(&a)?;
         } else {
@@ -173,15 +212,39 @@ pub fn run(args: &[String]) -> Result<(), String> {
         }
         let text = std::fs::read_to_string(dir.join("metrics.json"))
             .map_err(|e| format!("{}: {e}", dir.display()))?;
-        let m: Vec<MethodMetrics> = serde_json::from_str(&text)
+        let mut m: Vec<MethodMetrics> = serde_json::from_str(&text)
             .map_err(|e| format!("{}/metrics.json: {e}", dir.display()))?;
-        results.push((name.clone(), m));
+        match rows_of {
+            // a variant of a suite's method: extra rows of that suite's tables
+            Some((suite, label)) => {
+                for x in &mut m {
+                    x.method = label.clone();
+                }
+                match results.iter_mut().find(|(n, _)| n == suite) {
+                    Some((_, ms)) => ms.extend(m),
+                    None => results.push((suite.clone(), m)),
+                }
+            }
+            None => results.push((name.clone(), m)),
+        }
     }
     let md = report(&results, inc1.as_deref(), inc2.as_deref(), &both)?;
     std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
     write_text(&out.join("report.md"), &md)?;
     eprintln!("tables: {}", out.join("report.md").display());
     Ok(())
+}
+
+/// One `lgrhp eval` run of the report.
+struct Run {
+    name: String,
+    manifest: String,
+    methods: String,
+    oracle: Option<String>,
+    /// More `lgrhp eval` options.
+    extra: Vec<String>,
+    /// Rows of another suite's tables, under this method label, instead of a suite of its own.
+    rows_of: Option<(String, String)>,
 }
 
 fn f(v: f64, digits: usize) -> String {

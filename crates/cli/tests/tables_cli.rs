@@ -25,6 +25,8 @@ fn tables_put_measured_rows_beside_the_papers() {
             "4",
             "--jobs",
             "2",
+            "--viability",
+            "0.1",
         ])
         .output()
         .expect("run lgrhp");
@@ -63,6 +65,32 @@ fn tables_put_measured_rows_beside_the_papers() {
         lg["online_pct"].as_f64().unwrap()
     );
     assert!(report.contains(&row), "no row `{row}` in\n{report}");
+    // the viability variant is extra rows of the same tables, from its own evaluation
+    let v: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("cs1-viability/metrics.json")).unwrap(),
+    )
+    .unwrap();
+    let v = &v.as_array().unwrap()[0];
+    let row = format!(
+        "| lg-rhp + viability 0.1 s | {} | {:.2} | {:.2} |",
+        v["attempted"],
+        v["offline_pct"].as_f64().unwrap(),
+        v["online_pct"].as_f64().unwrap()
+    );
+    assert!(report.contains(&row), "no row `{row}` in\n{report}");
+    let cfg = std::fs::read_dir(out.join("cs1-viability/records/lg-rhp"))
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap()
+        .path();
+    let rec: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(cfg).unwrap()).unwrap();
+    assert_eq!(rec["config"]["viability"], 0.1);
+    assert_eq!(
+        rec["cycles"][0]["problem"]["local_objective"]["terminal_viability"],
+        0.1
+    );
     assert!(Path::new(&out.join("cs2/report.md")).exists());
     // a second run reuses the evaluations (no episode is run again)
     let again = Command::new(BIN)
