@@ -11,6 +11,7 @@ use axum::extract::{Query, State};
 use axum::http::{header, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::Json;
+use lgrhp_ocp::robot::MAX_TERMINAL_VIABILITY_S;
 use lgrhp_rhp::{Episode, EpisodeConfig, Method, Predictor, WarmStart};
 use lgrhp_terrain::file::TerrainFile;
 use serde::Deserialize;
@@ -48,6 +49,10 @@ pub struct EpisodeSpec {
     pub oracle: Option<String>,
     /// LG-RHP's timing slack in (0, 1) (default: the paper's for the terrain).
     pub slack: Option<f64>,
+    /// LG-RHP's terminal viability τ in (0, 0.5] s (beyond the authors; default none).
+    pub viability: Option<f64>,
+    /// LG-RHP: keep the long horizon's phase limits too (default false).
+    pub phase_limits: Option<bool>,
     /// Cycles to plan (default 10).
     pub cycles: Option<usize>,
     /// Budget of cycle r = this × the motion duration of cycle r−1 (default 1).
@@ -162,8 +167,16 @@ impl EpisodeSpec {
             cold_fallback: true,
             friction: self.friction.clone().unwrap_or_else(|| "pyramid".into()),
             preset: self.preset.clone().unwrap_or_else(|| "realtime".into()),
-            phase_limits: false,
-            viability: None,
+            phase_limits: self.phase_limits.unwrap_or(false),
+            viability: match self.viability {
+                None => None,
+                Some(t) if t.is_finite() && t > 0.0 && t <= MAX_TERMINAL_VIABILITY_S => Some(t),
+                Some(t) => {
+                    return Err(ApiError::bad_request(format!(
+                        "viability: {t} is not a time in (0, {MAX_TERMINAL_VIABILITY_S}] s"
+                    )))
+                }
+            },
         };
         let episode = Episode::with_oracle(file.clone(), config.clone(), oracle.clone())
             .map_err(|e| ApiError::bad_request(e.to_string()))?;

@@ -67,6 +67,8 @@ pub fn document() -> Value {
                     "method": {"oneOf": [{"type": "string", "enum": ["long", "lg-rhp"]}, {"type": "object"}]},
                     "lookahead": {"type": "integer", "minimum": 1}, "oracle": {"type": "string"},
                     "slack": {"type": "number", "exclusiveMinimum": 0, "exclusiveMaximum": 1},
+                    "viability": {"type": "number", "exclusiveMinimum": 0, "maximum": 0.5},
+                    "phase_limits": {"type": "boolean"},
                     "cycles": {"type": "integer", "minimum": 1}, "budget_scale": {"type": "number", "exclusiveMinimum": 0},
                     "warm_start": {"type": "string", "enum": ["two-back", "shift", "cold"]},
                     "friction": {"type": "string", "enum": ["pyramid", "cone"]},

@@ -252,6 +252,11 @@ async fn limits_answer_4xx() {
             StatusCode::BAD_REQUEST,
             "contact patches",
         ),
+        (
+            json!({"terrain_id": 1, "method": "lg-rhp", "viability": 0.9}),
+            StatusCode::BAD_REQUEST,
+            "viability: 0.9",
+        ),
     ] {
         let (st, v) = call(&s, "POST", "/api/episodes", Some(body.to_string())).await;
         assert_eq!(st, status, "{body}: {v}");
@@ -508,4 +513,24 @@ async fn lg_rhp_inline_terrain_limit_and_cancel() {
     assert!(v["record"]["cycles"][0]["problem"]["local_objective"].is_object());
     // the slot is free again
     assert_eq!(s.jobs.active(), 0);
+}
+
+/// LG-RHP with terminal viability rows: the option reaches the record and every cycle's problem.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn lg_rhp_with_terminal_viability() {
+    let s = memory_state();
+    let body = json!({"terrain_id": 1, "method": "lg-rhp", "cycles": 2, "viability": 0.1, "phase_limits": true});
+    let (st, v) = call(&s, "POST", "/api/episodes", Some(body.to_string())).await;
+    assert_eq!(st, StatusCode::ACCEPTED, "{v}");
+    let v = wait_for(&s, v["id"].as_i64().unwrap(), Duration::from_secs(600)).await;
+    assert_eq!(v["status"], "done", "{}", v["error"]);
+    let rec = &v["record"];
+    assert_eq!(rec["config"]["viability"], 0.1);
+    assert_eq!(rec["config"]["phase_limits"], true);
+    for c in rec["cycles"].as_array().unwrap() {
+        assert_eq!(c["problem"]["local_objective"]["terminal_viability"], 0.1);
+        if c["result"]["status"] == "converged" {
+            assert_eq!(c["check"]["passes"], true, "{}", c["check"]);
+        }
+    }
 }
