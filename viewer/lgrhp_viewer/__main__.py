@@ -56,7 +56,7 @@ def _fail(msg: str) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
-    from .record import RecordError, load_record
+    from .record import RecordError
     from .protocol import ProtocolError
     from .ik import TalosNotFound, configure_threads
     from .export import ExportError

@@ -15,6 +15,7 @@ import io
 import json
 import os
 import shutil
+import signal
 import subprocess
 import tempfile
 import threading
@@ -71,12 +72,13 @@ class Chromium:
         if self.binary is None:
             raise ExportError("no Chromium found (apt-get install chromium, or set LGRHP_CHROMIUM)")
         self.width, self.height = width, height
-        self._profile = tempfile.TemporaryDirectory(prefix="lgrhp-chromium-")
+        self._profile = tempfile.TemporaryDirectory(prefix="lgrhp-chromium-", ignore_cleanup_errors=True)
         self.proc = subprocess.Popen(
             [self.binary, *CHROMIUM_FLAGS, f"--window-size={width},{height}", f"--user-data-dir={self._profile.name}", "about:blank"],
             stdout=subprocess.DEVNULL,
             stderr=subprocess.PIPE,
             text=True,
+            start_new_session=True,  # its own process group: close() ends Chromium's helpers too
         )
         self.devtools_url = self._read_devtools_url(60.0)
         self._loop = asyncio.new_event_loop()
@@ -144,6 +146,10 @@ class Chromium:
         r = self._call_sync(self._cmd("Runtime.evaluate", {"expression": expression, "returnByValue": True}))
         return r.get("result", {}).get("value")
 
+    def dismiss_notifications(self) -> None:
+        """Close viser's toasts (e.g. "Software WebGL rendering detected") so they do not cover the view."""
+        self.evaluate("document.querySelectorAll('.mantine-Notification-closeButton').forEach(b => b.click())")
+
     def screenshot(self) -> bytes:
         r = self._call_sync(self._cmd("Page.captureScreenshot", {"format": "png"}))
         return base64.b64decode(r["data"])
@@ -156,14 +162,32 @@ class Chromium:
             pass
         if getattr(self, "_loop", None) is not None:
             self._loop.call_soon_threadsafe(self._loop.stop)
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
+        self._signal_group(signal.SIGTERM)
+        try:
+            self.proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            self._signal_group(signal.SIGKILL)
+            self.proc.wait()
+        # helpers of the group still writing to the profile: give them a moment, then remove it
+        for _ in range(20):
+            if not self._group_alive():
+                break
+            time.sleep(0.1)
+        self._signal_group(signal.SIGKILL)
         self._profile.cleanup()
+
+    def _signal_group(self, sig: int) -> None:
+        try:
+            os.killpg(self.proc.pid, sig)  # the group of the Chromium this object started
+        except (ProcessLookupError, PermissionError):
+            pass
+
+    def _group_alive(self) -> bool:
+        try:
+            os.killpg(self.proc.pid, 0)
+            return True
+        except (ProcessLookupError, PermissionError):
+            return False
 
     def __enter__(self) -> "Chromium":
         return self
@@ -214,6 +238,7 @@ def capture_png(
         prev: bytes | None = None
         while True:
             time.sleep(settle)
+            br.dismiss_notifications()
             png = br.screenshot()
             ok = ready(png) if ready is not None else (drawn_fraction(png) > 0.05 and png == prev)
             if ok:

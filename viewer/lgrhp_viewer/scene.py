@@ -30,7 +30,7 @@ import numpy as np
 
 from .geometry import quat_from_matrix
 from .ik import FEET, IKResult, Talos, WholeBodyIK
-from .record import Cycle, Episode, Instant, ReferenceMotion, Terrain, foot_corners
+from .record import Cycle, Episode, Instant, ReferenceMotion, Terrain
 from .terrain_mesh import terrain_meshes
 from .timebars import timebars_html, timebars_markdown
 
@@ -43,7 +43,11 @@ FORCE_COLOUR = (200, 30, 200)
 ROBOT_COLOUR = (175, 180, 190)
 DEFAULT_FORCE_SCALE = 1e-3  # m per N: 400 N → 0.4 m
 FRAME_RATE = 30.0
-CAMERA_OFFSET = np.array([0.9, -2.4, 0.7])  # from the look-at point to the camera
+MOTION_NODES = (
+    "/com/executed", "/plan/com", "/plan/landings", "/landings/executed", "/landings/oracle",
+    "/landings/oracle_to_to", "/contacts/corners", "/forces/corners",
+)
+CAMERA_OFFSET = np.array([0.5, -2.1, 0.55])  # from the look-at point to the camera
 
 
 def _safe(name: str) -> str:
@@ -246,7 +250,7 @@ class Viewer:
                 self.server.scene.remove_by_name(path)
             self._terrain_handles.clear()
             self._layers["terrain"] = []
-            for i, (name, patch, mesh) in enumerate(terrain_meshes(terrain)):
+            for name, _patch, mesh in terrain_meshes(terrain):
                 path = self._layer("terrain", f"/terrain/{name}")
                 faded = name.startswith("patch_") and int(name[6:]) < stepped
                 colour = tuple(int(c) for c in mesh.visual.face_colors[0][:3])
@@ -277,7 +281,7 @@ class Viewer:
                 was_end = self.reference is None or self.t >= self.reference.duration - 1e-9
                 self.set_cycles(
                     state.cycles,
-                    title=f"**live** session `{state.session}` · seq {state.seq} · {state.terrain.name if state.terrain else ''} · {self.method}",
+                    title=f"**live** session `{state.session}` · {state.terrain.name if state.terrain else ''} · {self.method}",
                 )
                 if kind == "cycle":
                     self.set_terrain(state.terrain, stepped=state.locked)
@@ -297,6 +301,11 @@ class Viewer:
 
     def set_cycles(self, cycles: Sequence[Cycle], title: str = "") -> None:
         with self.lock:
+            if len(cycles) < len(self.cycles) or not cycles:
+                # a reset (or a new session): drop what the old cycles drew
+                for path in MOTION_NODES:
+                    self.server.scene.remove_by_name(path)
+                self._q = None
             self.cycles = list(cycles)
             self.reference = ReferenceMotion(self.cycles)
             ref = self.reference

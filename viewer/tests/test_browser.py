@@ -34,6 +34,7 @@ def stable_shot(br: Chromium, tries: int = 60) -> bytes:
     prev = None
     for _ in range(tries):
         time.sleep(1.0)
+        br.dismiss_notifications()
         png = br.screenshot()
         if png == prev and drawn_fraction(png) > 0.05:
             return png

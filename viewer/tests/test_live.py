@@ -46,7 +46,10 @@ class Stepper:
 
 
 def test_served_schema_is_the_repo_file(server):
-    assert fetch_schema(server.ws) == repo_schema()
+    assert fetch_schema(server.ws) == repo_schema(), (
+        "the server serves another protocol schema than docs/protocol/ws-protocol.schema.json: "
+        "is target/release/lgrhp older than the checkout? (cargo build --release -p lgrhp-cli)"
+    )
     with urllib.request.urlopen(server.http + "/api/health") as r:
         assert json.loads(r.read())["protocol"] == 1
 
@@ -77,7 +80,7 @@ def test_viewer_follows_a_session(server, talos):
             cycles.append(m)
             assert client.wait_for(lambda s, n=i + 1: len(s.cycles) == n, 60), f"the viewer did not get cycle {i}"
             # the viewer shows the new cycle: the start of its executed step, its plan
-            assert client.wait_for(lambda s: viewer.frame is not None and viewer.frame.cycle == i, 30)
+            assert client.wait_for(lambda s, i=i: viewer.frame is not None and viewer.frame.cycle == i, 30)
             assert viewer.frame.ik is not None and viewer.frame.ik.reached
         st = client.state
         assert [c.index for c in st.cycles] == [0, 1, 2]
@@ -96,6 +99,11 @@ def test_viewer_follows_a_session(server, talos):
         # the stepper saw only schema-valid messages (parse_server checked each), numbered without gaps
         seqs = [m["seq"] for m in stepper.received if m["type"] not in ("hello", "session") and "seq" in m]
         assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))
+        # a reset from the other client: the viewer starts over
+        stepper.send({"v": 1, "type": "reset", "req": 20})
+        assert stepper.until("session")["reason"] == "reset"
+        assert client.wait_for(lambda s: s.cycles == [] and viewer.reference is not None and viewer.reference.empty, 30)
+        assert vserver.scene.get_handle_by_name("/com/executed") is None
     finally:
         client.close()
         viewer.close()

@@ -186,3 +186,19 @@ def test_cli_bad_input(record_lg, tmp_path):
     r = run_viewer_cli("--record", str(bad), "--no-robot", "--exit")
     assert r.returncode == 2 and 'record.cycles[0].result.plan: missing field "landings"' in r.stderr
     assert "Traceback" not in r.stderr
+
+
+def test_failed_cycle_ends_the_motion(record_lg):
+    obj = json.loads(record_lg.read_text())
+    obj["cycles"][2]["result"]["status"] = "time_limit"
+    obj["cycles"][2]["motion_s"] = 0.0
+    ep = episode_from_json(obj)
+    assert [c.executes for c in ep.cycles] == [True, True, False, True]
+    ref = ep.reference()
+    assert len(ref) == 2 and ref.duration == pytest.approx(ep.cycles[0].motion_s + ep.cycles[1].motion_s)
+    assert ref.sample(1e9).cycle == 1  # clamped to the end of the executed motion
+    assert "#7a3f9d" in timebars_html(ep.cycles)  # the failed cycle's bar
+    # a result without a plan is read too (and does not execute)
+    obj["cycles"][2]["result"].pop("plan")
+    ep = episode_from_json(obj)
+    assert ep.cycles[2].plan is None and not ep.cycles[2].executes and len(ep.reference()) == 2

@@ -119,3 +119,24 @@ def test_cli_exports(record_lg, tmp_path):
     assert r.returncode == 0, r.stderr
     assert "viser at http://127.0.0.1:" in r.stdout
     assert html.stat().st_size > 100_000 and glb.stat().st_size > 1000
+
+
+def test_reset_clears_the_motion(talos, record_lg):
+    import viser
+
+    from lgrhp_viewer.scene import Viewer
+
+    server = viser.ViserServer(host="127.0.0.1", port=free_port("127.0.0.1"), verbose=False)
+    try:
+        v = Viewer(server, talos=talos)
+        ep = load_record(record_lg)
+        v.show_episode(ep)
+        assert server.scene.get_handle_by_name("/com/executed") is not None
+        v.set_cycles([])  # what a session reset does
+        assert server.scene.get_handle_by_name("/com/executed") is None
+        assert v.show_time(0.0) is None and v.reference.empty
+        # Talos stands on the start patches
+        p, _ = talos.sole_placement(v._q, "left")
+        np.testing.assert_allclose(p, ep.terrain.start_feet["left"], atol=1e-3)
+    finally:
+        server.stop()
