@@ -195,7 +195,8 @@ function onMessage(m) {
 function methodName(cfg) {
   if (!cfg) return "";
   const m = cfg.method;
-  return m.kind === "long" ? `long, n = ${m.lookahead}` : `lg-rhp (${m.oracle})`;
+  if (m.kind === "long") return `long, n = ${m.lookahead}`;
+  return `lg-rhp (${m.oracle}${cfg.viability != null ? `, viability ${cfg.viability} s` : ""})`;
 }
 
 // ---------- settings and actions ----------
@@ -207,7 +208,10 @@ function settings() {
     preset: $("preset").value,
   };
   if (s.method === "long") s.lookahead = Number($("lookahead").value);
-  else s.oracle = $("oracle").value;
+  else {
+    s.oracle = $("oracle").value;
+    if ($("viability").checked) s.viability = 0.1;
+  }
   return s;
 }
 
@@ -217,6 +221,7 @@ function showSettings(cfg) {
   $("method").value = m.kind;
   if (m.kind === "long") $("lookahead").value = m.lookahead;
   else if ([...$("oracle").options].some((o) => o.value === m.oracle)) $("oracle").value = m.oracle;
+  $("viability").checked = cfg.viability != null;
   $("method").onchange();
   $("cycles").value = cfg.cycles;
   $("budgetScale").value = cfg.budget_scale;
@@ -245,6 +250,7 @@ function bind() {
     const lg = $("method").value === "lg-rhp";
     $("laWrap").hidden = lg;
     $("orWrap").hidden = !lg;
+    $("viaWrap").hidden = !lg;
   };
   $("btnOpen").onclick = openSession;
   $("btnRefresh").onclick = () => loadTerrains();
