@@ -77,12 +77,10 @@ class Server:
         self.ws = http.replace("http://", "ws://") + "/ws"
 
 
-@pytest.fixture(scope="session")
-def server(lgrhp, tmp_path_factory):
-    """A running `lgrhp serve` on a free port with a fresh database."""
-    db = tmp_path_factory.mktemp("db") / "viewer-test.sqlite"
+def start_server(lgrhp: Path, db: Path, *extra: str):
+    """Start `lgrhp serve` on a free port; yields a Server, stops it afterwards."""
     proc = subprocess.Popen(
-        [str(lgrhp), "serve", "--addr", "127.0.0.1:0", "--db", str(db), "--workers", "1"],
+        [str(lgrhp), "serve", "--addr", "127.0.0.1:0", "--db", str(db), "--workers", "1", *extra],
         cwd=REPO,
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
@@ -105,13 +103,34 @@ def server(lgrhp, tmp_path_factory):
     if not url:
         proc.kill()
         pytest.fail("lgrhp serve did not print its URL")
-    yield Server(proc, url[0])
+    try:
+        yield Server(proc, url[0])
+    finally:
+        _stop(proc)
+
+
+def _stop(proc: subprocess.Popen) -> None:
     proc.terminate()
     try:
         proc.wait(timeout=40)
     except subprocess.TimeoutExpired:
         proc.kill()
         proc.wait()
+
+
+@pytest.fixture(scope="session")
+def server(lgrhp, tmp_path_factory):
+    """A running `lgrhp serve` on a free port with a fresh database."""
+    yield from start_server(lgrhp, tmp_path_factory.mktemp("db") / "viewer-test.sqlite")
+
+
+TOKEN = "viewer-test-token-1"
+
+
+@pytest.fixture(scope="module")
+def token_server(lgrhp, tmp_path_factory):
+    """A running `lgrhp serve` that requires the token TOKEN."""
+    yield from start_server(lgrhp, tmp_path_factory.mktemp("db") / "token.sqlite", "--token", TOKEN)
 
 
 def run_viewer_cli(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:

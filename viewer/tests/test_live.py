@@ -153,3 +153,23 @@ def test_cli_live_and_unreachable(server):
     assert "cannot reach the lgrhp server" in r.stderr and "Traceback" not in r.stderr
     r = run_viewer_cli("--server", "http://127.0.0.1:8080/ws", "--no-robot")
     assert r.returncode == 2 and "ws://" in r.stderr
+
+
+def test_token(token_server):
+    from conftest import TOKEN
+
+    # without the token: a clear error, before anything starts
+    r = run_viewer_cli("--server", token_server.ws, "--no-robot")
+    assert r.returncode == 2 and "401" in r.stderr and "--token" in r.stderr and "Traceback" not in r.stderr
+    with pytest.raises(ProtocolError):
+        fetch_schema(token_server.ws, "wrong-token-123")
+    # with it: the schema (bearer) and the WebSocket (?token=) both work
+    proto = Protocol(fetch_schema(token_server.ws, TOKEN))
+    with LiveClient(token_server.ws, token=TOKEN, protocol=proto, create={"terrain_id": 1, "method": "long", "cycles": 2}) as client:
+        assert client.state.session and client.state.terrain is not None
+        client.request({"type": "step"})
+        assert client.wait_for(lambda s: len(s.cycles) == 1, 60)
+        assert client.state.cycles[0].executes
+        with pytest.raises(ProtocolError) as e:
+            client.request({"type": "run"})  # no "cycles": refused before it is sent
+        assert "cycles" in str(e.value)

@@ -202,3 +202,10 @@ def test_failed_cycle_ends_the_motion(record_lg):
     obj["cycles"][2]["result"].pop("plan")
     ep = episode_from_json(obj)
     assert ep.cycles[2].plan is None and not ep.cycles[2].executes and len(ep.reference()) == 2
+
+
+def test_rest_episode_body(record_lg):
+    """GET /api/episodes/{id} wraps the record: the viewer reads that body too."""
+    obj = json.loads(record_lg.read_text())
+    ep = episode_from_json({"id": 3, "status": "done", "record": obj})
+    assert len(ep.cycles) == len(obj["cycles"]) and ep.method == "lg-rhp"
