@@ -431,6 +431,7 @@ def cycle_from_message(c: Any, terrain: Terrain, path: str = "cycle") -> Cycle:
         horizon_indices=horizon_idx,
         iterations=c.get("iterations") if isinstance(c.get("iterations"), int) else None,
         extra={k: c.get(k) for k in ("queue_s", "work_s", "predict_s") if k in c},
+        local_objective=LocalObjective.from_json(c.get("local_objective"), f"{path}.local_objective"),
     )
 
 

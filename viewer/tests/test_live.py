@@ -89,6 +89,9 @@ def test_viewer_follows_a_session(server, talos):
         for c, m in zip(st.cycles, cycles):
             np.testing.assert_allclose(c.plan.landings, m["cycle"]["plan"]["landings"])
             assert c.compute_s == m["cycle"]["compute_s"]
+            # an LG-RHP session's cycles carry the oracle's local objective (the predicted target)
+            assert c.local_objective is not None
+            np.testing.assert_allclose(c.local_objective.landing, m["cycle"]["local_objective"]["landing"])
         ref = viewer.reference
         assert len(ref) == 3 and ref.duration == pytest.approx(sum(m["cycle"]["motion_s"] for m in cycles))
         assert viewer.frame.t == pytest.approx(ref.cycle_start[2])

@@ -91,6 +91,7 @@ fn cycle_payload(c: &CycleRecord, lookahead: usize) -> Value {
         "feet": c.problem.feet,
         "horizon": (c.index..c.index + lookahead).collect::<Vec<_>>(),
         "plan": c.result.plan,
+        "local_objective": c.problem.local_objective,
     })
 }
 

@@ -157,6 +157,10 @@ async fn a_session_watched_by_two_clients() {
     assert_eq!(ca["req"], "s1");
     assert!(cy["converged"].as_bool().unwrap(), "{}", cy["status"]);
     assert_eq!(cy["plan"]["knots"].as_array().unwrap().len(), 25);
+    // an LG-RHP cycle carries the oracle's local objective (its predicted landing and timing)
+    let lo = &cy["local_objective"];
+    assert_eq!(lo["landing"].as_array().map(Vec::len), Some(3), "{lo}");
+    assert_eq!(lo["durations"].as_array().map(Vec::len), Some(3), "{lo}");
     assert!(cy["compute_s"].as_f64().unwrap() > 0.0);
     assert!(
         cy["budget_s"].is_null() && cy["online"].is_null(),
