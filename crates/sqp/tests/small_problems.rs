@@ -245,7 +245,9 @@ fn second_order_cone_projection() {
 #[test]
 fn infeasible_problem_is_a_status_not_an_error() {
     let r = solve(&disc(true), &[0.5, 0.0], None, &SqpSettings::offline()).unwrap();
-    assert_ne!(r.status, SqpStatus::Converged);
+    // x² + 1 = 0 has no real root: the elastic problem is stationary at x = 0 with θ = 1
+    assert_eq!(r.status, SqpStatus::LocallyInfeasible);
+    assert!(r.x[0].abs() < 1e-3, "{:?}", r.x);
     let w = r.worst_row.expect("a violated row");
     assert!(w.label.starts_with("impossible@t"), "{}", w.label);
     assert!(w.violation >= 1.0 - 1e-9);
