@@ -210,7 +210,7 @@ function settings() {
   if (s.method === "long") s.lookahead = Number($("lookahead").value);
   else {
     s.oracle = $("oracle").value;
-    if ($("viability").checked) s.viability = 0.1;
+    if ($("viability").checked) { s.viability = 0.28; s.phase_limits = true; }
   }
   return s;
 }

@@ -24,7 +24,8 @@ lgrhp episode --terrain FILE --method long --lookahead N [OPTIONS]
                             support 0.05-0.5 s, swing 0.7-1.2 s); the authors dropped them
     --viability TAU         LG-RHP, beyond the authors: the last knot's CoM moved on by TAU s at
                             its velocity must also satisfy the CoM kinematic and height limits,
-                            so that the next cycle can start from it (e.g. 0.1)
+                            so that the next cycle can start from it (0.28 ~ 1/omega, the
+                            capture-point time constant, measured best; see docs/oracle.md)
     --lookahead N           steps per cycle, 1..8 (default 2)
     --cycles C              cycles to plan (default 30; 8 on large-slope terrains)
     --out FILE              write the episode record there
