@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 use std::sync::Arc;
 
-use lgrhp_ocp::robot::MAX_TERMINAL_VIABILITY_S;
+use lgrhp_ocp::robot::{terminal_viability_ok, MAX_TERMINAL_VIABILITY_S};
 use lgrhp_rhp::eval::{run_eval, write_json_compact, EvalJob};
 use lgrhp_rhp::report::{write_report, ReportContext};
 use lgrhp_rhp::{Episode, EpisodeConfig, Method, Predictor, WarmStart};
@@ -118,7 +118,7 @@ fn common_option(args: &[String], i: &mut usize, c: &mut Common) -> Result<bool,
             c.viability = Some(
                 v.parse::<f64>()
                     .ok()
-                    .filter(|s| s.is_finite() && *s > 0.0 && *s <= MAX_TERMINAL_VIABILITY_S)
+                    .filter(|&s| terminal_viability_ok(s))
                     .ok_or_else(|| {
                         format!(
                             "--viability: `{v}` is not a time in (0, {MAX_TERMINAL_VIABILITY_S}] s"

@@ -40,6 +40,12 @@ pub const TS_MIN: f64 = 0.005;
 /// longest phase the timing band allows is well under it.
 pub const MAX_TERMINAL_VIABILITY_S: f64 = 0.5;
 
+/// Whether τ is a usable terminal-viability time: finite, in (0, [`MAX_TERMINAL_VIABILITY_S`]].
+/// The one check behind the problem validation, the CLI and the server.
+pub fn terminal_viability_ok(tau: f64) -> bool {
+    tau.is_finite() && tau > 0.0 && tau <= MAX_TERMINAL_VIABILITY_S
+}
+
 /// Bounds of phase `j` (0 pre-swing DS, 1 swing, 2 landing DS) of an LG-RHP step predicted to
 /// last `d`: `(1 ± slack)·d` (floored at [`TS_MIN`]); with `phase_limits`, intersected with the
 /// long horizon's limits ([`DS_DURATION`], [`SS_DURATION`]), or those limits alone when the

@@ -5,7 +5,7 @@ use lgrhp_terrain::{Patch, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::io::{CycleProblemJson, Vec3};
-use crate::robot::{Foot, MAX_TERMINAL_VIABILITY_S, TS_MAX_LEVEL1};
+use crate::robot::{terminal_viability_ok, Foot, MAX_TERMINAL_VIABILITY_S, TS_MAX_LEVEL1};
 
 /// Longest horizon accepted (steps). The authors' longest is 4.
 pub const MAX_HORIZON: usize = 8;
@@ -170,9 +170,7 @@ impl CycleSpec {
                     phase_limits: lo.phase_limits.unwrap_or(false),
                     terminal_viability: match lo.terminal_viability {
                         None => None,
-                        Some(t) if t.is_finite() && t > 0.0 && t <= MAX_TERMINAL_VIABILITY_S => {
-                            Some(t)
-                        }
+                        Some(t) if terminal_viability_ok(t) => Some(t),
                         Some(t) => {
                             return Err(err(
                                 "local_objective.terminal_viability",

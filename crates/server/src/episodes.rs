@@ -11,7 +11,7 @@ use axum::extract::{Query, State};
 use axum::http::{header, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::Json;
-use lgrhp_ocp::robot::MAX_TERMINAL_VIABILITY_S;
+use lgrhp_ocp::robot::{terminal_viability_ok, MAX_TERMINAL_VIABILITY_S};
 use lgrhp_rhp::{Episode, EpisodeConfig, Method, Predictor, WarmStart};
 use lgrhp_terrain::file::TerrainFile;
 use serde::Deserialize;
@@ -170,7 +170,7 @@ impl EpisodeSpec {
             phase_limits: self.phase_limits.unwrap_or(false),
             viability: match self.viability {
                 None => None,
-                Some(t) if t.is_finite() && t > 0.0 && t <= MAX_TERMINAL_VIABILITY_S => Some(t),
+                Some(t) if terminal_viability_ok(t) => Some(t),
                 Some(t) => {
                     return Err(ApiError::bad_request(format!(
                         "viability: {t} is not a time in (0, {MAX_TERMINAL_VIABILITY_S}] s"

@@ -239,6 +239,20 @@ class Tracker:
         wall0 = time.perf_counter()
         qp_time = 0.0
         cmd = None
+
+        def touch_down(f, lnd, searched):
+            """Foot f takes contact where it is now (q, t of the current control step)."""
+            contact[f] = True
+            p, R = self._sole_poses(q)[f]
+            anchors[f] = (p, R)
+            stance_start[f] = (t, p)
+            slip_max[f] = 0.0
+            if lnd is not None and lnd.t_contact is None:
+                lnd.t_contact = t
+                lnd.actual = p
+                if searched is not None:
+                    lnd.searched = searched
+
         for step in range(n_steps + 1):
             t_sim = step * SIM_DT
             t = max(t_sim - opt.settle, 0.0)
@@ -257,15 +271,7 @@ class Tracker:
                         lnd = landing_by_cycle.get(r.cycle) if r.swing == f else None
                         waited = t - (lnd.t_planned if lnd else t)
                         if touch[f] or waited >= SEARCH_MAX:
-                            contact[f] = True
-                            p, R = self._sole_poses(q)[f]
-                            anchors[f] = (p, R)
-                            stance_start[f] = (t, p)
-                            slip_max[f] = 0.0
-                            if lnd is not None and lnd.t_contact is None:
-                                lnd.t_contact = t
-                                lnd.actual = p
-                                lnd.searched = waited
+                            touch_down(f, lnd, waited)
                         else:
                             p1, R1 = r.feet[f][0], r.feet[f][1]
                             n = R1[:, 2]
@@ -278,15 +284,7 @@ class Tracker:
                         near = np.linalg.norm(self._sole_poses(q)[f][0] - sw.p1) < EARLY_TOUCH_DISTANCE
                         if touch[f] and s > EARLY_TOUCH and near:
                             landed_early[(r.cycle, f)] = True
-                            lnd = landing_by_cycle.get(r.cycle)
-                            contact[f] = True
-                            p, R = self._sole_poses(q)[f]
-                            anchors[f] = (p, R)
-                            stance_start[f] = (t, p)
-                            slip_max[f] = 0.0
-                            if lnd is not None and lnd.t_contact is None:
-                                lnd.t_contact = t
-                                lnd.actual = p
+                            touch_down(f, landing_by_cycle.get(r.cycle), None)
                 w0 = time.perf_counter()
                 cmd = self.ctrl.compute(q, v, r, contact, anchors, swing_target)
                 qp_time += time.perf_counter() - w0
