@@ -57,9 +57,10 @@
 //!
 //! The Gauss–Newton model has no curvature along some directions of the walking problem (the
 //! corner forces' "twist", the bilinear moment rows), so QP steps can be long where the
-//! linearisation is poor. From iteration `safeguards_from` on, two safeguards act:
-//! a second-order correction after a rejected full step (the QP re-solved with its rows
-//! shifted by `h(x + d) − J d`), and a componentwise trust region `|Δ_j| ≤ r_j` that is
+//! linearisation is poor. Two safeguards act: from iteration `second_order_correction_from`
+//! on (default: the first), a second-order correction after a rejected full step (the QP
+//! re-solved with its rows shifted by `h(x + d) − J d`); from iteration `safeguards_from` on,
+//! a componentwise trust region `|Δ_j| ≤ r_j` that is
 //! switched on after a step cut below 0.1 (r = 2 α |d|) or after three full steps that
 //! reduced the violation by less than half (r = |d| / 2), doubles after full steps and is
 //! dropped when it no longer binds.
@@ -71,7 +72,7 @@ mod qp;
 mod settings;
 mod solver;
 
-pub use settings::{SqpSettings, SqpSettingsError};
+pub use settings::{QpLinearSolver, SqpSettings, SqpSettingsError};
 pub use solver::{solve, IterationLog, KktResiduals, SqpError, SqpResult, SqpStatus, WorstRow};
 
 use nalgebra::DMatrix;

@@ -1,5 +1,6 @@
 //! The QP subproblem and its hand-off to Clarabel: the only file that touches Clarabel.
 
+use crate::settings::QpLinearSolver;
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
@@ -86,7 +87,13 @@ impl Qp {
         }
     }
 
-    pub fn solve(self, max_iter: u32, tol: f64, refinement: u32) -> QpSolution {
+    pub fn solve(
+        self,
+        max_iter: u32,
+        tol: f64,
+        refinement: u32,
+        linear_solver: QpLinearSolver,
+    ) -> QpSolution {
         let m = self.b.len();
         let p = CscMatrix::new_from_triplets(self.n, self.n, self.p_rows, self.p_cols, self.p_vals);
         let a = CscMatrix::new_from_triplets(m, self.n, self.a_rows, self.a_cols, self.a_vals);
@@ -108,6 +115,9 @@ impl Qp {
             .tol_gap_rel(tol)
             .presolve_enable(false)
             .iterative_refinement_max_iter(refinement)
+            .direct_solve_method(linear_solver.clarabel_name().to_string())
+            // one thread per QP: parallelism comes from solving episodes side by side
+            .max_threads(1)
             .build();
         let settings = match settings {
             Ok(s) => s,

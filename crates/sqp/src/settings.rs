@@ -33,8 +33,13 @@ pub struct SqpSettings {
     /// twice the accepted step (doubling after full steps, dropped after four of them): the
     /// QP then stops proposing long moves along directions where the model is flat.
     pub trust_region: bool,
-    /// The second-order correction and the trust region start at this iteration (before it
-    /// they only slow solves that would converge anyway in a few iterations).
+    /// The second-order correction is tried from this iteration on (0: from the first). From
+    /// the first pays on warm starts: the first step of a neighbouring problem is rejected for
+    /// the bilinear moment rows' curvature alone, and the corrected step then converges at once
+    /// (`cycle/n4/warm` of the cycle bench: 1 iteration instead of 4, docs/solver.md).
+    pub second_order_correction_from: usize,
+    /// The trust region starts at this iteration (before it, it only slows solves that would
+    /// converge anyway in a few iterations).
     pub safeguards_from: usize,
     /// Near-optimal stop: when the best feasible iterate (primal ≤ `tol_primal`) improved by at
     /// most `near_optimal_decrease · max(1, |f|)` over this many iterations while the dual
@@ -71,11 +76,36 @@ pub struct SqpSettings {
     /// Loosen the QP tolerance far from a solution (to 1 % of the KKT residual, within
     /// [`qp_tol`, 1e-6]).
     pub qp_tol_adaptive: bool,
-    /// Clarabel's iterative-refinement steps per linear solve (its default is 10; the QPs
-    /// here are well enough conditioned that 1 loses nothing: same SQP and IPM iteration counts).
+    /// Clarabel's iterative-refinement steps per linear solve (its default is 10). The QPs
+    /// here are well enough conditioned that none are needed: with 0 the SQP and IPM iteration
+    /// counts of the cycle bench stay the same and a warm n = 1 cycle takes 20 % less time; a QP
+    /// that stalls is retried with 5 (see docs/solver.md).
     pub qp_refinement_steps: u32,
+    /// The sparse LDLᵀ factorisation inside Clarabel: `faer` (supernodal, the default) or
+    /// `qdldl` (Clarabel's own, simplicial).
+    pub qp_linear_solver: QpLinearSolver,
     /// Print one line per iteration to stderr.
     pub verbose: bool,
+}
+
+/// Clarabel's direct solver for its KKT systems.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum QpLinearSolver {
+    /// faer's supernodal LDLᵀ (Clarabel's `faer-sparse` feature), single-threaded.
+    Faer,
+    /// QDLDL, Clarabel's simplicial LDLᵀ.
+    Qdldl,
+}
+
+impl QpLinearSolver {
+    /// Clarabel's name for it (`direct_solve_method`).
+    pub fn clarabel_name(self) -> &'static str {
+        match self {
+            QpLinearSolver::Faer => "faer",
+            QpLinearSolver::Qdldl => "qdldl",
+        }
+    }
 }
 
 impl Default for SqpSettings {
@@ -108,6 +138,7 @@ impl SqpSettings {
             corrections: true,
             second_order_correction: true,
             trust_region: true,
+            second_order_correction_from: 0,
             safeguards_from: 12,
             near_optimal_window: 10,
             near_optimal_decrease: 1e-5,
@@ -122,8 +153,9 @@ impl SqpSettings {
             max_screen_rounds: 5,
             qp_max_iterations: 100,
             qp_tol: 1e-9,
-            qp_refinement_steps: 1,
+            qp_refinement_steps: 0,
             qp_tol_adaptive: true,
+            qp_linear_solver: QpLinearSolver::Faer,
             verbose: false,
         }
     }
@@ -270,5 +302,11 @@ mod tests {
         assert_eq!(s.max_iterations, 7);
         assert_eq!(s.tol_primal, SqpSettings::realtime().tol_primal);
         assert!(serde_json::from_str::<SqpSettings>(r#"{"max_iteration": 7}"#).is_err());
+        let s: SqpSettings = serde_json::from_str(r#"{"qp_linear_solver": "qdldl"}"#).unwrap();
+        assert_eq!(s.qp_linear_solver, QpLinearSolver::Qdldl);
+        let e = serde_json::from_str::<SqpSettings>(r#"{"qp_linear_solver": "mumps"}"#)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("unknown variant `mumps`"), "{e}");
     }
 }

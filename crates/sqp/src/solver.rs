@@ -609,6 +609,7 @@ fn solve_qp<P: Nlp>(
             settings.qp_max_iterations,
             qp_tol,
             settings.qp_refinement_steps,
+            settings.qp_linear_solver,
         );
         if sol.outcome == QpOutcome::Failed
             && (sol.status_text == "MaxIterations" || sol.status_text == "InsufficientProgress")
@@ -618,6 +619,7 @@ fn solve_qp<P: Nlp>(
                 settings.qp_max_iterations * 4,
                 qp_tol.max(1e-8),
                 settings.qp_refinement_steps.max(5),
+                settings.qp_linear_solver,
             );
         }
         total_iters += sol.iterations;
@@ -1129,7 +1131,7 @@ pub fn solve<P: Nlp>(
             // h(x + d) − J d, so that the corrected step also cancels the rows' curvature
             // along d; taken if it passes the same Armijo test as the full step
             if settings.second_order_correction
-                && iterations >= settings.safeguards_from
+                && iterations >= settings.second_order_correction_from
                 && alpha == 1.0
                 && !step.elastic
             {
