@@ -226,3 +226,89 @@ fn seed0_n2_warm_start_after_state_change() {
         cold.result.iterations
     );
 }
+
+/// Solve with explicit settings (pyramid friction), serialised like [`solve`].
+fn solve_with(p: &CycleProblemJson, settings: lgrhp_sqp::SqpSettings, tag: &str) -> CycleSolution {
+    let opts = SolveOptions {
+        settings,
+        ..SolveOptions::default()
+    };
+    let _guard = serial();
+    let sol = solve_problem(p, &opts).expect("the problem is valid");
+    let r = &sol.result;
+    println!(
+        "{tag}: {} in {} iterations, {:.1} ms, objective {:.9}",
+        r.status, r.iterations, r.solve_ms, r.objective
+    );
+    sol
+}
+
+/// Clarabel's two LDLᵀ backends (faer's supernodal, the default, and QDLDL) solve the same
+/// QPs: the SQP takes the same path and ends at the same plan.
+#[test]
+fn seed0_n2_ldl_backends_agree() {
+    use lgrhp_sqp::{QpLinearSolver, SqpSettings};
+    let p = problem(2);
+    let faer = solve_with(&p, SqpSettings::default(), "seed0_n2 faer");
+    let qdldl = solve_with(
+        &p,
+        SqpSettings {
+            qp_linear_solver: QpLinearSolver::Qdldl,
+            ..SqpSettings::default()
+        },
+        "seed0_n2 qdldl",
+    );
+    assert_converged_and_checked("seed0_n2 faer", &p, &faer);
+    assert_converged_and_checked("seed0_n2 qdldl", &p, &qdldl);
+    let rel = (faer.result.objective - qdldl.result.objective).abs() / qdldl.result.objective;
+    assert!(
+        rel < 1e-7,
+        "objectives differ: faer {:.9}, qdldl {:.9}",
+        faer.result.objective,
+        qdldl.result.objective
+    );
+    let dx = faer
+        .sqp
+        .x
+        .iter()
+        .zip(&qdldl.sqp.x)
+        .fold(0.0f64, |a, (u, v)| a.max((u - v).abs()));
+    // the corner forces are determined only up to redistributions the objective leaves
+    // nearly flat (units of 100 N): 1e-3 is 0.1 N, or 1 mm, or 1 mm/s
+    assert!(dx < 1e-3, "plans differ by {dx:.2e} in some variable");
+}
+
+/// The neighbouring n = 4 problem of the cycle bench: its first full step is rejected for the
+/// curvature of the bilinear moment rows; the second-order correction from the first iteration
+/// (the default) rescues it and the solve needs fewer iterations than with the correction
+/// held back to iteration 12, as before.
+#[test]
+fn seed0_n4_warm_second_order_correction_from_the_start() {
+    use lgrhp_sqp::SqpSettings;
+    let mut p = problem(4);
+    let cold = solve(&p, FrictionModel::Pyramid);
+    assert_converged_and_checked("seed0_n4 cold", &p, &cold);
+    p.state.com_vel[0] += 0.03;
+    p.warm_start = Some(cold.result.plan.clone());
+    let early = solve_with(
+        &p,
+        SqpSettings::default(),
+        "seed0_n4 warm, correction from 0",
+    );
+    let late = solve_with(
+        &p,
+        SqpSettings {
+            second_order_correction_from: 12,
+            ..SqpSettings::default()
+        },
+        "seed0_n4 warm, correction from 12",
+    );
+    assert_converged_and_checked("seed0_n4 warm (correction from 0)", &p, &early);
+    assert_converged_and_checked("seed0_n4 warm (correction from 12)", &p, &late);
+    assert!(
+        early.result.iterations < late.result.iterations,
+        "correction from the start: {} iterations, from 12: {}",
+        early.result.iterations,
+        late.result.iterations
+    );
+}
