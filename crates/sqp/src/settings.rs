@@ -77,9 +77,9 @@ pub struct SqpSettings {
     /// [`qp_tol`, 1e-6]).
     pub qp_tol_adaptive: bool,
     /// Clarabel's iterative-refinement steps per linear solve (its default is 10). The QPs
-    /// here are well enough conditioned that none are needed: with 0 the SQP and IPM iteration
-    /// counts of the cycle bench stay the same and a warm n = 1 cycle takes 20 % less time; a QP
-    /// that stalls is retried with 5 (see docs/solver.md).
+    /// here are well enough conditioned that none are needed: with 0 the SQP iteration counts of
+    /// the cycle bench stay the same and a warm n = 1 cycle takes 20 % less time; a QP that
+    /// stalls is retried with 5 (see docs/solver.md).
     pub qp_refinement_steps: u32,
     /// The sparse LDLᵀ factorisation inside Clarabel: `faer` (supernodal, the default) or
     /// `qdldl` (Clarabel's own, simplicial).
