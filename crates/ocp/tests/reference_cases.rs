@@ -79,16 +79,17 @@ fn solve(p: &CycleProblemJson, friction: FrictionModel) -> CycleSolution {
         friction,
         ..SolveOptions::default()
     };
+    solve_with(p, &opts, &format!("{} friction", friction.name()))
+}
+
+/// One solve with the given options, serialised (see [`serial`]), with a one-line summary.
+fn solve_with(p: &CycleProblemJson, opts: &SolveOptions, tag: &str) -> CycleSolution {
     let _guard = serial();
-    let sol = solve_problem(p, &opts).expect("the problem is valid");
+    let sol = solve_problem(p, opts).expect("the problem is valid");
     let r = &sol.result;
     println!(
-        "{} friction: {} in {} iterations, {:.1} ms, objective {:.9}",
-        friction.name(),
-        r.status,
-        r.iterations,
-        r.solve_ms,
-        r.objective
+        "{tag}: {} in {} iterations, {:.1} ms, objective {:.9}",
+        r.status, r.iterations, r.solve_ms, r.objective
     );
     sol
 }
@@ -227,20 +228,12 @@ fn seed0_n2_warm_start_after_state_change() {
     );
 }
 
-/// Solve with explicit settings (pyramid friction), serialised like [`solve`].
-fn solve_with(p: &CycleProblemJson, settings: lgrhp_sqp::SqpSettings, tag: &str) -> CycleSolution {
-    let opts = SolveOptions {
+/// The default options with these solver settings.
+fn with_settings(settings: lgrhp_sqp::SqpSettings) -> SolveOptions {
+    SolveOptions {
         settings,
         ..SolveOptions::default()
-    };
-    let _guard = serial();
-    let sol = solve_problem(p, &opts).expect("the problem is valid");
-    let r = &sol.result;
-    println!(
-        "{tag}: {} in {} iterations, {:.1} ms, objective {:.9}",
-        r.status, r.iterations, r.solve_ms, r.objective
-    );
-    sol
+    }
 }
 
 /// Clarabel's two LDLᵀ backends (faer's supernodal, the default, and QDLDL) solve the same
@@ -249,17 +242,21 @@ fn solve_with(p: &CycleProblemJson, settings: lgrhp_sqp::SqpSettings, tag: &str)
 fn seed0_n2_ldl_backends_agree() {
     use lgrhp_sqp::{QpLinearSolver, SqpSettings};
     let p = problem(2);
-    let faer = solve_with(&p, SqpSettings::default(), "seed0_n2 faer");
+    let faer = solve_with(&p, &SolveOptions::default(), "seed0_n2 faer");
     let qdldl = solve_with(
         &p,
-        SqpSettings {
+        &with_settings(SqpSettings {
             qp_linear_solver: QpLinearSolver::Qdldl,
             ..SqpSettings::default()
-        },
+        }),
         "seed0_n2 qdldl",
     );
     assert_converged_and_checked("seed0_n2 faer", &p, &faer);
     assert_converged_and_checked("seed0_n2 qdldl", &p, &qdldl);
+    assert_eq!(
+        faer.result.iterations, qdldl.result.iterations,
+        "the backends took different SQP paths"
+    );
     let rel = (faer.result.objective - qdldl.result.objective).abs() / qdldl.result.objective;
     assert!(
         rel < 1e-7,
@@ -292,15 +289,15 @@ fn seed0_n4_warm_second_order_correction_from_the_start() {
     p.warm_start = Some(cold.result.plan.clone());
     let early = solve_with(
         &p,
-        SqpSettings::default(),
+        &SolveOptions::default(),
         "seed0_n4 warm, correction from 0",
     );
     let late = solve_with(
         &p,
-        SqpSettings {
+        &with_settings(SqpSettings {
             second_order_correction_from: 12,
             ..SqpSettings::default()
-        },
+        }),
         "seed0_n4 warm, correction from 12",
     );
     assert_converged_and_checked("seed0_n4 warm (correction from 0)", &p, &early);
