@@ -2,6 +2,8 @@
 
 use std::path::Path;
 
+use lgrhp_ocp::robot::KinematicModel;
+use lgrhp_ocp::stance::{terrain_stances, worst_stance, StepStance};
 use lgrhp_terrain::file::{Terrain, TerrainFile, TerrainFileError};
 use lgrhp_terrain::suite::{resolve_spec, SpecItem};
 use lgrhp_terrain::{generate_file, GeneratorKind, Manifest, Split};
@@ -17,6 +19,11 @@ USAGE:
     lgrhp terrain validate TERRAIN...
         check terrain files; TERRAIN is a file, a directory, a glob ('dir/cs1-*.json') or a
         manifest (its test split, or MANIFEST#train|#test|#all); one line per terrain
+    lgrhp terrain stances TERRAIN... [--each]
+        can each step be taken at all? the largest-margin double support of every step (both
+        feet's CoM polytopes and height rows, reachability both ways, feet inside their patches;
+        an LP): one line per terrain with its least margin, or IMPOSSIBLE and the step with no
+        double support; --each prints every step. Exit 1 if some terrain has such a step
     lgrhp terrain suite MANIFEST --out DIR [--split train|test|all]
         regenerate the terrains of a suite from their seeds into DIR (default split: all)
 
@@ -30,16 +37,17 @@ pub fn run(args: &[String]) -> Result<(), String> {
         Some("generate") => generate(&args[1..]),
         Some("validate") => validate(&args[1..]),
         Some("suite") => suite(&args[1..]),
+        Some("stances") => stances(&args[1..]),
         Some("-h") | Some("--help") | Some("help") => {
             print!("{USAGE}");
             Ok(())
         }
         None => Err(
-            "terrain needs a command: generate, validate or suite (see lgrhp terrain --help)"
+            "terrain needs a command: generate, validate, stances or suite (see lgrhp terrain --help)"
                 .to_string(),
         ),
         Some(c) => Err(format!(
-            "unknown terrain command '{c}': expected generate, validate or suite (see lgrhp terrain --help)"
+            "unknown terrain command '{c}': expected generate, validate, stances or suite (see lgrhp terrain --help)"
         )),
     }
 }
@@ -48,15 +56,38 @@ pub fn run(args: &[String]) -> Result<(), String> {
 struct Parsed {
     options: Vec<(String, String)>,
     positional: Vec<String>,
+    /// Options without a value that were given.
+    switches: Vec<String>,
 }
 
 fn parse(args: &[String], flags: &[&str], command: &str) -> Result<Parsed, String> {
+    parse_with_switches_and_flags(args, flags, &[], command)
+}
+
+fn parse_with_switches(
+    args: &[String],
+    switches: &[&str],
+    command: &str,
+) -> Result<Parsed, String> {
+    parse_with_switches_and_flags(args, &[], switches, command)
+}
+
+fn parse_with_switches_and_flags(
+    args: &[String],
+    flags: &[&str],
+    switch_names: &[&str],
+    command: &str,
+) -> Result<Parsed, String> {
     let mut options = Vec::new();
     let mut positional = Vec::new();
+    let mut switches = Vec::new();
     let mut i = 0;
     while i < args.len() {
         let a = &args[i];
-        if flags.contains(&a.as_str()) {
+        if switch_names.contains(&a.as_str()) {
+            switches.push(a.clone());
+            i += 1;
+        } else if flags.contains(&a.as_str()) {
             let Some(v) = args.get(i + 1) else {
                 return Err(format!("{a} needs a value"));
             };
@@ -77,6 +108,7 @@ fn parse(args: &[String], flags: &[&str], command: &str) -> Result<Parsed, Strin
     Ok(Parsed {
         options,
         positional,
+        switches,
     })
 }
 
@@ -190,12 +222,23 @@ fn validate(args: &[String]) -> Result<(), String> {
     if p.positional.is_empty() {
         return Err("terrain validate needs at least one terrain file".to_string());
     }
+    let errors = for_each_terrain(&p.positional, |source, file, errors| {
+        match file.validate() {
+            Ok(t) => print_line(&format!("{source}: ok: {}", summary(&t))),
+            Err(e) => errors.push(format!("{source}: {e}")),
+        }
+    });
+    last_error(errors)
+}
+
+/// Calls `f(source, file, errors)` for every terrain of `specs` (files, directories, globs,
+/// manifests); problems reading them are collected in the returned list, in order.
+fn for_each_terrain(
+    specs: &[String],
+    mut f: impl FnMut(&str, &TerrainFile, &mut Vec<String>),
+) -> Vec<String> {
     let mut errors: Vec<String> = Vec::new();
-    let check = |source: &str, file: &TerrainFile, errors: &mut Vec<String>| match file.validate() {
-        Ok(t) => print_line(&format!("{source}: ok: {}", summary(&t))),
-        Err(e) => errors.push(format!("{source}: {e}")),
-    };
-    for spec in &p.positional {
+    for spec in specs {
         let items = match resolve_spec(spec) {
             Ok(items) => items,
             Err(e) => {
@@ -208,7 +251,7 @@ fn validate(args: &[String]) -> Result<(), String> {
                 SpecItem::File(path) => {
                     let label = path.display().to_string();
                     match TerrainFile::read(&path) {
-                        Ok(f) => check(&label, &f, &mut errors),
+                        Ok(file) => f(&label, &file, &mut errors),
                         // "cannot read PATH: ..." names the file already.
                         Err(e) if e.field == "file" => errors.push(e.message),
                         Err(e) => errors.push(format!("{label}: {e}")),
@@ -217,8 +260,8 @@ fn validate(args: &[String]) -> Result<(), String> {
                 SpecItem::Manifest(path, split) => {
                     match Manifest::read(&path).and_then(|m| m.sources(split)) {
                         Ok(list) => {
-                            for (source, f) in list {
-                                check(&source, &f, &mut errors);
+                            for (source, file) in list {
+                                f(&source, &file, &mut errors);
                             }
                         }
                         Err(e) => errors.push(line(e)),
@@ -227,7 +270,11 @@ fn validate(args: &[String]) -> Result<(), String> {
             }
         }
     }
-    // One line per problem: all but the last here, the last as the command's error.
+    errors
+}
+
+/// One line per problem: all but the last on stderr here, the last as the command's error.
+fn last_error(mut errors: Vec<String>) -> Result<(), String> {
     match errors.pop() {
         None => Ok(()),
         Some(last) => {
@@ -237,6 +284,90 @@ fn validate(args: &[String]) -> Result<(), String> {
             Err(last)
         }
     }
+}
+
+/// `lgrhp terrain stances`: the largest-margin double support of every step ([`lgrhp_ocp::stance`]).
+/// Exit 0 when every terrain has room at every step, 1 when some step has none, 2 for bad input.
+fn stances(args: &[String]) -> Result<(), String> {
+    if wants_help(args) {
+        print!("{USAGE}");
+        return Ok(());
+    }
+    let p = parse_with_switches(args, &["--each"], "stances")?;
+    if p.positional.is_empty() {
+        return Err("terrain stances needs at least one terrain file".to_string());
+    }
+    let each = p.switches.iter().any(|s| s == "--each");
+    let model = KinematicModel::talos();
+    let mut impossible = 0usize;
+    let mut total = 0usize;
+    let errors = for_each_terrain(&p.positional, |source, file, errors| {
+        let t = match file.validate() {
+            Ok(t) => t,
+            Err(e) => return errors.push(format!("{source}: {e}")),
+        };
+        total += 1;
+        let st = terrain_stances(model, &t);
+        if each {
+            for s in &st {
+                print_line(&format!("{source}: {}", describe(s)));
+            }
+        }
+        let bad: Vec<&StepStance> = st.iter().filter(|s| s.margin() < 0.0).collect();
+        if bad.is_empty() {
+            if let Some(w) = worst_stance(&st) {
+                print_line(&format!("{source}: ok: least margin {}", describe(w)));
+            }
+        } else {
+            impossible += 1;
+            for b in bad {
+                print_line(&format!(
+                    "{source}: IMPOSSIBLE: no double support at {}: no plan can take that step",
+                    describe_step(b)
+                ));
+            }
+        }
+    });
+    last_error(errors)?;
+    if impossible > 0 {
+        eprintln!(
+            "lgrhp: {impossible} of {total} terrains have a step with no double support (margin < 0)"
+        );
+        std::process::exit(1);
+    }
+    Ok(())
+}
+
+/// `step K (left on A, right on B)`.
+fn describe_step(s: &StepStance) -> String {
+    let step = match s.step {
+        None => "the start".to_string(),
+        Some(k) => format!("step {k}"),
+    };
+    let what = match &s.stance {
+        Ok(st) => format!("best margin {:+.4} m", st.margin),
+        Err(e) => e.to_string(),
+    };
+    format!(
+        "{step} (left on {}, right on {}; {what})",
+        s.left_patch, s.right_patch
+    )
+}
+
+/// `+0.0123 m at step K (left on A, right on B)`.
+fn describe(s: &StepStance) -> String {
+    let what = match &s.stance {
+        Ok(st) => format!("{:+.4} m", st.margin),
+        Err(e) => e.to_string(),
+    };
+    let step = match s.step {
+        None => "the start".to_string(),
+        Some(k) => format!("step {k}"),
+    };
+    format!(
+        "{what} at {step} (left on {}, right on {})",
+        s.left_patch, s.right_patch
+    )
 }
 
 fn suite(args: &[String]) -> Result<(), String> {

@@ -21,6 +21,7 @@ pub mod layout;
 pub mod robot;
 pub mod solve;
 pub mod spec;
+pub mod stance;
 pub mod warm;
 
 pub use cycle::{CycleNlp, ObjectiveTerms};

@@ -68,10 +68,12 @@
 //! Outcomes are values ([`SqpStatus`]); `Err` is reserved for bad settings or a problem that
 //! reports inconsistent dimensions.
 
+pub mod lp;
 mod qp;
 mod settings;
 mod solver;
 
+pub use lp::{Lp, LpError, LpSolution, LpStatus};
 pub use settings::{QpLinearSolver, SqpSettings, SqpSettingsError};
 pub use solver::{solve, IterationLog, KktResiduals, SqpError, SqpResult, SqpStatus, WorstRow};
 
