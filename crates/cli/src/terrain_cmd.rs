@@ -3,19 +3,24 @@
 use std::path::Path;
 
 use lgrhp_ocp::robot::KinematicModel;
-use lgrhp_ocp::stance::{terrain_stances, worst_stance, StepStance};
+use lgrhp_ocp::stance::{
+    first_possible_slope_draw, terrain_stances, worst_stance, StepStance, MAX_SLOPE_DRAWS,
+};
 use lgrhp_terrain::file::{Terrain, TerrainFile, TerrainFileError};
+use lgrhp_terrain::suite::generate_file_with_draw;
 use lgrhp_terrain::suite::{resolve_spec, SpecItem};
-use lgrhp_terrain::{generate_file, GeneratorKind, Manifest, Split};
+use lgrhp_terrain::{GeneratorKind, Manifest, Split};
 
 const USAGE: &str = "\
 lgrhp terrain: terrain files (format: schemas/terrain.schema.json, terrains/README.md)
 
 USAGE:
     lgrhp terrain generate --kind moderate|large-slope|flat [--seed S] [--steps N]
-                           [--name NAME] [--description TEXT] [--out FILE]
+                           [--name NAME] [--description TEXT] [--out FILE] [--slope-draw D]
         generate a terrain file (stdout without --out); --seed is needed but for flat;
-        --steps defaults to 40 (moderate, flat) or 12 (large-slope)
+        --steps defaults to 40 (moderate, flat) or 12 (large-slope). large-slope takes the
+        seed's first slope draw whose every step has a double support (see stances below);
+        --slope-draw D forces draw D (0: the seed's first draw, crossable or not)
     lgrhp terrain validate TERRAIN...
         check terrain files; TERRAIN is a file, a directory, a glob ('dir/cs1-*.json') or a
         manifest (its test split, or MANIFEST#train|#test|#all); one line per terrain
@@ -164,6 +169,7 @@ fn generate(args: &[String]) -> Result<(), String> {
             "--name",
             "--description",
             "--out",
+            "--slope-draw",
         ],
         "generate",
     )?;
@@ -193,7 +199,28 @@ fn generate(args: &[String]) -> Result<(), String> {
             kind.min_steps()
         ));
     }
-    let mut file = generate_file(kind, seed, steps);
+    let draw = match (p.get("--slope-draw"), kind) {
+        (Some(d), GeneratorKind::LargeSlope) => d
+            .parse::<usize>()
+            .map_err(|_| format!("--slope-draw needs a non-negative integer, got '{d}'"))?,
+        (Some(_), _) => return Err(format!("--slope-draw: {kind} terrains have no large slope")),
+        (None, GeneratorKind::LargeSlope) => {
+            let d = first_possible_slope_draw(KinematicModel::talos(), seed, steps).ok_or_else(|| {
+                format!(
+                    "seed {seed}: none of the first {MAX_SLOPE_DRAWS} slope draws leaves a double support at every step (see lgrhp terrain stances; --slope-draw 0 writes the first anyway)"
+                )
+            })?;
+            if d > 0 {
+                eprintln!(
+                    "lgrhp: seed {seed}: slope draws 0..{} leave a step with no double support (no plan could cross them); using draw {d} (--slope-draw 0 for the first)",
+                    d - 1
+                );
+            }
+            d
+        }
+        (None, _) => 0,
+    };
+    let mut file = generate_file_with_draw(kind, seed, steps, draw);
     if let Some(name) = p.get("--name") {
         file.name = name.to_string();
     }

@@ -284,7 +284,7 @@ fn bad_arguments_exit_2() {
     assert_bad(
         "no command",
         &run(&["terrain"]),
-        &["generate, validate or suite"],
+        &["generate, validate, stances or suite"],
     );
     assert_bad(
         "unknown command",
@@ -377,4 +377,92 @@ fn help_mentions_terrain() {
     let out = run(&["terrain", "--help"]);
     assert_eq!(out.status.code(), Some(0));
     assert!(text(&out.stdout).contains("terrain suite MANIFEST"));
+}
+
+/// `terrain stances` certifies impossible steps (exit 1), and `terrain generate --kind large-slope`
+/// skips slope draws that have one, recording the draw it took.
+#[test]
+fn stances_and_slope_draws() {
+    let dir = scratch("stances");
+    // the shipped demos are all possible
+    let out = run(&["terrain", "stances", p(&terrains().join("demo"))]);
+    let stdout = assert_ok("stances demo", &out);
+    assert_eq!(
+        stdout
+            .lines()
+            .filter(|l| l.contains(": ok: least margin +"))
+            .count(),
+        4,
+        "{stdout}"
+    );
+    // seed 1039's first draw is not: step 5 has no double support
+    let first = dir.join("first.json");
+    let out = run(&[
+        "terrain",
+        "generate",
+        "--kind",
+        "large-slope",
+        "--seed",
+        "1039",
+        "--slope-draw",
+        "0",
+        "--out",
+        p(&first),
+    ]);
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    let out = run(&["terrain", "stances", p(&first), "--each"]);
+    assert_eq!(out.status.code(), Some(1), "{}", text(&out.stderr));
+    let stdout = text(&out.stdout);
+    assert!(stdout.contains("IMPOSSIBLE: no double support at step 5 (left on patches[4], right on patches[5]; best margin -0.01"), "{stdout}");
+    assert_eq!(
+        stdout.lines().filter(|l| !l.contains("IMPOSSIBLE")).count(),
+        13,
+        "{stdout}"
+    );
+    assert!(text(&out.stderr).contains("1 of 1 terrains have a step with no double support"));
+    // without --slope-draw the generator takes draw 2, the test split's terrain
+    let out = run(&[
+        "terrain",
+        "generate",
+        "--kind",
+        "large-slope",
+        "--seed",
+        "1039",
+    ]);
+    let stdout = assert_ok("generate 1039", &out);
+    assert!(
+        text(&out.stderr).contains("using draw 2"),
+        "{}",
+        text(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    assert_eq!(v["generator"]["slope_draw"], 2);
+    let shipped: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(terrains().join("cs2/test/cs2-seed-1039.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(v["patches"], shipped["patches"]);
+    // bad draws
+    let out = run(&[
+        "terrain",
+        "generate",
+        "--kind",
+        "moderate",
+        "--seed",
+        "1",
+        "--slope-draw",
+        "1",
+    ]);
+    assert_bad("moderate draw", &out, &["--slope-draw", "no large slope"]);
+    let out = run(&[
+        "terrain",
+        "generate",
+        "--kind",
+        "large-slope",
+        "--seed",
+        "1",
+        "--slope-draw",
+        "x",
+    ]);
+    assert_bad("bad draw", &out, &["--slope-draw", "'x'"]);
 }

@@ -15,7 +15,8 @@
 //! double support of every step of a terrain.
 
 use lgrhp_sqp::{Lp, LpStatus};
-use lgrhp_terrain::{Patch, Terrain};
+use lgrhp_terrain::suite::generate_file_with_draw;
+use lgrhp_terrain::{GeneratorKind, Patch, Terrain};
 use nalgebra::Vector3;
 
 use crate::robot::{Foot, KinematicModel, COM_HEIGHT_MAX, COM_HEIGHT_MIN};
@@ -225,4 +226,25 @@ pub fn worst_stance(stances: &[StepStance]) -> Option<&StepStance> {
     stances
         .iter()
         .min_by(|a, b| a.margin().total_cmp(&b.margin()))
+}
+
+/// Whether the start and every step of `terrain` have a double support (margin ≥ 0).
+pub fn every_step_possible(model: &KinematicModel, terrain: &Terrain) -> bool {
+    terrain_stances(model, terrain)
+        .iter()
+        .all(|s| s.margin() >= 0.0)
+}
+
+/// How many draws of a seed's large-slope stream [`first_possible_slope_draw`] tries.
+pub const MAX_SLOPE_DRAWS: usize = 64;
+
+/// The first draw of the large-slope stream of `seed` ([`lgrhp_terrain::generate::large_slope_at`])
+/// whose terrain of `steps` contact patches has a double support at every step; `None` if none of
+/// the first [`MAX_SLOPE_DRAWS`] has (for instance when a moderate step already has none).
+pub fn first_possible_slope_draw(model: &KinematicModel, seed: u64, steps: usize) -> Option<usize> {
+    (0..MAX_SLOPE_DRAWS).find(|&d| {
+        generate_file_with_draw(GeneratorKind::LargeSlope, seed, steps, d)
+            .validate()
+            .is_ok_and(|t| every_step_possible(model, &t))
+    })
 }

@@ -5,22 +5,30 @@
 use std::path::PathBuf;
 
 use lgrhp_ocp::robot::{Foot, KinematicModel, COM_HEIGHT_MAX, COM_HEIGHT_MIN};
-use lgrhp_ocp::stance::{double_support, terrain_stances, worst_stance, StanceError};
-use lgrhp_terrain::suite::load_terrains;
-use lgrhp_terrain::{tilted_patch, Patch, Terrain, TiltKind, Vector3};
+use lgrhp_ocp::stance::{
+    double_support, every_step_possible, first_possible_slope_draw, terrain_stances, worst_stance,
+    StanceError,
+};
+use lgrhp_terrain::suite::{generate_file_with_draw, load_terrains};
+use lgrhp_terrain::{
+    tilted_patch, GeneratorKind, Manifest, Patch, Split, Terrain, TiltKind, Vector3,
+};
 
 fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
+/// The CS2 terrain of `seed` with the seed's **first** slope draw (the suite replaces the impossible
+/// ones).
 fn cs2(seed: u64) -> Terrain {
-    let path = repo().join(format!("terrains/cs2/test/cs2-seed-{seed}.json"));
-    let (_, f) = load_terrains(path.to_str().unwrap()).unwrap().remove(0);
-    f.validate().unwrap()
+    generate_file_with_draw(GeneratorKind::LargeSlope, seed, 12, 0)
+        .validate()
+        .unwrap()
 }
 
 /// Step 5 lands the right foot on the slope (left on patch 4), step 6 the left foot on patch 6.
-/// Margins from `python3 tools/stance_lp.py terrains/cs2/test/cs2-seed-S.json` (HiGHS).
+/// Margins from `lgrhp terrain generate --kind large-slope --seed S --slope-draw 0 --out T.json;
+/// python3 tools/stance_lp.py T.json 5 6` (HiGHS).
 #[test]
 fn slope_margins_match_an_independent_lp() {
     let cases = [
@@ -133,4 +141,39 @@ fn a_patch_too_small_for_the_foot_is_named() {
         double_support(model, &tiny, &ok),
         Err(StanceError::FootDoesNotFit(Foot::Left))
     );
+}
+
+/// The CS2 suite keeps, for every seed, the first slope draw that leaves a double support at every
+/// step: `slope_draws` of the manifest lists exactly the seeds whose first draw does not, with the
+/// draw `lgrhp terrain generate` picks. Each listed seed's earlier draws are certified impossible.
+#[test]
+fn cs2_manifest_slope_draws_are_the_first_possible_ones() {
+    let model = KinematicModel::talos();
+    let m = Manifest::read(&repo().join("terrains/cs2/manifest.json")).unwrap();
+    let mut listed = 0;
+    for seed in m.seeds(Split::All) {
+        let want = first_possible_slope_draw(model, seed, m.steps)
+            .unwrap_or_else(|| panic!("seed {seed}: no possible draw"));
+        let have = m.slope_draws.get(&seed).copied().unwrap_or(0);
+        assert_eq!(
+            have, want,
+            "seed {seed}: the manifest's slope draw is {have}, the first possible one is {want}"
+        );
+        if want > 0 {
+            listed += 1;
+            let st = terrain_stances(model, &cs2(seed));
+            let w = worst_stance(&st).unwrap();
+            assert!(
+                w.margin() < 0.0 && matches!(w.step, Some(5 | 6)),
+                "seed {seed}"
+            );
+        }
+        // the terrain the suite uses is possible everywhere
+        assert!(every_step_possible(
+            model,
+            &m.generate(seed).unwrap().validate().unwrap()
+        ));
+    }
+    assert_eq!(listed, m.slope_draws.len());
+    assert_eq!(listed, 15);
 }

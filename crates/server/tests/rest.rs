@@ -55,7 +55,7 @@ async fn demo_terrains_are_seeded() {
             "flat",
             "moderate-seed-1",
             "large-slope-seed-7",
-            "large-slope-seed-13"
+            "large-slope-seed-22"
         ]
     );
 }

@@ -113,6 +113,10 @@ pub struct GeneratorJson {
     pub seed: u64,
     /// The number of contact patches generated.
     pub steps: usize,
+    /// Large-slope terrains: the draw of the slope, when not the seed's first
+    /// ([`crate::generate::large_slope_at`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub slope_draw: Option<usize>,
 }
 
 /// The tilt of one contact patch, as the generator drew it.
@@ -379,6 +383,9 @@ fn find_shape_error(v: &Value) -> Option<TerrainFileError> {
                 field(g, "generator", "steps", true)?.unwrap_or(&Value::Null),
                 "generator.steps",
             )?;
+            if let Some(d) = field(g, "generator", "slope_draw", false)? {
+                unsigned(d, "generator.slope_draw")?;
+            }
         }
         if let Some(t) = field(top, "", "tilts", false)? {
             let list = t.as_array().ok_or_else(|| {

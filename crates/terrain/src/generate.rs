@@ -176,21 +176,49 @@ pub const LARGE_SLOPE_DEG_MAX: f64 = 25.0;
 pub const LARGE_SLOPE_STREAM_KEY: u64 = 0x6C67_736C_6F70_6521;
 
 /// The kind and angle (rad, rounded to 3 decimals) of the large slope of `seed`, from the large-slope
-/// stream of that seed (module docs).
+/// stream of that seed (module docs): its first draw, [`large_slope_draw_at`]`(seed, 0)`.
 pub fn large_slope_draw(seed: u64) -> (TiltKind, f64) {
+    large_slope_draw_at(seed, 0)
+}
+
+/// Draw `draw` (0-based) of the large-slope stream of `seed`: the stream yields (kind, angle) pairs,
+/// two numbers each, and draw `i` is the `i`-th pair. Later draws replace a first draw that no plan can
+/// cross (a step without any double support; `lgrhp terrain stances`): see [`large_slope_at`].
+pub fn large_slope_draw_at(seed: u64, draw: usize) -> (TiltKind, f64) {
     let mut rng = SplitMix64::new(SplitMix64::new(seed ^ LARGE_SLOPE_STREAM_KEY).next_u64());
-    let kind = TiltKind::TILTED[(rng.next_u64() >> 62) as usize];
-    let deg = LARGE_SLOPE_DEG_MIN + (LARGE_SLOPE_DEG_MAX - LARGE_SLOPE_DEG_MIN) * rng.next_f64();
-    (kind, (deg.to_radians() * 1000.0).round() / 1000.0)
+    let mut pair = || {
+        let kind = TiltKind::TILTED[(rng.next_u64() >> 62) as usize];
+        let deg =
+            LARGE_SLOPE_DEG_MIN + (LARGE_SLOPE_DEG_MAX - LARGE_SLOPE_DEG_MIN) * rng.next_f64();
+        (kind, (deg.to_radians() * 1000.0).round() / 1000.0)
+    };
+    for _ in 0..draw {
+        pair();
+    }
+    pair()
 }
 
 /// The large-slope terrain (CS2) of `seed`: [`moderate`]`(seed, num_patches)` with contact patch
 /// [`LARGE_SLOPE_INDEX`] replaced by its footprint tilted by [`large_slope_draw`]`(seed)` (module docs).
 /// With `num_patches <= 5` there is no patch 5 and the result is the moderate terrain.
 pub fn large_slope(seed: u64, num_patches: usize) -> MovingTerrain {
+    large_slope_at(seed, num_patches, 0)
+}
+
+/// [`large_slope`] with the slope of draw `draw` of the seed's large-slope stream
+/// ([`large_slope_draw_at`]); `draw = 0` is [`large_slope`]. Every patch but the slope is the same
+/// for every draw.
+///
+/// Why later draws: with the formulation's kinematic polytopes, some 17–25° lateral slopes leave no
+/// double support with the neighbouring patches (the CoM polytope and height rows are in the tilted
+/// frame of the slope), so no planner can cross them. The authors' CS2 statistics only come from
+/// terrains their ground-truth planner crossed; the project's suites keep a seed's first draw whose
+/// every step has a double support instead (the `slope_draws` of a manifest, checked by
+/// `lgrhp terrain stances` and the tests of `lgrhp_ocp::stance`).
+pub fn large_slope_at(seed: u64, num_patches: usize, draw: usize) -> MovingTerrain {
     let mut t = moderate(seed, num_patches);
     if num_patches > LARGE_SLOPE_INDEX {
-        let (kind, angle) = large_slope_draw(seed);
+        let (kind, angle) = large_slope_draw_at(seed, draw);
         let (x0, x1, y0, y1) = contact_footprint(LARGE_SLOPE_INDEX);
         t.patches[LARGE_SLOPE_INDEX] = tilted_patch(x0, x1, y0, y1, kind, angle);
         t.kinds[LARGE_SLOPE_INDEX] = kind;

@@ -46,7 +46,7 @@ use serde::{Deserialize, Serialize};
 use crate::file::{
     GeneratorJson, StartFeetJson, StartJson, TerrainFile, TerrainFileError, TiltJson,
 };
-use crate::generate::{flat, large_slope, moderate, MovingTerrain, LARGE_SLOPE_INDEX};
+use crate::generate::{flat, large_slope_at, moderate, MovingTerrain, LARGE_SLOPE_INDEX};
 use crate::Patch;
 
 /// The centre of mass of the "null" initial condition (formulation 4.2).
@@ -106,9 +106,15 @@ impl GeneratorKind {
 
     /// The generated terrain.
     pub fn terrain(self, seed: u64, steps: usize) -> MovingTerrain {
+        self.terrain_with_draw(seed, steps, 0)
+    }
+
+    /// The generated terrain with the large slope of draw `slope_draw` of the seed
+    /// ([`crate::generate::large_slope_at`]); other generators have no slope and ignore it.
+    pub fn terrain_with_draw(self, seed: u64, steps: usize, slope_draw: usize) -> MovingTerrain {
         match self {
             GeneratorKind::Moderate => moderate(seed, steps),
-            GeneratorKind::LargeSlope => large_slope(seed, steps),
+            GeneratorKind::LargeSlope => large_slope_at(seed, steps, slope_draw),
             GeneratorKind::Flat => flat(steps),
         }
     }
@@ -141,7 +147,23 @@ fn vecs(p: &Patch) -> Vec<Vec<f64>> {
 /// deterministic, bit for bit, per `(kind, seed, steps)`. A large-slope terrain with `steps <= 5` has no
 /// slope (see [`GeneratorKind::min_steps`]); with `steps == 0` the file does not validate.
 pub fn generate_file(kind: GeneratorKind, seed: u64, steps: usize) -> TerrainFile {
-    let t = kind.terrain(seed, steps);
+    generate_file_with_draw(kind, seed, steps, 0)
+}
+
+/// [`generate_file`] with the large slope of draw `slope_draw` ([`GeneratorKind::terrain_with_draw`]);
+/// the draw is recorded in the file's `generator.slope_draw` when it is not 0 (or the kind has no slope).
+pub fn generate_file_with_draw(
+    kind: GeneratorKind,
+    seed: u64,
+    steps: usize,
+    slope_draw: usize,
+) -> TerrainFile {
+    let slope_draw = if kind == GeneratorKind::LargeSlope {
+        slope_draw
+    } else {
+        0
+    };
+    let t = kind.terrain_with_draw(seed, steps, slope_draw);
     let name = match kind {
         GeneratorKind::Flat => "flat".to_string(),
         _ => format!("{kind}-seed-{seed}"),
@@ -167,6 +189,7 @@ pub fn generate_file(kind: GeneratorKind, seed: u64, steps: usize) -> TerrainFil
             kind: kind.name().to_string(),
             seed,
             steps,
+            slope_draw: (slope_draw > 0).then_some(slope_draw),
         }),
         tilts: Some(
             t.kinds
@@ -253,6 +276,10 @@ pub struct Manifest {
     /// Directories of stored splits.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub files: Option<ManifestFiles>,
+    /// Large-slope suites: the slope draw of each seed whose first draw is not used (seed → draw,
+    /// [`crate::generate::large_slope_at`]); seeds not listed use draw 0.
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub slope_draws: std::collections::BTreeMap<u64, usize>,
     /// The directory the manifest was read from (not in the file); `files` are relative to it.
     #[serde(skip)]
     pub dir: Option<PathBuf>,
@@ -329,6 +356,18 @@ impl Manifest {
                 }
             }
         }
+        if !self.slope_draws.is_empty() && kind != GeneratorKind::LargeSlope {
+            return Err(TerrainFileError::new(
+                "slope_draws",
+                format!("only large-slope suites have slope draws, this one is {kind}"),
+            ));
+        }
+        if let Some(s) = self.slope_draws.keys().find(|s| !seen.contains(*s)) {
+            return Err(TerrainFileError::new(
+                "slope_draws",
+                format!("seed {s} is in neither split"),
+            ));
+        }
         Ok(())
     }
 
@@ -355,7 +394,8 @@ impl Manifest {
 
     /// Terrain `seed` of the suite, generated: [`generate_file`] named [`Manifest::terrain_name`].
     pub fn generate(&self, seed: u64) -> Result<TerrainFile, TerrainFileError> {
-        let mut f = generate_file(self.generator_kind()?, seed, self.steps);
+        let draw = self.slope_draws.get(&seed).copied().unwrap_or(0);
+        let mut f = generate_file_with_draw(self.generator_kind()?, seed, self.steps, draw);
         f.name = self.terrain_name(seed);
         Ok(f)
     }

@@ -3,8 +3,10 @@
 use std::path::{Path, PathBuf};
 
 use lgrhp_terrain::file::{Terrain, TerrainFile, TerrainFileError, TiltJson};
-use lgrhp_terrain::generate::{large_slope, moderate, LARGE_SLOPE_INDEX};
-use lgrhp_terrain::suite::{resolve_spec, SpecItem};
+use lgrhp_terrain::generate::{
+    large_slope, large_slope_at, large_slope_draw_at, moderate, LARGE_SLOPE_INDEX,
+};
+use lgrhp_terrain::suite::{generate_file_with_draw, resolve_spec, SpecItem};
 use lgrhp_terrain::{
     generate_file, load_terrains, GeneratorKind, Manifest, Patch, Split, TiltKind, Vector3,
 };
@@ -790,4 +792,85 @@ fn manifest_errors() {
     assert!(e.message.contains("x-seed-3.json is missing"), "{e}");
     assert_eq!(m.terrains(Split::Train).unwrap().len(), 2);
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn later_slope_draws_change_only_the_slope() {
+    for seed in [0u64, 7, 1039, 1064] {
+        assert_eq!(large_slope_at(seed, 12, 0), large_slope(seed, 12));
+        let first = large_slope(seed, 12);
+        let mut seen = vec![(first.kinds[5], first.angles[5])];
+        for draw in 1..6 {
+            let l = large_slope_at(seed, 12, draw);
+            for k in (0..12).filter(|&k| k != LARGE_SLOPE_INDEX) {
+                assert_eq!(
+                    l.patches[k], first.patches[k],
+                    "seed {seed} draw {draw} patch {k}"
+                );
+            }
+            let d = large_slope_draw_at(seed, draw);
+            assert_eq!((l.kinds[5], l.angles[5]), d);
+            assert!((17.0..=25.0).contains(&d.1.to_degrees()));
+            seen.push(d);
+        }
+        // a stream, not one value repeated
+        seen.dedup();
+        assert!(seen.len() > 3, "seed {seed}: {seen:?}");
+    }
+}
+
+#[test]
+fn slope_draws_of_a_file_and_a_manifest() {
+    // the draw is recorded in the file and regenerates it
+    let f = generate_file_with_draw(GeneratorKind::LargeSlope, 1039, 12, 2);
+    let g = f.generator.as_ref().unwrap();
+    assert_eq!(g.slope_draw, Some(2));
+    let text = f.to_json_pretty();
+    assert!(text.contains("\"slope_draw\": 2"), "{text}");
+    let back = TerrainFile::from_json(&text).unwrap();
+    assert_eq!(bits_of(&back), bits_of(&f));
+    assert_eq!(
+        back.tilts.as_ref().unwrap()[5].angle,
+        large_slope_draw_at(1039, 2).1
+    );
+    // draw 0 is not written; moderate terrains ignore draws
+    let f0 = generate_file_with_draw(GeneratorKind::LargeSlope, 1039, 12, 0);
+    assert!(!f0.to_json_pretty().contains("slope_draw"));
+    assert_eq!(
+        bits_of(&generate_file_with_draw(GeneratorKind::Moderate, 5, 12, 3)),
+        bits_of(&generate_file(GeneratorKind::Moderate, 5, 12))
+    );
+    // a bad draw is a clear error
+    let mut v: Value = serde_json::from_str(&text).unwrap();
+    v["generator"]["slope_draw"] = json!(-1);
+    assert_error(&error_of(&v), "generator.slope_draw", &[]);
+    // manifests: the map is used, and checked
+    let m = Manifest::from_json(
+        r#"{"suite": "s", "kind": "large-slope", "steps": 12, "cycles": 8,
+            "train": [1039], "test": [4], "slope_draws": {"1039": 2}}"#,
+    )
+    .unwrap();
+    assert_eq!(
+        bits_of(&m.generate(1039).unwrap())[..],
+        {
+            let mut f = generate_file_with_draw(GeneratorKind::LargeSlope, 1039, 12, 2);
+            f.name = "s-seed-1039".to_string();
+            bits_of(&f)
+        }[..]
+    );
+    assert!(m.to_json_pretty().contains("\"slope_draws\""));
+    for (bad, words) in [
+        (
+            r#"{"suite": "s", "kind": "large-slope", "steps": 12, "cycles": 8, "train": [1], "test": [2], "slope_draws": {"3": 1}}"#,
+            "seed 3 is in neither split",
+        ),
+        (
+            r#"{"suite": "s", "kind": "moderate", "steps": 12, "cycles": 8, "train": [1], "test": [2], "slope_draws": {"1": 1}}"#,
+            "only large-slope suites",
+        ),
+    ] {
+        let e = Manifest::from_json(bad).unwrap_err();
+        assert_eq!(e.field, "slope_draws", "{e}");
+        assert!(e.to_string().contains(words), "{e}");
+    }
 }
