@@ -33,6 +33,16 @@ function showError(msg) {
   while ($("errors").children.length > 4) $("errors").lastChild.remove();
   log("error: " + msg);
 }
+// steps of the terrain no plan can take (the server's double-support certificate)
+function warnImpossible(steps) {
+  if (!steps || !steps.length) return;
+  for (const s of steps) {
+    const where = s.step === null ? "the start" : `step ${s.step}`;
+    log(`warning: ${where} (left on ${s.left_patch}, right on ${s.right_patch}): ${s.why}`);
+  }
+  const list = steps.map((s) => (s.step === null ? "the start" : `step ${s.step}`)).join(", ");
+  showError(`no plan can take ${list} of this terrain: no double support exists there (lgrhp terrain stances)`);
+}
 function log(line) {
   const el = $("log");
   el.textContent = new Date().toLocaleTimeString() + "  " + line + "\n" + el.textContent.slice(0, 20000);
@@ -147,6 +157,7 @@ function onMessage(m) {
       if (m.terrain_id) $("terrainSel").value = m.terrain_id;
       showSettings(m.config);
       refreshAll();
+      warnImpossible(m.impossible_steps);
       break;
     case "clients":
       log(`${m.clients} client(s) in the session`);
@@ -156,6 +167,7 @@ function onMessage(m) {
       log(`terrain edited (${m.edit.op} ${m.edit.patch ?? m.edit.index}), revision ${m.revision}`);
       if (ui.selected !== null && ui.selected >= ui.terrain.patches.length) ui.selected = null;
       refreshAll();
+      warnImpossible(m.impossible_steps);
       break;
     case "cycle": {
       const c = m.cycle;

@@ -9,6 +9,8 @@ use std::collections::{BTreeMap, HashMap};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
+use lgrhp_ocp::robot::KinematicModel;
+use lgrhp_ocp::stance::terrain_stances;
 use lgrhp_rhp::{CycleRecord, Episode, EpisodeConfig, Predictor};
 use lgrhp_terrain::file::TerrainFile;
 use serde_json::{json, Value};
@@ -69,6 +71,35 @@ pub enum StepEnd {
     Planned { done: bool },
     /// The session was reset while the cycle was being planned: the cycle was dropped.
     Discarded,
+}
+
+/// The steps of a terrain no plan can take (no double support: [`lgrhp_ocp::stance`]), for the
+/// `impossible_steps` of `session` and `terrain` messages; empty for a walkable or invalid terrain.
+pub fn impossible_steps(file: &TerrainFile) -> Value {
+    let Ok(t) = file.validate() else {
+        return json!([]);
+    };
+    let stances = terrain_stances(KinematicModel::talos(), &t);
+    Value::Array(
+        stances
+            .iter()
+            .filter(|s| s.margin() < 0.0)
+            .map(|s| {
+                let (margin, why) = match &s.stance {
+                    Ok(st) => (
+                        json!(st.margin),
+                        format!(
+                            "no double support: the best stance misses the kinematic polytopes by {:.1} mm",
+                            -st.margin * 1000.0
+                        ),
+                    ),
+                    Err(e) => (Value::Null, e.to_string()),
+                };
+                json!({"step": s.step, "left_patch": s.left_patch, "right_patch": s.right_patch,
+                       "margin": margin, "why": why})
+            })
+            .collect(),
+    )
 }
 
 fn cycle_payload(c: &CycleRecord, lookahead: usize) -> Value {
@@ -155,6 +186,7 @@ impl State {
             "cycles": self.history,
             "state": self.robot(),
             "clients": self.clients.len(),
+            "impossible_steps": impossible_steps(&self.file),
         })
     }
 }
@@ -222,7 +254,7 @@ impl Session {
         st.revision = revision;
         let msg = json!({
             "type": "terrain", "req": req, "revision": revision, "terrain": st.file,
-            "edit": edit, "locked": locked,
+            "edit": edit, "locked": locked, "impossible_steps": impossible_steps(&st.file),
         });
         st.broadcast(&self.id, msg);
         Ok(())

@@ -347,6 +347,7 @@ async fn protocol_errors_over_channels() {
         .unwrap();
     let sess = next(&mut out_rx).await;
     assert_eq!(sess["type"], "session", "{sess}");
+    assert_eq!(sess["impossible_steps"], json!([]), "the demo is walkable");
     assert_eq!(next(&mut out_rx).await["type"], "clients");
     in_tx
         .send(Incoming::Text(
@@ -371,6 +372,26 @@ async fn protocol_errors_over_channels() {
         e["message"].as_str().unwrap().contains("unknown tilt kind"),
         "{e}"
     );
+    // a 24.6° slope falling away from the other foot: the edit is applied, and the terrain message
+    // names the step no plan can take (lgrhp terrain stances on the same patch: margin -0.0101 m)
+    in_tx
+        .send(Incoming::Text(
+            json!({"v": 1, "type": "edit", "edit": {"op": "tilt", "patch": 5, "kind": "X_positive", "angle": 0.43}}).to_string(),
+        ))
+        .await
+        .unwrap();
+    let t = next(&mut out_rx).await;
+    assert_eq!(t["type"], "terrain", "{t}");
+    let bad = t["impossible_steps"].as_array().unwrap();
+    assert_eq!(bad.len(), 1, "{t}");
+    assert_eq!(bad[0]["step"], 5);
+    assert_eq!(bad[0]["right_patch"], "patches[5]");
+    let m = bad[0]["margin"].as_f64().unwrap();
+    assert!((m + 0.0101).abs() < 1e-4, "{m}");
+    assert!(bad[0]["why"]
+        .as_str()
+        .unwrap()
+        .contains("no double support"));
     assert_eq!(s.sessions.len(), 1);
     drop(in_tx);
     conn.await.unwrap();
