@@ -165,10 +165,19 @@ pub fn default_oracle_dir() -> PathBuf {
 
 /// The `lg-rhp` method of the options, with its oracle loaded once.
 fn lg_rhp(c: &Common) -> Result<(Method, Arc<dyn Predictor>), String> {
-    let (name, dir) = match &c.oracle {
-        Some(d) => (d.clone(), PathBuf::from(d)),
-        None => ("default".to_string(), default_oracle_dir()),
+    let Some(d) = &c.oracle else {
+        // the shipped default: oracles/default, with oracles/large-slope chosen on large slopes
+        let oracle = lgrhp_rhp::load_default_oracle(&default_oracle_dir())
+            .map_err(|e| format!("the default oracle: {e}"))?;
+        return Ok((
+            Method::LgRhp {
+                oracle: "default".to_string(),
+                slack: c.slack,
+            },
+            oracle,
+        ));
     };
+    let (name, dir) = (d.clone(), PathBuf::from(d));
     // DIR1,DIR2,...: an ensemble whose predictions are averaged
     let mut members: Vec<Arc<dyn Predictor>> = Vec::new();
     for d in dir.to_string_lossy().split(',') {

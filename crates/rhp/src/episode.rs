@@ -59,6 +59,71 @@ pub fn default_slack(t: &Terrain) -> f64 {
 /// What LG-RHP needs from an oracle: 85 features in, 14 outputs out (formulation §5).
 pub trait Predictor: Send + Sync {
     fn predict(&self, x: &[f64; INPUT_DIM]) -> Result<[f64; OUTPUT_DIM], String>;
+
+    /// The prediction for a cycle whose features preview the contact patches `ahead` (those of
+    /// steps r … r+3, in the world frame): [`Predictor::predict`] unless the predictor chooses by
+    /// terrain ([`BySlope`]).
+    fn predict_ahead(
+        &self,
+        x: &[f64; INPUT_DIM],
+        _ahead: &[lgrhp_terrain::Patch],
+    ) -> Result<[f64; OUTPUT_DIM], String> {
+        self.predict(x)
+    }
+}
+
+/// Two oracles and an automatic choice between them, cycle by cycle: `large` when a contact patch
+/// the features preview (the next 4) is steeper than [`LARGE_SLOPE_THRESHOLD`] (15°), else
+/// `moderate`. The shipped default is one when `oracles/large-slope` exists beside
+/// `oracles/default` ([`load_default_oracle`]).
+pub struct BySlope {
+    pub moderate: std::sync::Arc<dyn Predictor>,
+    pub large: std::sync::Arc<dyn Predictor>,
+}
+
+impl Predictor for BySlope {
+    fn predict(&self, x: &[f64; INPUT_DIM]) -> Result<[f64; OUTPUT_DIM], String> {
+        self.moderate.predict(x)
+    }
+
+    fn predict_ahead(
+        &self,
+        x: &[f64; INPUT_DIM],
+        ahead: &[lgrhp_terrain::Patch],
+    ) -> Result<[f64; OUTPUT_DIM], String> {
+        if ahead.iter().any(|p| p.slope() > LARGE_SLOPE_THRESHOLD) {
+            self.large.predict_ahead(x, ahead)
+        } else {
+            self.moderate.predict_ahead(x, ahead)
+        }
+    }
+}
+
+/// The directory name, beside the default oracle, of the large-slope oracle [`load_default_oracle`]
+/// pairs it with.
+pub const LARGE_SLOPE_ORACLE: &str = "large-slope";
+
+/// The default oracle of `dir` (`oracles/default`): that oracle alone, or, when a
+/// [`LARGE_SLOPE_ORACLE`] directory with a `config.json` sits beside it, [`BySlope`] over the two.
+pub fn load_default_oracle(dir: &std::path::Path) -> Result<std::sync::Arc<dyn Predictor>, String> {
+    let moderate: std::sync::Arc<dyn Predictor> = std::sync::Arc::new(
+        lgrhp_oracle::Oracle::load(dir).map_err(|e| format!("{}: {e}", dir.display()))?,
+    );
+    let large_dir = dir
+        .parent()
+        .map(|p| p.join(LARGE_SLOPE_ORACLE))
+        .filter(|d| d.join("config.json").is_file());
+    match large_dir {
+        None => Ok(moderate),
+        Some(d) => {
+            let large =
+                lgrhp_oracle::Oracle::load(&d).map_err(|e| format!("{}: {e}", d.display()))?;
+            Ok(std::sync::Arc::new(BySlope {
+                moderate,
+                large: std::sync::Arc::new(large),
+            }))
+        }
+    }
 }
 
 impl Predictor for lgrhp_oracle::Oracle {
@@ -434,10 +499,14 @@ impl Episode {
                 cycle: r,
                 message: "no contact surface left for the oracle's features".into(),
             })?;
-            let y = oracle.predict(&x).map_err(|e| EpisodeError::Problem {
-                cycle: r,
-                message: format!("oracle: {e}"),
-            })?;
+            let n = self.terrain.patches.len();
+            let ahead = &self.terrain.patches[r.min(n)..(r + 4).min(n)];
+            let y = oracle
+                .predict_ahead(&x, ahead)
+                .map_err(|e| EpisodeError::Problem {
+                    cycle: r,
+                    message: format!("oracle: {e}"),
+                })?;
             let slack = slack.unwrap_or_else(|| default_slack(&self.terrain));
             let lo = match local_objective(&self.state, &self.terrain, &y, slack) {
                 Ok(lo) => lo,

@@ -28,5 +28,8 @@ pub mod report;
 pub mod state;
 pub mod svg;
 
-pub use episode::{Ensemble, Episode, EpisodeConfig, EpisodeError, Method, Predictor, WarmStart};
+pub use episode::{
+    load_default_oracle, BySlope, Ensemble, Episode, EpisodeConfig, EpisodeError, Method,
+    Predictor, WarmStart, LARGE_SLOPE_ORACLE,
+};
 pub use record::{CycleRecord, EpisodeRecord};

@@ -275,9 +275,17 @@ impl Oracles {
                 self.names().join(", ")
             )));
         }
-        let o = lgrhp_oracle::Oracle::load(&dir)
-            .map_err(|e| ApiError::internal(format!("oracle `{name}` does not load: {e}")))?;
-        let o: Arc<dyn Predictor> = Arc::new(o);
+        let o: Arc<dyn Predictor> = if name == "default" {
+            // with oracles/large-slope beside it, the default chooses by slope (BySlope)
+            lgrhp_rhp::load_default_oracle(&dir)
+                .map_err(|e| ApiError::internal(format!("oracle `{name}` does not load: {e}")))?
+        } else {
+            Arc::new(
+                lgrhp_oracle::Oracle::load(&dir).map_err(|e| {
+                    ApiError::internal(format!("oracle `{name}` does not load: {e}"))
+                })?,
+            )
+        };
         loaded.insert(name.to_string(), o.clone());
         Ok(o)
     }

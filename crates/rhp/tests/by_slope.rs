@@ -1,0 +1,93 @@
+//! The default oracle's automatic choice between a moderate and a large-slope oracle.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use lgrhp_oracle::{INPUT_DIM, OUTPUT_DIM};
+use lgrhp_rhp::{load_default_oracle, BySlope, Predictor, LARGE_SLOPE_ORACLE};
+use lgrhp_terrain::{tilted_patch, TiltKind};
+
+struct Constant(f64);
+
+impl Predictor for Constant {
+    fn predict(&self, _x: &[f64; INPUT_DIM]) -> Result<[f64; OUTPUT_DIM], String> {
+        Ok([self.0; OUTPUT_DIM])
+    }
+}
+
+#[test]
+fn by_slope_chooses_by_the_steepest_previewed_patch() {
+    let b = BySlope {
+        moderate: Arc::new(Constant(1.0)),
+        large: Arc::new(Constant(2.0)),
+    };
+    let x = [0.0; INPUT_DIM];
+    let p = |kind, deg: f64| tilted_patch(0.2, 0.775, 0.0, 1.0, kind, deg.to_radians());
+    let moderate = [p(TiltKind::XPositive, 11.0), p(TiltKind::YNegative, 5.0)];
+    assert_eq!(b.predict_ahead(&x, &moderate).unwrap()[0], 1.0);
+    let with_slope = [p(TiltKind::XPositive, 11.0), p(TiltKind::YPositive, 17.0)];
+    assert_eq!(b.predict_ahead(&x, &with_slope).unwrap()[0], 2.0);
+    // 15° is the threshold (LARGE_SLOPE_THRESHOLD, the one of the default slack)
+    assert_eq!(
+        b.predict_ahead(&x, &[p(TiltKind::XNegative, 14.9)])
+            .unwrap()[0],
+        1.0
+    );
+    assert_eq!(
+        b.predict_ahead(&x, &[p(TiltKind::XNegative, 15.1)])
+            .unwrap()[0],
+        2.0
+    );
+    // without a preview: the moderate one
+    assert_eq!(b.predict(&x).unwrap()[0], 1.0);
+    assert_eq!(b.predict_ahead(&x, &[]).unwrap()[0], 1.0);
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        std::fs::copy(e.path(), to.join(e.file_name())).unwrap();
+    }
+}
+
+/// `load_default_oracle`: the default alone, or BySlope over it and `large-slope` beside it.
+#[test]
+fn the_default_pairs_with_a_large_slope_oracle_beside_it() {
+    let repo = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let tmp = std::env::temp_dir().join(format!("lgrhp_by_slope_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&tmp);
+    copy_dir(&repo.join("oracles/default"), &tmp.join("default"));
+    let x = {
+        let mut x = [0.0; INPUT_DIM];
+        x[2] = 0.75;
+        x
+    };
+    let steep = [tilted_patch(0.2, 0.775, 0.0, 1.0, TiltKind::YPositive, 0.4)];
+    let alone = load_default_oracle(&tmp.join("default")).unwrap();
+    let y_default = alone.predict(&x).unwrap();
+    assert_eq!(
+        alone.predict_ahead(&x, &steep).unwrap(),
+        y_default,
+        "no large-slope oracle yet"
+    );
+    // a different network as the large-slope oracle
+    copy_dir(&repo.join("oracles/both"), &tmp.join(LARGE_SLOPE_ORACLE));
+    let y_other = lgrhp_oracle::Oracle::load(&tmp.join(LARGE_SLOPE_ORACLE))
+        .unwrap()
+        .predict(&x)
+        .unwrap();
+    assert_ne!(y_other, y_default);
+    let paired = load_default_oracle(&tmp.join("default")).unwrap();
+    assert_eq!(paired.predict(&x).unwrap(), y_default);
+    assert_eq!(paired.predict_ahead(&x, &steep).unwrap(), y_other);
+    // a broken large-slope oracle is an error naming it, not a silent fallback
+    std::fs::write(
+        tmp.join(LARGE_SLOPE_ORACLE).join("model.safetensors"),
+        b"junk",
+    )
+    .unwrap();
+    let e = load_default_oracle(&tmp.join("default")).err().unwrap();
+    assert!(e.contains(LARGE_SLOPE_ORACLE), "{e}");
+    let _ = std::fs::remove_dir_all(&tmp);
+}
