@@ -60,22 +60,24 @@ pub fn default_slack(t: &Terrain) -> f64 {
 pub trait Predictor: Send + Sync {
     fn predict(&self, x: &[f64; INPUT_DIM]) -> Result<[f64; OUTPUT_DIM], String>;
 
-    /// The prediction for a cycle whose features preview the contact patches `ahead` (those of
-    /// steps r … r+3, in the world frame): [`Predictor::predict`] unless the predictor chooses by
-    /// terrain ([`BySlope`]).
-    fn predict_ahead(
+    /// The prediction for a cycle of an episode on a terrain with these contact patches:
+    /// [`Predictor::predict`] unless the predictor chooses by terrain ([`BySlope`]).
+    fn predict_on(
         &self,
         x: &[f64; INPUT_DIM],
-        _ahead: &[lgrhp_terrain::Patch],
+        _patches: &[lgrhp_terrain::Patch],
     ) -> Result<[f64; OUTPUT_DIM], String> {
         self.predict(x)
     }
 }
 
-/// Two oracles and an automatic choice between them, cycle by cycle: `large` when a contact patch
-/// the features preview (the next 4) is steeper than [`LARGE_SLOPE_THRESHOLD`] (15°), else
-/// `moderate`. The shipped default is one when `oracles/large-slope` exists beside
-/// `oracles/default` ([`load_default_oracle`]).
+/// Two oracles and an automatic choice between them by terrain: `large` on a terrain with a
+/// contact patch steeper than [`LARGE_SLOPE_THRESHOLD`] (15°, the rule of [`default_slack`]), else
+/// `moderate`, for every cycle of the episode. (Choosing cycle by cycle, by the 4 patches the
+/// features preview, did worse on CS2: 6 of 20 episodes against 13, since the large-slope oracle
+/// was trained on whole large-slope episodes, their first cycles included; docs/oracle.md.)
+/// The shipped default is one when `oracles/large-slope` exists beside `oracles/default`
+/// ([`load_default_oracle`]).
 pub struct BySlope {
     pub moderate: std::sync::Arc<dyn Predictor>,
     pub large: std::sync::Arc<dyn Predictor>,
@@ -86,15 +88,15 @@ impl Predictor for BySlope {
         self.moderate.predict(x)
     }
 
-    fn predict_ahead(
+    fn predict_on(
         &self,
         x: &[f64; INPUT_DIM],
-        ahead: &[lgrhp_terrain::Patch],
+        patches: &[lgrhp_terrain::Patch],
     ) -> Result<[f64; OUTPUT_DIM], String> {
-        if ahead.iter().any(|p| p.slope() > LARGE_SLOPE_THRESHOLD) {
-            self.large.predict_ahead(x, ahead)
+        if patches.iter().any(|p| p.slope() > LARGE_SLOPE_THRESHOLD) {
+            self.large.predict_on(x, patches)
         } else {
-            self.moderate.predict_ahead(x, ahead)
+            self.moderate.predict_on(x, patches)
         }
     }
 }
@@ -499,14 +501,12 @@ impl Episode {
                 cycle: r,
                 message: "no contact surface left for the oracle's features".into(),
             })?;
-            let n = self.terrain.patches.len();
-            let ahead = &self.terrain.patches[r.min(n)..(r + 4).min(n)];
-            let y = oracle
-                .predict_ahead(&x, ahead)
-                .map_err(|e| EpisodeError::Problem {
+            let y = oracle.predict_on(&x, &self.terrain.patches).map_err(|e| {
+                EpisodeError::Problem {
                     cycle: r,
                     message: format!("oracle: {e}"),
-                })?;
+                }
+            })?;
             let slack = slack.unwrap_or_else(|| default_slack(&self.terrain));
             let lo = match local_objective(&self.state, &self.terrain, &y, slack) {
                 Ok(lo) => lo,

@@ -16,7 +16,7 @@ impl Predictor for Constant {
 }
 
 #[test]
-fn by_slope_chooses_by_the_steepest_previewed_patch() {
+fn by_slope_chooses_by_the_steepest_patch_of_the_terrain() {
     let b = BySlope {
         moderate: Arc::new(Constant(1.0)),
         large: Arc::new(Constant(2.0)),
@@ -24,23 +24,21 @@ fn by_slope_chooses_by_the_steepest_previewed_patch() {
     let x = [0.0; INPUT_DIM];
     let p = |kind, deg: f64| tilted_patch(0.2, 0.775, 0.0, 1.0, kind, deg.to_radians());
     let moderate = [p(TiltKind::XPositive, 11.0), p(TiltKind::YNegative, 5.0)];
-    assert_eq!(b.predict_ahead(&x, &moderate).unwrap()[0], 1.0);
+    assert_eq!(b.predict_on(&x, &moderate).unwrap()[0], 1.0);
     let with_slope = [p(TiltKind::XPositive, 11.0), p(TiltKind::YPositive, 17.0)];
-    assert_eq!(b.predict_ahead(&x, &with_slope).unwrap()[0], 2.0);
+    assert_eq!(b.predict_on(&x, &with_slope).unwrap()[0], 2.0);
     // 15° is the threshold (LARGE_SLOPE_THRESHOLD, the one of the default slack)
     assert_eq!(
-        b.predict_ahead(&x, &[p(TiltKind::XNegative, 14.9)])
-            .unwrap()[0],
+        b.predict_on(&x, &[p(TiltKind::XNegative, 14.9)]).unwrap()[0],
         1.0
     );
     assert_eq!(
-        b.predict_ahead(&x, &[p(TiltKind::XNegative, 15.1)])
-            .unwrap()[0],
+        b.predict_on(&x, &[p(TiltKind::XNegative, 15.1)]).unwrap()[0],
         2.0
     );
     // without a preview: the moderate one
     assert_eq!(b.predict(&x).unwrap()[0], 1.0);
-    assert_eq!(b.predict_ahead(&x, &[]).unwrap()[0], 1.0);
+    assert_eq!(b.predict_on(&x, &[]).unwrap()[0], 1.0);
 }
 
 fn copy_dir(from: &Path, to: &Path) {
@@ -67,7 +65,7 @@ fn the_default_pairs_with_a_large_slope_oracle_beside_it() {
     let alone = load_default_oracle(&tmp.join("default")).unwrap();
     let y_default = alone.predict(&x).unwrap();
     assert_eq!(
-        alone.predict_ahead(&x, &steep).unwrap(),
+        alone.predict_on(&x, &steep).unwrap(),
         y_default,
         "no large-slope oracle yet"
     );
@@ -80,7 +78,7 @@ fn the_default_pairs_with_a_large_slope_oracle_beside_it() {
     assert_ne!(y_other, y_default);
     let paired = load_default_oracle(&tmp.join("default")).unwrap();
     assert_eq!(paired.predict(&x).unwrap(), y_default);
-    assert_eq!(paired.predict_ahead(&x, &steep).unwrap(), y_other);
+    assert_eq!(paired.predict_on(&x, &steep).unwrap(), y_other);
     // a broken large-slope oracle is an error naming it, not a silent fallback
     std::fs::write(
         tmp.join(LARGE_SLOPE_ORACLE).join("model.safetensors"),
