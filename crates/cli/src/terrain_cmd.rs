@@ -365,35 +365,44 @@ fn stances(args: &[String]) -> Result<(), String> {
     Ok(())
 }
 
-/// `step K (left on A, right on B)`.
-fn describe_step(s: &StepStance) -> String {
-    let step = match s.step {
+/// `the start` or `step K`.
+fn step_name(s: &StepStance) -> String {
+    match s.step {
         None => "the start".to_string(),
         Some(k) => format!("step {k}"),
-    };
-    let what = match &s.stance {
-        Ok(st) => format!("best margin {:+.4} m", st.margin),
+    }
+}
+
+/// `+0.0123 m`, or why there is no stance.
+fn margin_text(s: &StepStance) -> String {
+    match &s.stance {
+        Ok(st) => format!("{:+.4} m", st.margin),
         Err(e) => e.to_string(),
+    }
+}
+
+/// `step K (left on A, right on B; best margin -0.0123 m)`.
+fn describe_step(s: &StepStance) -> String {
+    let what = match &s.stance {
+        Ok(_) => format!("best margin {}", margin_text(s)),
+        Err(_) => margin_text(s),
     };
     format!(
-        "{step} (left on {}, right on {}; {what})",
-        s.left_patch, s.right_patch
+        "{} (left on {}, right on {}; {what})",
+        step_name(s),
+        s.left_patch,
+        s.right_patch
     )
 }
 
 /// `+0.0123 m at step K (left on A, right on B)`.
 fn describe(s: &StepStance) -> String {
-    let what = match &s.stance {
-        Ok(st) => format!("{:+.4} m", st.margin),
-        Err(e) => e.to_string(),
-    };
-    let step = match s.step {
-        None => "the start".to_string(),
-        Some(k) => format!("step {k}"),
-    };
     format!(
-        "{what} at {step} (left on {}, right on {})",
-        s.left_patch, s.right_patch
+        "{} at {} (left on {}, right on {})",
+        margin_text(s),
+        step_name(s),
+        s.left_patch,
+        s.right_patch
     )
 }
 

@@ -68,11 +68,6 @@ pub fn double_support(
         lp.push(entries, b)
             .map_err(|e| StanceError::Solver(e.to_string()))
     };
-    // p_f = p3 + a1 r1 + a2 r2 (Patch::from_alpha), affine in a
-    let affine = |patch: &Patch| {
-        let v = patch.vertices();
-        (v[2], v[0] - v[1], v[1] - v[2])
-    };
     let feet = [(Foot::Left, left, AL), (Foot::Right, right, AR)];
     for &(foot, patch, a) in &feet {
         let (p3, r1, r2) = affine(patch);
@@ -100,13 +95,8 @@ pub fn double_support(
         kin(n, COM_HEIGHT_MAX)?;
         kin(-n, -COM_HEIGHT_MIN)?;
         // the foot rectangle inside its patch, exactly (no margin)
-        for off in patch.foot_corner_offsets() {
-            for (e, d) in patch.edge_halfspaces() {
-                push(
-                    vec![(a, e.dot(&r1)), (a + 1, e.dot(&r2))],
-                    d - e.dot(&(p3 + off)),
-                )?;
-            }
+        for (entries, b) in foot_inside_rows(patch, a) {
+            push(entries, b)?;
         }
     }
     // relative feet, both directions: Q R_refᵀ (p_moving − p_ref) ≤ q
@@ -145,15 +135,9 @@ pub fn double_support(
         // the margin is free, so only the rectangle rows can make the LP infeasible
         LpStatus::Infeasible => {
             let fits = |p: &Patch| {
-                let (p3, r1, r2) = affine(p);
                 let mut l = Lp::new(vec![0.0; 2]).expect("finite");
-                for off in p.foot_corner_offsets() {
-                    for (e, d) in p.edge_halfspaces() {
-                        let _ = l.push(
-                            vec![(0, e.dot(&r1)), (1, e.dot(&r2))],
-                            d - e.dot(&(p3 + off)),
-                        );
-                    }
+                for (entries, b) in foot_inside_rows(p, 0) {
+                    let _ = l.push(entries, b);
                 }
                 l.solve().status == LpStatus::Optimal
             };
@@ -162,6 +146,29 @@ pub fn double_support(
         }
         _ => Err(StanceError::Solver(sol.detail)),
     }
+}
+
+/// A foot point on `patch` in on-surface coordinates: `p = p3 + a1 r1 + a2 r2`
+/// ([`Patch::from_alpha`]), as `(p3, r1, r2)`.
+fn affine(patch: &Patch) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>) {
+    let v = patch.vertices();
+    (v[2], v[0] - v[1], v[1] - v[2])
+}
+
+/// The rows "every corner of the foot rectangle inside `patch`", over the foot's on-surface
+/// coordinates at columns `a` and `a + 1`.
+fn foot_inside_rows(patch: &Patch, a: usize) -> Vec<(Vec<(usize, f64)>, f64)> {
+    let (p3, r1, r2) = affine(patch);
+    let mut rows = Vec::with_capacity(16);
+    for off in patch.foot_corner_offsets() {
+        for (e, d) in patch.edge_halfspaces() {
+            rows.push((
+                vec![(a, e.dot(&r1)), (a + 1, e.dot(&r2))],
+                d - e.dot(&(p3 + off)),
+            ));
+        }
+    }
+    rows
 }
 
 /// The double support of one step of a terrain.

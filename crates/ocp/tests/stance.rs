@@ -107,7 +107,7 @@ fn witness_has_the_margin() {
 }
 
 /// Every double support of the CS1 test terrains, which the long-horizon baselines walk in ≥ 99.5 %
-/// of cycles, has room (the least, 8 mm, is on cs1-seed-4; printed with --nocapture).
+/// of cycles, has room (the least, 8.3 mm, at step 39 of cs1-seed-4: `lgrhp terrain stances`).
 #[test]
 fn cs1_terrains_have_positive_margins_everywhere() {
     let model = KinematicModel::talos();

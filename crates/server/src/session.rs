@@ -39,6 +39,8 @@ struct Run {
 struct State {
     terrain_id: Option<i64>,
     file: TerrainFile,
+    /// [`impossible_steps`] of `file`, computed when `file` changes (an LP per step).
+    impossible: Value,
     /// Revision of `file` (bumped by every edit) and the one the episode has.
     revision: u64,
     episode_revision: u64,
@@ -186,7 +188,7 @@ impl State {
             "cycles": self.history,
             "state": self.robot(),
             "clients": self.clients.len(),
-            "impossible_steps": impossible_steps(&self.file),
+            "impossible_steps": self.impossible,
         })
     }
 }
@@ -250,11 +252,12 @@ impl Session {
                 .map_err(|e| ApiError::bad_request(e.to_string()))?;
             st.episode_revision = revision;
         }
+        st.impossible = impossible_steps(&new);
         st.file = new;
         st.revision = revision;
         let msg = json!({
             "type": "terrain", "req": req, "revision": revision, "terrain": st.file,
-            "edit": edit, "locked": locked, "impossible_steps": impossible_steps(&st.file),
+            "edit": edit, "locked": locked, "impossible_steps": st.impossible,
         });
         st.broadcast(&self.id, msg);
         Ok(())
@@ -263,11 +266,14 @@ impl Session {
     /// Starts the episode again from the terrain's start (with a new configuration if given);
     /// a run stops, a cycle being planned is dropped.
     pub fn reset(&self, prepared: Option<Prepared>, req: &Value) -> Result<(), ApiError> {
+        // outside the lock: an LP per step of the new terrain
+        let impossible = prepared.as_ref().map(|p| impossible_steps(&p.file));
         let mut st = self.lock();
         let episode = match prepared {
             Some(p) => {
                 st.terrain_id = p.terrain_id;
                 st.file = p.file;
+                st.impossible = impossible.unwrap_or_default();
                 st.config = p.config;
                 st.oracle = p.oracle;
                 st.revision += 1;
@@ -546,6 +552,7 @@ impl Sessions {
             id: id.clone(),
             st: Mutex::new(State {
                 terrain_id: p.terrain_id,
+                impossible: impossible_steps(&p.file),
                 file: p.file,
                 revision: 0,
                 episode_revision: 0,
