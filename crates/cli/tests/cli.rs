@@ -244,6 +244,31 @@ fn malformed_json_from_stdin() {
 }
 
 #[test]
+fn state_outside_the_variable_bounds() {
+    // the formulation bounds the CoM's forward velocity to [0, 1.5] m/s: a backward start is
+    // infeasible for every plan, so it is an input error (it used to run into the time limit)
+    let dir = scratch("state_bounds");
+    let mut p = n2();
+    p["state"]["com_vel"][0] = serde_json::json!(-0.03);
+    let out = solve_value(&dir, "backward.json", &p);
+    assert_bad_input(
+        "backward velocity",
+        &out,
+        &[
+            "state.com_vel[0]",
+            "-0.03",
+            "[0, 1.5]",
+            "no backward motion",
+        ],
+    );
+    let mut p = n2();
+    p["feet"]["left"][1] = serde_json::json!(2.5);
+    let out = solve_value(&dir, "foot_far_out.json", &p);
+    assert_bad_input("foot outside", &out, &["feet.left[1]", "2.5", "[-2, 2]"]);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn wrong_vertex_count() {
     let dir = scratch("vertex_count");
     let mut p = n1();

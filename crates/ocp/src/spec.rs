@@ -5,7 +5,10 @@ use lgrhp_terrain::{Patch, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::io::{CycleProblemJson, Vec3};
-use crate::robot::{terminal_viability_ok, Foot, MAX_TERMINAL_VIABILITY_S, TS_MAX_LEVEL1};
+use crate::robot::{
+    terminal_viability_ok, Foot, COM_POS_BOUNDS, COM_VEL_BOUNDS, CONTACT_BOUNDS, L_MAX,
+    MAX_TERMINAL_VIABILITY_S, TS_MAX_LEVEL1,
+};
 
 /// Longest horizon accepted (steps). The authors' longest is 4.
 pub const MAX_HORIZON: usize = 8;
@@ -99,6 +102,34 @@ fn vec3(field: &str, v: &Vec3) -> Result<Vector3<f64>, ProblemError> {
     Ok(Vector3::new(v[0], v[1], v[2]))
 }
 
+/// How far a given state may lie outside the formulation's variable bounds (rounding in a
+/// record written by another tool); beyond it no plan can start there.
+const STATE_BOUND_TOLERANCE: f64 = 1e-7;
+
+/// A finite vector whose components lie within the formulation's variable bounds: the
+/// initial knot is pinned to it, so a component outside them makes every plan infeasible.
+fn bounded_vec3(
+    field: &str,
+    v: &Vec3,
+    bounds: &[(f64, f64); 3],
+    unit: &str,
+    why: &str,
+) -> Result<Vector3<f64>, ProblemError> {
+    let out = vec3(field, v)?;
+    for (i, &(lo, hi)) in bounds.iter().enumerate() {
+        if out[i] < lo - STATE_BOUND_TOLERANCE || out[i] > hi + STATE_BOUND_TOLERANCE {
+            return Err(err(
+                format!("{field}[{i}]"),
+                format!(
+                    "is {}; the formulation bounds it to [{lo}, {hi}] {unit}{why}, so no plan can start there",
+                    out[i]
+                ),
+            ));
+        }
+    }
+    Ok(out)
+}
+
 fn patch(field: &str, v: &[Vec<f64>]) -> Result<Patch, ProblemError> {
     Patch::from_vecs(v).map_err(|e| err(field, e.to_string()))
 }
@@ -185,11 +216,23 @@ impl CycleSpec {
             left_patch,
             right_patch,
             horizon,
-            com: vec3("state.com", &p.state.com)?,
-            com_vel: vec3("state.com_vel", &p.state.com_vel)?,
-            ang_mom: vec3("state.ang_mom", &p.state.ang_mom)?,
-            left_foot: vec3("feet.left", &p.feet.left)?,
-            right_foot: vec3("feet.right", &p.feet.right)?,
+            com: bounded_vec3("state.com", &p.state.com, &COM_POS_BOUNDS, "m", "")?,
+            com_vel: bounded_vec3(
+                "state.com_vel",
+                &p.state.com_vel,
+                &COM_VEL_BOUNDS,
+                "m/s",
+                " (x: no backward motion)",
+            )?,
+            ang_mom: bounded_vec3(
+                "state.ang_mom",
+                &p.state.ang_mom,
+                &[(-L_MAX, L_MAX); 3],
+                "kg m²/s",
+                "",
+            )?,
+            left_foot: bounded_vec3("feet.left", &p.feet.left, &CONTACT_BOUNDS, "m", "")?,
+            right_foot: bounded_vec3("feet.right", &p.feet.right, &CONTACT_BOUNDS, "m", "")?,
             swing,
             goal,
             local_objective,

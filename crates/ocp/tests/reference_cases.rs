@@ -309,3 +309,52 @@ fn seed0_n4_warm_second_order_correction_from_the_start() {
         late.result.iterations
     );
 }
+
+/// Neighbouring n = 4 problems (the lateral CoM velocity or position moved) whose full steps the
+/// merit rejects: the second-order correction and the final polish as projections onto the
+/// step's active set (the default) reach the same plan as the full QPs with fewer
+/// interior-point iterations in all.
+#[test]
+fn seed0_n4_warm_active_set_corrections_save_interior_point_iterations() {
+    use lgrhp_sqp::SqpSettings;
+    let base = problem(4);
+    let cold = solve(&base, FrictionModel::Pyramid);
+    assert_converged_and_checked("seed0_n4 cold", &base, &cold);
+    let qp_iterations =
+        |s: &CycleSolution| s.result.solver.as_ref().expect("solver info").qp_iterations;
+    for (tag, field, axis, delta) in [
+        ("com_vel.y + 0.03", "com_vel", 1, 0.03),
+        ("com.y + 0.01", "com", 1, 0.01),
+    ] {
+        let mut p = base.clone();
+        match field {
+            "com_vel" => p.state.com_vel[axis] += delta,
+            _ => p.state.com[axis] += delta,
+        }
+        p.warm_start = Some(cold.result.plan.clone());
+        let cheap = solve_with(&p, &SolveOptions::default(), tag);
+        let full = solve_with(
+            &p,
+            &with_settings(SqpSettings {
+                active_set_corrections: false,
+                ..SqpSettings::default()
+            }),
+            tag,
+        );
+        assert_converged_and_checked(&format!("{tag}, active-set corrections"), &p, &cheap);
+        assert_converged_and_checked(&format!("{tag}, full-QP corrections"), &p, &full);
+        let rel = (cheap.result.objective - full.result.objective).abs() / full.result.objective;
+        assert!(
+            rel < 1e-6,
+            "{tag}: objectives {:.9} (active set) and {:.9} (full QPs)",
+            cheap.result.objective,
+            full.result.objective
+        );
+        assert!(
+            qp_iterations(&cheap) < qp_iterations(&full),
+            "{tag}: {} interior-point iterations with active-set corrections, {} without",
+            qp_iterations(&cheap),
+            qp_iterations(&full)
+        );
+    }
+}

@@ -29,6 +29,12 @@ pub struct SqpSettings {
     /// QP with the rows' linearisation shifted by their value at the trial point, which
     /// follows the curvature of the constraints (the bilinear moment rows) that the model lacks.
     pub second_order_correction: bool,
+    /// Try the second-order correction and the feasibility polish first as a projection onto
+    /// the last QP step's active set (equality rows and active inequalities as equalities, a
+    /// few rounds adding the rows the projection violates): one linear solve each instead of a
+    /// full interior-point QP. The result passes the same test as the QP's, which remains the
+    /// fallback.
+    pub active_set_corrections: bool,
     /// After a step the line search cut below 0.1, bound the next steps componentwise by
     /// twice the accepted step (doubling after full steps, dropped after four of them): the
     /// QP then stops proposing long moves along directions where the model is flat.
@@ -137,6 +143,7 @@ impl SqpSettings {
             adaptive_proximal: true,
             corrections: true,
             second_order_correction: true,
+            active_set_corrections: true,
             trust_region: true,
             second_order_correction_from: 0,
             safeguards_from: 12,

@@ -623,6 +623,21 @@ fn solve_qp<P: Nlp>(
             );
         }
         total_iters += sol.iterations;
+        if std::env::var_os("LGRHP_SQP_DEBUG").is_some() {
+            eprintln!(
+                "  qp: {} interior-point iterations, {} ({} vars, {} rows, tol {:.0e}{})",
+                sol.iterations,
+                sol.status_text,
+                vars,
+                rows,
+                qp_tol,
+                if feasibility_only {
+                    ", feasibility"
+                } else {
+                    ""
+                }
+            );
+        }
         match sol.outcome {
             QpOutcome::Solved => {}
             QpOutcome::Infeasible => return QpResult::Infeasible,
@@ -685,6 +700,157 @@ fn solve_qp<P: Nlp>(
     QpResult::Failed("screening did not settle".into())
 }
 
+/// The constraints a QP step held active: inequality rows and bounds whose multiplier exceeds
+/// their linearised slack at the step (an interior-point solution's own classification).
+#[derive(Clone)]
+struct ActiveSet {
+    rows: Vec<bool>,
+    lo: Vec<bool>,
+    hi: Vec<bool>,
+}
+
+impl ActiveSet {
+    fn of_step<P: Nlp>(
+        p: &P,
+        st: &Structure,
+        ev: &Evaluation,
+        x: &[f64],
+        jac_rows: &[Vec<(usize, f64)>],
+        step: &QpStep,
+    ) -> Self {
+        let (lo, hi) = p.bounds();
+        let n = st.n;
+        let rows = (0..st.m)
+            .map(|i| {
+                st.row_cone[i] == Cone::Nonnegative && {
+                    let lin = ev.rows[i]
+                        + jac_rows[i]
+                            .iter()
+                            .map(|&(c, v)| v * step.dx[c])
+                            .sum::<f64>();
+                    step.z[i] > lin.max(0.0)
+                }
+            })
+            .collect();
+        let xn = |j: usize| x[j] + step.dx[j];
+        let hi_active = (0..n)
+            .map(|j| hi[j].is_finite() && step.zb[j] > (hi[j] - xn(j)).max(0.0))
+            .collect();
+        let lo_active = (0..n)
+            .map(|j| lo[j].is_finite() && -step.zb[j] > (xn(j) - lo[j]).max(0.0))
+            .collect();
+        ActiveSet {
+            rows,
+            lo: lo_active,
+            hi: hi_active,
+        }
+    }
+
+    /// Adds the inequality rows with a positive violation; whether any was added.
+    fn add_violated(&mut self, st: &Structure, viol: &[f64]) -> bool {
+        let mut added = false;
+        for i in 0..st.m {
+            if st.row_cone[i] == Cone::Nonnegative && !self.rows[i] && viol[i] > 0.0 {
+                self.rows[i] = true;
+                added = true;
+            }
+        }
+        added
+    }
+}
+
+/// The QP restricted to an active set: `min ½ dᵀHd (+ gᵀd)` subject to every equality row
+/// and the active inequality rows and bounds *as equalities*, nothing else. With no
+/// inequality left, Clarabel's interior-point method ends in one or two iterations: the
+/// price of a linear solve instead of a full QP. Used for the second-order correction and
+/// the feasibility polish, whose active set is the step's; the caller checks every row of the
+/// result (merit test, KKT test) and falls back to the full QP. `None` when the problem has
+/// second-order-cone rows (not handled here) or Clarabel does not solve it.
+#[allow(clippy::too_many_arguments)]
+fn solve_active_qp<P: Nlp>(
+    p: &P,
+    st: &Structure,
+    ev: &Evaluation,
+    x: &[f64],
+    hm: &HessianModel,
+    active: &ActiveSet,
+    jac_rows: &[Vec<(usize, f64)>],
+    settings: &SqpSettings,
+    with_gradient: bool,
+) -> Option<(Vec<f64>, u32)> {
+    if !st.soc_blocks.is_empty() {
+        return None;
+    }
+    let (lo, hi) = p.bounds();
+    let n = st.n;
+    let mut qp = Qp::new(n);
+    qp.p_rows.extend_from_slice(&hm.rows);
+    qp.p_cols.extend_from_slice(&hm.cols);
+    qp.p_vals.extend_from_slice(&hm.vals);
+    if with_gradient {
+        qp.q.copy_from_slice(&ev.gradient);
+    }
+    let mut rows = 0;
+    for i in 0..st.m {
+        if st.row_cone[i] == Cone::Zero || active.rows[i] {
+            let entries: Vec<(usize, f64)> = jac_rows[i].iter().map(|&(c, v)| (c, -v)).collect();
+            qp.push_row(entries, ev.rows[i]);
+            rows += 1;
+        }
+    }
+    for j in 0..n {
+        // an active bound is kept where it is (d_j = bound − x_j)
+        if active.hi[j] {
+            qp.push_row([(j, 1.0)], hi[j] - x[j]);
+            rows += 1;
+        } else if active.lo[j] {
+            qp.push_row([(j, 1.0)], lo[j] - x[j]);
+            rows += 1;
+        }
+    }
+    qp.push_cone(QpCone::Zero(rows));
+    let sol = qp.solve(
+        settings.qp_max_iterations,
+        settings.qp_tol,
+        settings.qp_refinement_steps,
+        settings.qp_linear_solver,
+    );
+    if std::env::var_os("LGRHP_SQP_DEBUG").is_some() {
+        eprintln!(
+            "  qp: {} interior-point iterations, {} ({} vars, {} equality rows, active set{})",
+            sol.iterations,
+            sol.status_text,
+            n,
+            rows,
+            if with_gradient { "" } else { ", feasibility" }
+        );
+    }
+    (sol.outcome == QpOutcome::Solved).then(|| (sol.x[..n].to_vec(), sol.iterations))
+}
+
+/// Consecutive elastic iterations over which a stalled violation means local infeasibility.
+const ELASTIC_STALL_WINDOW: usize = 8;
+
+/// Whether the elastic mode has stalled: the price of relaxation at its cap (more than 10
+/// consecutive elastic iterations) and the ℓ1 violation, above the tolerance, decreased by less
+/// than 1 % over the last [`ELASTIC_STALL_WINDOW`] of them. Such a solve sits at a stationary
+/// point of the violation (the CS2 cycles that used to end in a line-search failure or the time
+/// limit after tens of identical elastic iterations, docs/solver.md).
+fn elastic_stalled(thetas: &[f64], elastic_run: usize, tol_primal: f64) -> bool {
+    let h = thetas.len();
+    if elastic_run <= 10 || h <= ELASTIC_STALL_WINDOW {
+        return false;
+    }
+    let then = thetas[h - 1 - ELASTIC_STALL_WINDOW];
+    let now = thetas[h - ELASTIC_STALL_WINDOW..]
+        .iter()
+        .fold(f64::INFINITY, |a, &v| a.min(v));
+    now > tol_primal && now >= 0.99 * then
+}
+
+/// Projections onto a growing active set tried per correction or polish.
+const ACTIVE_SET_ROUNDS: usize = 3;
+
 /// Feasibility polishes tried per solve (see the main loop).
 const MAX_POLISH_ATTEMPTS: usize = 3;
 
@@ -720,6 +886,7 @@ pub fn solve<P: Nlp>(
     let mut ev = Evaluation::new(n, m, nnz);
     let mut trial = Evaluation::new(n, m, nnz);
     let mut soc_ev = Evaluation::new(n, m, nnz);
+    let mut cor_ev = Evaluation::new(n, m, nnz);
     let (mut soc_tries, mut soc_accepted) = (0usize, 0usize);
     p.evaluate(&x, true, &mut ev);
     if !ev.objective.is_finite() || ev.rows.iter().any(|v| !v.is_finite()) {
@@ -739,7 +906,11 @@ pub fn solve<P: Nlp>(
     let mut full_steps_in_trust = 0;
     let mut slow_full_steps = 0;
     let mut elastic_run = 0usize;
+    // the ℓ1 violation at each of the consecutive elastic iterations so far
+    let mut elastic_thetas: Vec<f64> = Vec::new();
     let mut polish_attempts = 0;
+    // the active set of the last normal QP step (for the polish)
+    let mut last_active: Option<ActiveSet> = None;
     let mut history: Vec<(f64, f64)> = Vec::new();
     let mut log = Vec::new();
     let mut qp_iterations: u64 = 0;
@@ -843,6 +1014,46 @@ pub fn solve<P: Nlp>(
         {
             polish_attempts += 1;
             let tight = settings.qp_tol;
+            // first the projection onto the last step's active set (a linear solve), then,
+            // if that does not pass, the full feasibility QP
+            let mut polished = None;
+            if let Some(active) = last_active
+                .as_mut()
+                .filter(|_| settings.active_set_corrections)
+            {
+                for _round in 0..ACTIVE_SET_ROUNDS {
+                    let Some((dx, it)) =
+                        solve_active_qp(p, &st, &ev, &x, &hm, active, &jac_rows, settings, false)
+                    else {
+                        break;
+                    };
+                    qp_iterations += u64::from(it);
+                    let xc: Vec<f64> = (0..n).map(|j| (x[j] + dx[j]).clamp(lo[j], hi[j])).collect();
+                    p.evaluate(&xc, true, &mut trial);
+                    let kc = kkt(p, &st, &trial, &xc, &z, &zb, &mut viol, &mut scratch);
+                    if kc.res.primal <= settings.tol_primal && optimal(&kc.res) {
+                        polished = Some((xc, kc.res));
+                        break;
+                    }
+                    violations(&st, &trial.rows, &mut viol);
+                    if !active.add_violated(&st, &viol) {
+                        break;
+                    }
+                }
+            }
+            if let Some((xc, res)) = polished {
+                if std::env::var_os("LGRHP_SQP_DEBUG").is_some() {
+                    eprintln!(
+                        "  polish (active set): primal {:.2e} dual {:.2e}",
+                        res.primal, res.dual
+                    );
+                }
+                x = xc;
+                std::mem::swap(&mut ev, &mut trial);
+                kres = res;
+                status = SqpStatus::Converged;
+                break;
+            }
             if let QpResult::Step(s) = solve_qp(
                 p, &st, &ev, &x, &hm, &mut ws, settings, None, &jac_rows, tight, true, None,
             ) {
@@ -956,8 +1167,13 @@ pub fn solve<P: Nlp>(
             status = SqpStatus::QpFailure;
             break;
         };
-        if !step.elastic {
+        last_active =
+            (!step.elastic).then(|| ActiveSet::of_step(p, &st, &ev, &x, &jac_rows, &step));
+        if step.elastic {
+            elastic_thetas.push(k.theta1);
+        } else {
             elastic_run = 0;
+            elastic_thetas.clear();
         }
         qp_iterations += u64::from(step.iterations);
         last_rows = step.rows;
@@ -1049,7 +1265,7 @@ pub fn solve<P: Nlp>(
         let mut alpha = 1.0;
         let mut xt = vec![0.0; n];
         let mut xc = vec![0.0; n];
-        let accepted = loop {
+        let accepted = 'search: loop {
             for j in 0..n {
                 xt[j] = (x[j] + alpha * step.dx[j]).clamp(lo[j], hi[j]);
             }
@@ -1141,6 +1357,45 @@ pub fn solve<P: Nlp>(
                 for i in 0..m {
                     let jd: f64 = jac_rows[i].iter().map(|&(c, v)| v * step.dx[c]).sum();
                     soc_ev.rows[i] = trial.rows[i] - jd;
+                }
+                // first the cheap correction: the smallest step (in the model's metric) from
+                // x + d back onto the linearised equality and active rows (a linear solve on
+                // the step's active set); the full QP if that point does not pass the test
+                if let Some(active) = last_active
+                    .as_ref()
+                    .filter(|_| settings.active_set_corrections)
+                {
+                    // rows violated by a correction join its active set (a few rounds)
+                    cor_ev.rows.copy_from_slice(&trial.rows);
+                    let mut active = active.clone();
+                    for _round in 0..ACTIVE_SET_ROUNDS {
+                        let Some((c, it)) = solve_active_qp(
+                            p, &st, &cor_ev, &xt, &hm, &active, &jac_rows, settings, false,
+                        ) else {
+                            break;
+                        };
+                        qp_iterations += u64::from(it);
+                        soc_tries += 1;
+                        for j in 0..n {
+                            xc[j] = (xt[j] + c[j]).clamp(lo[j], hi[j]);
+                        }
+                        let (phis, ineq_s) = merit(&xc, &mut trial, &mut viol);
+                        if std::env::var_os("LGRHP_SQP_DEBUG").is_some() {
+                            eprintln!(
+                                "  active-set correction: merit {phis:.6e} against {phi0:.6e} (full step {phi:.6e}), worst inequality {ineq_s:.2e}"
+                            );
+                        }
+                        if armijo_ok(phis) {
+                            soc_accepted += 1;
+                            xt.copy_from_slice(&xc);
+                            // the rows the correction pinned are active at the new point
+                            last_active = Some(active);
+                            break 'search true;
+                        }
+                        if !active.add_violated(&st, &viol) {
+                            break;
+                        }
+                    }
                 }
                 if let QpResult::Step(s2) = solve_qp(
                     p,
@@ -1254,19 +1509,26 @@ pub fn solve<P: Nlp>(
             zb = step.zb;
             let k2 = kkt(p, &st, &ev, &x, &z, &zb, &mut viol, &mut scratch);
             kres = k2.res;
-            status = if step.elastic && k2.theta1 > settings.tol_primal && step_norm < 1e-9 {
-                SqpStatus::LocallyInfeasible
-            } else if kres.primal <= settings.tol_primal
-                && kres.dual <= settings.tol_dual
-                && kres.complementarity <= settings.tol_comp
-            {
-                SqpStatus::Converged
-            } else {
-                SqpStatus::LineSearchFailure
-            };
+            let stalled = elastic_stalled(&elastic_thetas, elastic_run, settings.tol_primal);
+            status =
+                if step.elastic && k2.theta1 > settings.tol_primal && (step_norm < 1e-9 || stalled)
+                {
+                    SqpStatus::LocallyInfeasible
+                } else if kres.primal <= settings.tol_primal
+                    && kres.dual <= settings.tol_dual
+                    && kres.complementarity <= settings.tol_comp
+                {
+                    SqpStatus::Converged
+                } else {
+                    SqpStatus::LineSearchFailure
+                };
             break;
         }
         if step.elastic && step.relaxation > 0.0 && step_norm < 1e-10 {
+            status = SqpStatus::LocallyInfeasible;
+            break;
+        }
+        if elastic_stalled(&elastic_thetas, elastic_run, settings.tol_primal) {
             status = SqpStatus::LocallyInfeasible;
             break;
         }

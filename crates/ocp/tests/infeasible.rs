@@ -1,0 +1,32 @@
+//! A cycle with no plan is reported as `locally_infeasible`, not run into a limit.
+//!
+//! `examples/lg-rhp-cs2-1034-cycle6.problem.json` is cycle 6 of LG-RHP on the CS2 test terrain of
+//! seed 1034 (the large-slope oracle with terminal viability): the state the previous cycles
+//! left the robot in admits no landing on the next patch. Every linearisation is infeasible, the
+//! elastic mode settles at a landing 5 cm off the patch's plane and stays there; before the
+//! stall test (`elastic_stalled` in the SQP) the solve ran 69 iterations into a line-search
+//! failure.
+
+use std::path::Path;
+
+use lgrhp_ocp::io::CycleProblemJson;
+use lgrhp_ocp::{solve_problem, SolveOptions};
+
+#[test]
+fn cs2_lg_rhp_dead_end_is_locally_infeasible() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../examples/lg-rhp-cs2-1034-cycle6.problem.json");
+    let text = std::fs::read_to_string(&path).expect("read the example problem");
+    let p: CycleProblemJson = serde_json::from_str(&text).expect("a cycle problem");
+    let s = solve_problem(&p, &SolveOptions::default()).expect("a valid problem");
+    let r = &s.result;
+    assert_eq!(r.status, "locally_infeasible", "{:?}", r.worst_constraint);
+    assert!(r.iterations < 60, "{} iterations", r.iterations);
+    let worst = r.worst_constraint.as_ref().expect("the worst row is reported");
+    assert!(
+        worst.name.starts_with("landing_plane") && worst.violation > 0.01,
+        "worst row {} by {:.3e}",
+        worst.name,
+        worst.violation
+    );
+}
