@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 use crate::io::{CycleProblemJson, Vec3};
 use crate::robot::{
     terminal_viability_ok, Foot, COM_POS_BOUNDS, COM_VEL_BOUNDS, CONTACT_BOUNDS, L_MAX,
-    MAX_TERMINAL_VIABILITY_S, TS_MAX_LEVEL1,
+    MAX_TERMINAL_VIABILITY_S, TS_MAX_LEVEL1, TS_MIN,
 };
 
 /// Longest horizon accepted (steps). The authors' longest is 4.
@@ -188,6 +188,14 @@ impl CycleSpec {
                         return Err(err(
                             format!("local_objective.durations[{i}]"),
                             format!("is {d}; a predicted phase duration must lie in (0, {TS_MAX_LEVEL1}] s"),
+                        ));
+                    }
+                    if (1.0 + slack) * d < TS_MIN {
+                        return Err(err(
+                            format!("local_objective.durations[{i}]"),
+                            format!(
+                                "is {d}; with slack {slack} the phase would have to end before the formulation's {TS_MIN} s minimum"
+                            ),
                         ));
                     }
                 }

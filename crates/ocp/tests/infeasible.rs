@@ -22,7 +22,10 @@ fn cs2_lg_rhp_dead_end_is_locally_infeasible() {
     let r = &s.result;
     assert_eq!(r.status, "locally_infeasible", "{:?}", r.worst_constraint);
     assert!(r.iterations < 60, "{} iterations", r.iterations);
-    let worst = r.worst_constraint.as_ref().expect("the worst row is reported");
+    let worst = r
+        .worst_constraint
+        .as_ref()
+        .expect("the worst row is reported");
     assert!(
         worst.name.starts_with("landing_plane") && worst.violation > 0.01,
         "worst row {} by {:.3e}",

@@ -510,7 +510,7 @@ impl Episode {
             let slack = slack.unwrap_or_else(|| default_slack(&self.terrain));
             let lo = match local_objective(&self.state, &self.terrain, &y, slack) {
                 Ok(lo) => lo,
-                // a finite prediction the TO cannot use (a non-positive phase duration) is a
+                // a finite prediction the TO cannot use (a phase duration no timing can meet) is a
                 // failure of LG-RHP at this cycle, as it was for the authors (their timing rows
                 // were infeasible then), not malformed input
                 Err(e @ PredictionError::Duration { .. }) => {

@@ -112,51 +112,59 @@ fn a_recovery_from_a_state_of_the_ground_truth_retraces_it() {
     );
 }
 
-/// An oracle whose every prediction has a negative swing duration.
-struct NegativeSwing;
+/// An oracle whose every prediction has the same swing duration.
+struct FixedSwing(f64);
 
-impl lgrhp_rhp::Predictor for NegativeSwing {
+impl lgrhp_rhp::Predictor for FixedSwing {
     fn predict(&self, _x: &[f64; 85]) -> Result<[f64; 14], String> {
         let mut y = [0.0; 14];
         y[2] = 0.85; // CoM height in the stance frame
         y[9] = 0.5;
         y[10] = 0.5;
         y[11] = 0.3;
-        y[12] = -0.1;
+        y[12] = self.0;
         y[13] = 0.3;
         Ok(y)
     }
 }
 
+/// A negative swing duration, and a positive one so short that even (1 + ε) d lies below the
+/// formulation's 0.005 s minimum phase (seen in a CS2 incremental run, 0.00155 s; it used to
+/// abort the whole run with "bounds of duration[2] are inconsistent").
 #[test]
 fn an_unusable_prediction_is_a_failed_cycle_not_an_aborted_episode() {
-    let mut cfg = EpisodeConfig::long(1, 3);
-    cfg.method = lgrhp_rhp::Method::LgRhp {
-        oracle: "negative-swing".into(),
-        slack: None,
-    };
-    let mut ep = Episode::with_oracle(
-        terrain("flat.json"),
-        cfg,
-        Some(std::sync::Arc::new(NegativeSwing)),
-    )
-    .unwrap();
-    ep.run(None, |_| {})
-        .expect("the episode ends, it does not error");
-    let rec = ep.record();
-    assert_eq!(rec.cycles.len(), 1);
-    assert_eq!(rec.cycles[0].result.status, "invalid_prediction");
-    assert!(rec.cycles[0].predict_s.is_some());
-    assert!(!rec.summary.completed);
-    assert_eq!(rec.summary.failed_at, Some(0));
-    assert_eq!(
-        rec.summary.failure_status.as_deref(),
-        Some("invalid_prediction")
-    );
-    // the record reads back
-    let text = serde_json::to_string(&rec).unwrap();
-    let back: lgrhp_rhp::EpisodeRecord = serde_json::from_str(&text).unwrap();
-    assert_eq!(back.cycles[0].result.status, "invalid_prediction");
+    for swing in [-0.1, 0.0015] {
+        let mut cfg = EpisodeConfig::long(1, 3);
+        cfg.method = lgrhp_rhp::Method::LgRhp {
+            oracle: "fixed-swing".into(),
+            slack: None,
+        };
+        let mut ep = Episode::with_oracle(
+            terrain("flat.json"),
+            cfg,
+            Some(std::sync::Arc::new(FixedSwing(swing))),
+        )
+        .unwrap();
+        ep.run(None, |_| {})
+            .unwrap_or_else(|e| panic!("swing {swing}: the episode ends, it does not error: {e}"));
+        let rec = ep.record();
+        assert_eq!(rec.cycles.len(), 1, "swing {swing}");
+        assert_eq!(
+            rec.cycles[0].result.status, "invalid_prediction",
+            "swing {swing}"
+        );
+        assert!(rec.cycles[0].predict_s.is_some());
+        assert!(!rec.summary.completed);
+        assert_eq!(rec.summary.failed_at, Some(0));
+        assert_eq!(
+            rec.summary.failure_status.as_deref(),
+            Some("invalid_prediction")
+        );
+        // the record reads back
+        let text = serde_json::to_string(&rec).unwrap();
+        let back: lgrhp_rhp::EpisodeRecord = serde_json::from_str(&text).unwrap();
+        assert_eq!(back.cycles[0].result.status, "invalid_prediction");
+    }
 }
 
 #[test]

@@ -123,11 +123,22 @@ impl Qp {
             Ok(s) => s,
             Err(e) => return failed(self.n, m, format!("QP settings rejected: {e}")),
         };
+        let t_setup = std::time::Instant::now();
         let mut solver = match DefaultSolver::new(&p, &self.q, &a, &self.b, &cones, settings) {
             Ok(s) => s,
             Err(e) => return failed(self.n, m, format!("QP setup failed: {e}")),
         };
+        let setup_ms = t_setup.elapsed().as_secs_f64() * 1e3;
+        let t_solve = std::time::Instant::now();
         solver.solve();
+        if std::env::var_os("LGRHP_QP_TIMING").is_some() {
+            eprintln!(
+                "  clarabel: setup {setup_ms:.2} ms, solve {:.2} ms, {} iterations, nnz(A) {}",
+                t_solve.elapsed().as_secs_f64() * 1e3,
+                solver.solution.iterations,
+                a.nnz()
+            );
+        }
         let sol = &solver.solution;
         let outcome = match sol.status {
             SolverStatus::Solved | SolverStatus::AlmostSolved => QpOutcome::Solved,
