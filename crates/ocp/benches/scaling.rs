@@ -19,6 +19,9 @@ use lgrhp_ocp::{solve_problem, SolveOptions};
 
 const REPEATS: usize = 5;
 
+/// A named change of a problem's initial state.
+type Perturbation = (&'static str, fn(&mut CycleProblemJson));
+
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     let n = v.len();
@@ -39,7 +42,7 @@ fn main() {
     if full_qp {
         opts.settings.active_set_corrections = false;
     }
-    let perturbations: [(&str, fn(&mut CycleProblemJson)); 5] = [
+    let perturbations: [Perturbation; 5] = [
         ("com_vel.x + 0.03", |p| p.state.com_vel[0] += 0.03),
         ("com_vel.y + 0.03", |p| p.state.com_vel[1] += 0.03),
         ("com_vel.y - 0.03", |p| p.state.com_vel[1] -= 0.03),
