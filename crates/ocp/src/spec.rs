@@ -6,8 +6,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::io::{CycleProblemJson, Vec3};
 use crate::robot::{
-    terminal_viability_ok, Foot, COM_POS_BOUNDS, COM_VEL_BOUNDS, CONTACT_BOUNDS, L_MAX,
-    MAX_TERMINAL_VIABILITY_S, TS_MAX_LEVEL1, TS_MIN,
+    lg_duration_usable, terminal_viability_ok, Foot, COM_POS_BOUNDS, COM_VEL_BOUNDS,
+    CONTACT_BOUNDS, L_MAX, MAX_TERMINAL_VIABILITY_S, TS_MAX_LEVEL1, TS_MIN,
 };
 
 /// Longest horizon accepted (steps). The authors' longest is 4.
@@ -190,11 +190,11 @@ impl CycleSpec {
                             format!("is {d}; a predicted phase duration must lie in (0, {TS_MAX_LEVEL1}] s"),
                         ));
                     }
-                    if (1.0 + slack) * d < TS_MIN {
+                    if !lg_duration_usable(i, *d, slack, lo.phase_limits.unwrap_or(false)) {
                         return Err(err(
                             format!("local_objective.durations[{i}]"),
                             format!(
-                                "is {d}; with slack {slack} the phase would have to end before the formulation's {TS_MIN} s minimum"
+                                "is {d}; with slack {slack} the phase would have to end before the formulation's {TS_MIN} s minimum (phase_limits would clamp it to the phase's limits instead)"
                             ),
                         ));
                     }

@@ -14,7 +14,6 @@
 //! coordinates α of the landing point on surface r (9–10), and the three phase durations (11–13).
 
 use lgrhp_ocp::io::{LocalObjectiveJson, PlanJson};
-use lgrhp_ocp::robot::TS_MIN;
 use lgrhp_terrain::file::Terrain;
 use lgrhp_terrain::Patch;
 use nalgebra::{Matrix3, Vector3};
@@ -129,9 +128,7 @@ pub fn targets(s: &RobotState, t: &Terrain, plan: &PlanJson) -> Option<[f64; OUT
 pub enum PredictionError {
     #[error("oracle output {index} is not finite ({value})")]
     NotFinite { index: usize, value: f64 },
-    /// A duration no timing can meet: non-positive, or so short that its slack band
-    /// `[(1 − ε) d, (1 + ε) d]` ends below the formulation's shortest phase ([`TS_MIN`]).
-    #[error("oracle predicted an unusable duration for phase {phase}: {value} s (with the timing slack the phase would have to end before its {TS_MIN} s minimum)")]
+    #[error("oracle predicted a non-positive duration for phase {phase}: {value} s")]
     Duration { phase: usize, value: f64 },
     #[error("no contact surface {cycle} on the terrain")]
     NoPatch { cycle: usize },
@@ -149,7 +146,7 @@ pub fn local_objective(
         return Err(PredictionError::NotFinite { index, value });
     }
     for phase in 0..3 {
-        if y[11 + phase] <= 0.0 || (1.0 + slack) * y[11 + phase] < TS_MIN {
+        if y[11 + phase] <= 0.0 {
             return Err(PredictionError::Duration {
                 phase,
                 value: y[11 + phase],

@@ -167,6 +167,30 @@ fn an_unusable_prediction_is_a_failed_cycle_not_an_aborted_episode() {
     }
 }
 
+/// With the phase limits the same too-short prediction is usable: its bounds fall back to the
+/// phase's limits, so the cycle is planned.
+#[test]
+fn a_too_short_prediction_is_clamped_by_the_phase_limits() {
+    let mut cfg = EpisodeConfig::long(1, 1);
+    cfg.method = lgrhp_rhp::Method::LgRhp {
+        oracle: "fixed-swing".into(),
+        slack: None,
+    };
+    cfg.phase_limits = true;
+    let mut ep = Episode::with_oracle(
+        terrain("flat.json"),
+        cfg,
+        Some(std::sync::Arc::new(FixedSwing(0.0015))),
+    )
+    .unwrap();
+    ep.run(None, |_| {}).unwrap();
+    let rec = ep.record();
+    assert_eq!(rec.cycles.len(), 1);
+    assert_ne!(rec.cycles[0].result.status, "invalid_prediction");
+    let d = &rec.cycles[0].result.plan.durations;
+    assert!((0.7 - 1e-9..=1.2 + 1e-9).contains(&d[1]), "swing {}", d[1]);
+}
+
 #[test]
 fn phase_limits_keep_lg_rhp_durations_within_the_long_horizons_limits() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../oracles/default");
