@@ -759,24 +759,24 @@ impl ActiveSet {
     }
 }
 
-/// The QP restricted to an active set: `min ½ dᵀHd (+ gᵀd)` subject to every equality row
-/// and the active inequality rows and bounds *as equalities*, nothing else. With no
-/// inequality left, Clarabel's interior-point method ends in one or two iterations: the
-/// price of a linear solve instead of a full QP. Used for the second-order correction and
-/// the feasibility polish, whose active set is the step's; the caller checks every row of the
-/// result (merit test, KKT test) and falls back to the full QP. `None` when the problem has
-/// second-order-cone rows (not handled here) or Clarabel does not solve it.
+/// The smallest step (in the Hessian model's metric) from `x`, where the rows take the values
+/// `rows`, onto the linearised equality rows and the active inequality rows and bounds, all as
+/// equalities: `min ½ dᵀHd` s.t. `rows_i + J_i d = 0` (J from the last linearisation). With no
+/// inequality in it, Clarabel solves it with one factorisation instead of an interior-point run.
+/// Used for the second-order correction (from the trial point) and the feasibility polish
+/// (from the current point); the caller checks every row of the result (merit or KKT test)
+/// and falls back to the full QP. `None` when the problem has second-order-cone rows (not
+/// handled here) or Clarabel does not solve it.
 #[allow(clippy::too_many_arguments)]
 fn solve_active_qp<P: Nlp>(
     p: &P,
     st: &Structure,
-    ev: &Evaluation,
+    rows_at_x: &[f64],
     x: &[f64],
     hm: &HessianModel,
     active: &ActiveSet,
     jac_rows: &[Vec<(usize, f64)>],
     settings: &SqpSettings,
-    with_gradient: bool,
 ) -> Option<(Vec<f64>, u32)> {
     if !st.soc_blocks.is_empty() {
         return None;
@@ -787,14 +787,11 @@ fn solve_active_qp<P: Nlp>(
     qp.p_rows.extend_from_slice(&hm.rows);
     qp.p_cols.extend_from_slice(&hm.cols);
     qp.p_vals.extend_from_slice(&hm.vals);
-    if with_gradient {
-        qp.q.copy_from_slice(&ev.gradient);
-    }
     let mut rows = 0;
     for i in 0..st.m {
         if st.row_cone[i] == Cone::Zero || active.rows[i] {
             let entries: Vec<(usize, f64)> = jac_rows[i].iter().map(|&(c, v)| (c, -v)).collect();
-            qp.push_row(entries, ev.rows[i]);
+            qp.push_row(entries, rows_at_x[i]);
             rows += 1;
         }
     }
@@ -817,12 +814,8 @@ fn solve_active_qp<P: Nlp>(
     );
     if std::env::var_os("LGRHP_SQP_DEBUG").is_some() {
         eprintln!(
-            "  qp: {} interior-point iterations, {} ({} vars, {} equality rows, active set{})",
-            sol.iterations,
-            sol.status_text,
-            n,
-            rows,
-            if with_gradient { "" } else { ", feasibility" }
+            "  qp: {} interior-point iterations, {} ({} vars, {} equality rows, active-set projection)",
+            sol.iterations, sol.status_text, n, rows
         );
     }
     (sol.outcome == QpOutcome::Solved).then(|| (sol.x[..n].to_vec(), sol.iterations))
@@ -886,7 +879,7 @@ pub fn solve<P: Nlp>(
     let mut ev = Evaluation::new(n, m, nnz);
     let mut trial = Evaluation::new(n, m, nnz);
     let mut soc_ev = Evaluation::new(n, m, nnz);
-    let mut cor_ev = Evaluation::new(n, m, nnz);
+    let mut trial_rows = vec![0.0; m];
     let (mut soc_tries, mut soc_accepted) = (0usize, 0usize);
     p.evaluate(&x, true, &mut ev);
     if !ev.objective.is_finite() || ev.rows.iter().any(|v| !v.is_finite()) {
@@ -1023,7 +1016,7 @@ pub fn solve<P: Nlp>(
             {
                 for _round in 0..ACTIVE_SET_ROUNDS {
                     let Some((dx, it)) =
-                        solve_active_qp(p, &st, &ev, &x, &hm, active, &jac_rows, settings, false)
+                        solve_active_qp(p, &st, &ev.rows, &x, &hm, active, &jac_rows, settings)
                     else {
                         break;
                     };
@@ -1366,11 +1359,18 @@ pub fn solve<P: Nlp>(
                     .filter(|_| settings.active_set_corrections)
                 {
                     // rows violated by a correction join its active set (a few rounds)
-                    cor_ev.rows.copy_from_slice(&trial.rows);
+                    trial_rows.copy_from_slice(&trial.rows);
                     let mut active = active.clone();
                     for _round in 0..ACTIVE_SET_ROUNDS {
                         let Some((c, it)) = solve_active_qp(
-                            p, &st, &cor_ev, &xt, &hm, &active, &jac_rows, settings, false,
+                            p,
+                            &st,
+                            &trial_rows,
+                            &xt,
+                            &hm,
+                            &active,
+                            &jac_rows,
+                            settings,
                         ) else {
                             break;
                         };
