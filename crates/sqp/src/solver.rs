@@ -841,6 +841,10 @@ fn elastic_stalled(thetas: &[f64], elastic_run: usize, tol_primal: f64) -> bool 
     now > tol_primal && now >= 0.99 * then
 }
 
+/// Largest row violation below which an active-set correction need only not increase the
+/// violation (above it, it must cut it tenfold; see the line search).
+const ACTIVE_SET_NEAR_FEASIBLE: f64 = 1e-3;
+
 /// Projections onto a growing active set tried per correction or polish.
 const ACTIVE_SET_ROUNDS: usize = 3;
 
@@ -1010,10 +1014,9 @@ pub fn solve<P: Nlp>(
             // first the projection onto the last step's active set (a linear solve), then,
             // if that does not pass, the full feasibility QP
             let mut polished = None;
-            if let Some(active) = last_active
-                .as_mut()
-                .filter(|_| settings.active_set_corrections)
-            {
+            if let Some(active) = last_active.as_mut().filter(|_| {
+                settings.active_set_corrections && iterations < settings.safeguards_from
+            }) {
                 for _round in 0..ACTIVE_SET_ROUNDS {
                     let Some((dx, it)) =
                         solve_active_qp(p, &st, &ev.rows, &x, &hm, active, &jac_rows, settings)
@@ -1354,10 +1357,9 @@ pub fn solve<P: Nlp>(
                 // first the cheap correction: the smallest step (in the model's metric) from
                 // x + d back onto the linearised equality and active rows (a linear solve on
                 // the step's active set); the full QP if that point does not pass the test
-                if let Some(active) = last_active
-                    .as_ref()
-                    .filter(|_| settings.active_set_corrections)
-                {
+                if let Some(active) = last_active.as_ref().filter(|_| {
+                    settings.active_set_corrections && iterations < settings.safeguards_from
+                }) {
                     // rows violated by a correction join its active set (a few rounds)
                     trial_rows.copy_from_slice(&trial.rows);
                     let mut active = active.clone();
@@ -1380,12 +1382,25 @@ pub fn solve<P: Nlp>(
                             xc[j] = (xt[j] + c[j]).clamp(lo[j], hi[j]);
                         }
                         let (phis, ineq_s) = merit(&xc, &mut trial, &mut viol);
+                        // ℓ1 violation of the corrected point: far from a solution a
+                        // projection (it ignores the objective and the inactive rows) can
+                        // pass the merit test with a point the QP's correction would beat,
+                        // so there it is taken only if it cuts the violation of x tenfold;
+                        // at a nearly feasible x (every row within 1e-3) it must only not
+                        // increase it
+                        let theta_c = viol.iter().sum::<f64>() + bound_violation(lo, hi, &xc).0;
                         if std::env::var_os("LGRHP_SQP_DEBUG").is_some() {
                             eprintln!(
-                                "  active-set correction: merit {phis:.6e} against {phi0:.6e} (full step {phi:.6e}), worst inequality {ineq_s:.2e}"
+                                "  active-set correction: merit {phis:.6e} against {phi0:.6e} (full step {phi:.6e}), worst inequality {ineq_s:.2e}, violation {theta_c:.2e} against {:.2e}",
+                                k.theta1
                             );
                         }
-                        if armijo_ok(phis) {
+                        let enough = if kres.primal <= ACTIVE_SET_NEAR_FEASIBLE {
+                            theta_c <= k.theta1
+                        } else {
+                            theta_c <= 0.1 * k.theta1
+                        };
+                        if armijo_ok(phis) && (enough || theta_c <= settings.tol_primal) {
                             soc_accepted += 1;
                             xt.copy_from_slice(&xc);
                             // the rows the correction pinned are active at the new point
