@@ -228,6 +228,17 @@ fn seed0_n2_warm_start_after_state_change() {
     );
 }
 
+/// Asserts that two solves' objectives agree to `rel_tol` relative to the second.
+fn assert_objectives_agree(what: &str, a: &CycleSolution, b: &CycleSolution, rel_tol: f64) {
+    let rel = (a.result.objective - b.result.objective).abs() / b.result.objective;
+    assert!(
+        rel < rel_tol,
+        "{what}: objectives differ, {:.9} and {:.9}",
+        a.result.objective,
+        b.result.objective
+    );
+}
+
 /// The default options with these solver settings.
 fn with_settings(settings: lgrhp_sqp::SqpSettings) -> SolveOptions {
     SolveOptions {
@@ -257,13 +268,7 @@ fn seed0_n2_ldl_backends_agree() {
         faer.result.iterations, qdldl.result.iterations,
         "the backends took different SQP paths"
     );
-    let rel = (faer.result.objective - qdldl.result.objective).abs() / qdldl.result.objective;
-    assert!(
-        rel < 1e-7,
-        "objectives differ: faer {:.9}, qdldl {:.9}",
-        faer.result.objective,
-        qdldl.result.objective
-    );
+    assert_objectives_agree("faer against qdldl", &faer, &qdldl, 1e-7);
     let dx = faer
         .sqp
         .x
@@ -343,12 +348,11 @@ fn seed0_n4_warm_active_set_corrections_save_interior_point_iterations() {
         );
         assert_converged_and_checked(&format!("{tag}, active-set corrections"), &p, &cheap);
         assert_converged_and_checked(&format!("{tag}, full-QP corrections"), &p, &full);
-        let rel = (cheap.result.objective - full.result.objective).abs() / full.result.objective;
-        assert!(
-            rel < 1e-6,
-            "{tag}: objectives {:.9} (active set) and {:.9} (full QPs)",
-            cheap.result.objective,
-            full.result.objective
+        assert_objectives_agree(
+            &format!("{tag}: active set against full QPs"),
+            &cheap,
+            &full,
+            1e-6,
         );
         assert!(
             qp_iterations(&cheap) < qp_iterations(&full),

@@ -6,7 +6,6 @@ use std::time::Instant;
 
 use lgrhp_ocp::check::check_plan;
 use lgrhp_ocp::io::{CycleProblemJson, CycleResultJson, PlanJson};
-use lgrhp_ocp::robot::{lg_duration_usable, TS_MIN};
 use lgrhp_ocp::spec::MAX_HORIZON;
 use lgrhp_ocp::warm::{shift_plan, translate_plan};
 use lgrhp_ocp::{solve_problem, FrictionModel, SolveOptions};
@@ -509,7 +508,13 @@ impl Episode {
                 }
             })?;
             let slack = slack.unwrap_or_else(|| default_slack(&self.terrain));
-            let lo = match local_objective(&self.state, &self.terrain, &y, slack) {
+            let lo = match local_objective(
+                &self.state,
+                &self.terrain,
+                &y,
+                slack,
+                self.config.phase_limits,
+            ) {
                 Ok(lo) => lo,
                 // a finite prediction the TO cannot use (a phase duration no timing can meet) is a
                 // failure of LG-RHP at this cycle, as it was for the authors (their timing rows
@@ -531,27 +536,6 @@ impl Episode {
                 }
             };
             let mut lo = lo;
-            if self.config.phase_limits {
-                lo.phase_limits = Some(true);
-            }
-            // a positive duration so short that no timing within its slack band is allowed
-            // (without the phase limits, which would clamp it): a failed cycle too
-            if let Some((phase, &d)) = lo
-                .durations
-                .iter()
-                .enumerate()
-                .find(|&(j, &d)| !lg_duration_usable(j, d, slack, self.config.phase_limits))
-            {
-                return Ok(Some(self.fail_cycle(
-                    base,
-                    "invalid_prediction",
-                    format!(
-                        "oracle predicted {d} s for phase {phase}: with slack {slack} the phase would have to end before the formulation's {TS_MIN} s minimum"
-                    ),
-                    t0.elapsed().as_secs_f64(),
-                    Some(tp.elapsed().as_secs_f64()),
-                )));
-            }
             lo.terminal_viability = self.config.viability;
             base.local_objective = Some(lo);
             predict_s = Some(tp.elapsed().as_secs_f64());

@@ -14,6 +14,7 @@
 //! coordinates α of the landing point on surface r (9–10), and the three phase durations (11–13).
 
 use lgrhp_ocp::io::{LocalObjectiveJson, PlanJson};
+use lgrhp_ocp::robot::{lg_duration_usable, TS_MIN};
 use lgrhp_terrain::file::Terrain;
 use lgrhp_terrain::Patch;
 use nalgebra::{Matrix3, Vector3};
@@ -128,25 +129,29 @@ pub fn targets(s: &RobotState, t: &Terrain, plan: &PlanJson) -> Option<[f64; OUT
 pub enum PredictionError {
     #[error("oracle output {index} is not finite ({value})")]
     NotFinite { index: usize, value: f64 },
-    #[error("oracle predicted a non-positive duration for phase {phase}: {value} s")]
+    /// A duration no timing can meet ([`lg_duration_usable`]): non-positive, or, without the
+    /// phase limits, so short that `(1 + ε) d` lies below the shortest phase ([`TS_MIN`]).
+    #[error("oracle predicted an unusable duration for phase {phase}: {value} s (non-positive, or with the timing slack ending before the formulation's {TS_MIN} s minimum)")]
     Duration { phase: usize, value: f64 },
     #[error("no contact surface {cycle} on the terrain")]
     NoPatch { cycle: usize },
 }
 
 /// The local objective (world frame) of a prediction: α mapped back onto surface r, states and
-/// landing point transformed out of W_Σ, durations as predicted, with timing slack ε.
+/// landing point transformed out of W_Σ, durations as predicted, with timing slack ε and,
+/// if `phase_limits`, the long horizon's phase-duration limits.
 pub fn local_objective(
     s: &RobotState,
     t: &Terrain,
     y: &[f64; OUTPUT_DIM],
     slack: f64,
+    phase_limits: bool,
 ) -> Result<LocalObjectiveJson, PredictionError> {
     if let Some((index, &value)) = y.iter().enumerate().find(|(_, v)| !v.is_finite()) {
         return Err(PredictionError::NotFinite { index, value });
     }
     for phase in 0..3 {
-        if y[11 + phase] <= 0.0 {
+        if !lg_duration_usable(phase, y[11 + phase], slack, phase_limits) {
             return Err(PredictionError::Duration {
                 phase,
                 value: y[11 + phase],
@@ -167,7 +172,7 @@ pub fn local_objective(
         landing: arr(patch.from_alpha([y[9], y[10]])),
         durations: [y[11], y[12], y[13]],
         slack: Some(slack),
-        phase_limits: None,
+        phase_limits: phase_limits.then_some(true),
         terminal_viability: None,
     })
 }

@@ -38,7 +38,7 @@ fn targets_of_a_plan_map_back_to_the_plan() {
         assert_eq!(&targets(state, &t, plan).unwrap(), y);
         // the stance foot is the origin of W_Σ: the swing flag and foot positions agree
         assert_eq!(x[12], if state.swing_left { 1.0 } else { 0.0 });
-        let lo = local_objective(state, &t, y, 0.6).unwrap();
+        let lo = local_objective(state, &t, y, 0.6, false).unwrap();
         let k = &plan.knots[24];
         close(&lo.com, &k.com, 1e-9, "com");
         close(&lo.com_vel, &k.com_vel, 1e-9, "com_vel");
@@ -98,11 +98,11 @@ fn bad_predictions_are_errors() {
     let mut y = [0.5; OUTPUT_DIM];
     y[4] = f64::NAN;
     assert!(matches!(
-        local_objective(&s, &t, &y, 0.6),
+        local_objective(&s, &t, &y, 0.6, false),
         Err(PredictionError::NotFinite { index: 4, .. })
     ));
     let mut y = [0.5; OUTPUT_DIM];
     y[12] = -0.1;
-    let e = local_objective(&s, &t, &y, 0.6).unwrap_err();
+    let e = local_objective(&s, &t, &y, 0.6, false).unwrap_err();
     assert!(e.to_string().contains("phase 1"), "{e}");
 }

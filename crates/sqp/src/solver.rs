@@ -1163,8 +1163,11 @@ pub fn solve<P: Nlp>(
             status = SqpStatus::QpFailure;
             break;
         };
-        last_active =
-            (!step.elastic).then(|| ActiveSet::of_step(p, &st, &ev, &x, &jac_rows, &step));
+        // (only where the active-set corrections may use it: it costs a pass over every row)
+        last_active = (!step.elastic
+            && settings.active_set_corrections
+            && iterations < settings.safeguards_from)
+            .then(|| ActiveSet::of_step(p, &st, &ev, &x, &jac_rows, &step));
         if step.elastic {
             elastic_thetas.push(k.theta1);
         } else {
