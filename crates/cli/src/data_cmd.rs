@@ -7,7 +7,7 @@ use lgrhp_rhp::dataset::{collect_parts, run_dataset, DatasetJob, Part};
 use lgrhp_rhp::eval::write_json;
 use lgrhp_rhp::{EpisodeConfig, Method};
 use lgrhp_terrain::file::TerrainFile;
-use lgrhp_terrain::suite::{GeneratorKind, Manifest, Split};
+use lgrhp_terrain::suite::{generate_file_with_draw, GeneratorKind, Manifest, Split};
 
 pub const USAGE: &str = "\
 lgrhp dataset generate --terrains MANIFEST | --kind moderate|large-slope --episodes N [--seed S]
@@ -168,17 +168,10 @@ fn generate(args: &[String]) -> Result<(), String> {
         }
         (None, Some(k), Some(n)) => {
             let kind: GeneratorKind = k.parse().map_err(|e: String| format!("--kind: {e}"))?;
-            let ts: Vec<_> = (0..n as u64)
-                .map(|k| {
-                    let s = seed + k;
-                    (
-                        s,
-                        lgrhp_terrain::suite::generate_file(kind, s, kind.default_steps()),
-                    )
-                })
-                .collect();
+            let seeds: Vec<u64> = (seed..seed + n as u64).collect();
+            refuse_shipped_test_seeds(kind, &seeds)?;
             (
-                ts,
+                generated_terrains(kind, &seeds),
                 format!("generated {k} seeds {seed}..{}", seed + n as u64),
                 default_cycles_for(kind),
             )
@@ -215,6 +208,68 @@ fn generate(args: &[String]) -> Result<(), String> {
         out.join("data.safetensors").display()
     );
     Ok(())
+}
+
+/// The shipped evaluation suites, compiled in so that generated training terrains can be checked
+/// against their held-out test splits wherever the binary runs.
+const SHIPPED_SUITES: [(&str, &str); 2] = [
+    (
+        "terrains/cs1",
+        include_str!("../../../terrains/cs1/manifest.json"),
+    ),
+    (
+        "terrains/cs2",
+        include_str!("../../../terrains/cs2/manifest.json"),
+    ),
+];
+
+/// Generated training terrains must not be test terrains of a shipped suite of the same kind
+/// (a CS2 test seed generated as a large-slope terrain *is* that test terrain).
+fn refuse_shipped_test_seeds(kind: GeneratorKind, seeds: &[u64]) -> Result<(), String> {
+    for (name, text) in SHIPPED_SUITES {
+        let man = Manifest::from_json(text).map_err(|e| format!("{name}: {e}"))?;
+        if man.generator_kind().ok() != Some(kind) {
+            continue;
+        }
+        let test = man.seeds(Split::Test);
+        let clash: Vec<u64> = seeds.iter().copied().filter(|s| test.contains(s)).collect();
+        if let Some(first) = clash.first() {
+            return Err(format!(
+                "--seed/--episodes: {} of the generated seeds ({first}{}) are held-out test terrains of {name}; training data must never see them (pick seeds outside {}..={})",
+                clash.len(),
+                if clash.len() > 1 { ", ..." } else { "" },
+                test.iter().min().unwrap_or(first),
+                test.iter().max().unwrap_or(first),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// The terrains of generated seeds; on large slopes each seed takes the first slope draw that
+/// leaves a double support at every step, as `lgrhp terrain generate` does (seeds with none are
+/// skipped, with a line on stderr).
+fn generated_terrains(kind: GeneratorKind, seeds: &[u64]) -> Vec<(u64, TerrainFile)> {
+    let steps = kind.default_steps();
+    let model = lgrhp_ocp::robot::KinematicModel::talos();
+    seeds
+        .iter()
+        .filter_map(|&s| {
+            let draw = match kind {
+                GeneratorKind::LargeSlope => {
+                    match lgrhp_ocp::stance::first_possible_slope_draw(model, s, steps) {
+                        Some(d) => d,
+                        None => {
+                            eprintln!("lgrhp: seed {s}: no slope draw leaves a double support at every step; skipped");
+                            return None;
+                        }
+                    }
+                }
+                _ => 0,
+            };
+            Some((s, generate_file_with_draw(kind, s, steps, draw)))
+        })
+        .collect()
 }
 
 /// (seed, terrain) pairs, where they came from, and the suite's generator kind.
@@ -275,4 +330,27 @@ fn merge(args: &[String]) -> Result<(), String> {
         out.display()
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn generated_large_slopes_take_the_first_possible_draw_like_the_suite() {
+        // seed 1000's first three slope draws leave a step with no double support; the CS2
+        // manifest records draw 3 for it, and generated training terrains must agree
+        let man = Manifest::from_json(SHIPPED_SUITES[1].1).unwrap();
+        let got = generated_terrains(GeneratorKind::LargeSlope, &[1000, 1003]);
+        assert_eq!(got.len(), 2);
+        for (seed, file) in &got {
+            let suite = man.generate(*seed).unwrap();
+            assert_eq!(file.patches, suite.patches, "seed {seed}");
+            assert_eq!(file.generator, suite.generator, "seed {seed}");
+        }
+        assert_eq!(got[0].1.generator.as_ref().unwrap().slope_draw, Some(3));
+        assert_eq!(got[1].1.generator.as_ref().unwrap().slope_draw, None);
+        assert!(refuse_shipped_test_seeds(GeneratorKind::LargeSlope, &[5000, 5001]).is_ok());
+        assert!(refuse_shipped_test_seeds(GeneratorKind::Flat, &[1004]).is_ok());
+    }
 }

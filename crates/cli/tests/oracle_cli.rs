@@ -188,6 +188,29 @@ fn the_test_split_and_broken_models_are_refused() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("held out"));
 
+    // generated terrains whose seeds are test terrains of a shipped suite of the same kind
+    for (kind, seed, test_seed) in [("large-slope", "1000", "1004"), ("moderate", "7", "9")] {
+        let o = run(&[
+            "dataset",
+            "generate",
+            "--kind",
+            kind,
+            "--episodes",
+            "5",
+            "--seed",
+            seed,
+            "--out",
+            &out,
+        ]);
+        assert_eq!(o.status.code(), Some(2), "{kind} {seed}");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            err.contains("held-out test terrains") && err.contains(test_seed),
+            "{err}"
+        );
+        assert!(!d.join("x").exists(), "nothing written for a refused run");
+    }
+
     let bad_shard = run(&[
         "dataset",
         "generate",

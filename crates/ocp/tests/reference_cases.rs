@@ -248,17 +248,24 @@ fn with_settings(settings: lgrhp_sqp::SqpSettings) -> SolveOptions {
 }
 
 /// Clarabel's two LDLᵀ backends (faer's supernodal, the default, and QDLDL) solve the same
-/// QPs: the SQP takes the same path and ends at the same plan.
+/// QPs: the SQP takes the same path and ends at the same plan. (Without the active-set steps,
+/// which take a QP's exact solution where the interior point's differs from it along the
+/// corner-force redistributions the objective leaves nearly flat, so whether a step is
+/// predicted, and the plan along those directions, may differ with the backend.)
 #[test]
 fn seed0_n2_ldl_backends_agree() {
     use lgrhp_sqp::{QpLinearSolver, SqpSettings};
     let p = problem(2);
-    let faer = solve_with(&p, &SolveOptions::default(), "seed0_n2 faer");
+    let ip_only = SqpSettings {
+        active_set_steps: false,
+        ..SqpSettings::default()
+    };
+    let faer = solve_with(&p, &with_settings(ip_only.clone()), "seed0_n2 faer");
     let qdldl = solve_with(
         &p,
         &with_settings(SqpSettings {
             qp_linear_solver: QpLinearSolver::Qdldl,
-            ..SqpSettings::default()
+            ..ip_only
         }),
         "seed0_n2 qdldl",
     );
@@ -269,15 +276,54 @@ fn seed0_n2_ldl_backends_agree() {
         "the backends took different SQP paths"
     );
     assert_objectives_agree("faer against qdldl", &faer, &qdldl, 1e-7);
-    let dx = faer
-        .sqp
-        .x
-        .iter()
-        .zip(&qdldl.sqp.x)
-        .fold(0.0f64, |a, (u, v)| a.max((u - v).abs()));
-    // the corner forces are determined only up to redistributions the objective leaves
-    // nearly flat (units of 100 N): 1e-3 is 0.1 N, or 1 mm, or 1 mm/s
-    assert!(dx < 1e-3, "plans differ by {dx:.2e} in some variable");
+    // the motion agrees closely; the corner forces are determined only up to redistributions
+    // the objective leaves nearly flat, and the interior point lands on a point of that face
+    // which depends on the screened rows in each QP (the working set follows the steps, which
+    // the backends round differently), so their sums and moments match, not each corner
+    let (a, b) = (&faer.result.plan, &qdldl.result.plan);
+    let worst = |f: &dyn Fn(&lgrhp_ocp::io::PlanJson) -> Vec<f64>| {
+        f(a).iter()
+            .zip(f(b).iter())
+            .fold(0.0f64, |m, (u, v)| m.max((u - v).abs()))
+    };
+    let motion = worst(&|p| {
+        p.knots
+            .iter()
+            .flat_map(|k| k.com.iter().chain(&k.com_vel).copied().collect::<Vec<_>>())
+            .chain(p.durations.iter().copied())
+            .chain(p.landings.iter().flatten().copied())
+            .collect()
+    });
+    assert!(
+        motion < 1e-5,
+        "CoM, velocity, durations or landings differ by {motion:.2e}"
+    );
+    let momentum = worst(&|p| p.knots.iter().flat_map(|k| k.ang_mom).collect());
+    assert!(
+        momentum < 1e-4,
+        "angular momentum differs by {momentum:.2e}"
+    );
+    let total_force = worst(&|p| {
+        p.knots
+            .iter()
+            .flat_map(|k| {
+                let mut s = [0.0; 3];
+                for f in k.forces.left.iter().chain(&k.forces.right) {
+                    for (sk, fk) in s.iter_mut().zip(f) {
+                        *sk += fk;
+                    }
+                }
+                s
+            })
+            .collect()
+    });
+    eprintln!(
+        "backends: motion {motion:.2e}, momentum {momentum:.2e}, total force {total_force:.2e}"
+    );
+    assert!(
+        total_force < 1e-2,
+        "total contact force differs by {total_force:.2e} N"
+    );
 }
 
 /// The neighbouring n = 4 problem of the cycle bench: its first full step is rejected for the
@@ -359,6 +405,47 @@ fn seed0_n4_warm_active_set_corrections_save_interior_point_iterations() {
             "{tag}: {} interior-point iterations with active-set corrections, {} without",
             qp_iterations(&cheap),
             qp_iterations(&full)
+        );
+    }
+}
+
+/// Cycles 2 and 3 of a long-n4 walk on the demo terrain `terrains/demo/moderate.json`
+/// (warm-started from the plan of two cycles before, as the receding-horizon loop does): the
+/// active-set steps (each QP first solved on the last step's active set and taken only if it is
+/// the QP's solution) reach the same plan with fewer interior-point iterations.
+#[test]
+fn receding_horizon_warm_starts_active_set_steps_save_interior_point_iterations() {
+    use lgrhp_sqp::SqpSettings;
+    let qp_iterations =
+        |s: &CycleSolution| s.result.solver.as_ref().expect("solver info").qp_iterations;
+    for cycle in [2, 3] {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!(
+            "../../examples/long-n4-moderate-seed1-cycle{cycle}.problem.json"
+        ));
+        let p: CycleProblemJson = serde_json::from_value(read_json(&path)).unwrap();
+        assert!(
+            p.warm_start.is_some(),
+            "{}: a warm-started cycle",
+            path.display()
+        );
+        let tag = format!("long-n4 cycle {cycle}");
+        let steps = solve_with(&p, &SolveOptions::default(), &tag);
+        let ip = solve_with(
+            &p,
+            &with_settings(SqpSettings {
+                active_set_steps: false,
+                ..SqpSettings::default()
+            }),
+            &tag,
+        );
+        assert_converged_and_checked(&format!("{tag}, active-set steps"), &p, &steps);
+        assert_converged_and_checked(&format!("{tag}, interior-point steps"), &p, &ip);
+        assert_objectives_agree(&format!("{tag}: steps against IP"), &steps, &ip, 1e-6);
+        assert!(
+            4 * qp_iterations(&steps) < 3 * qp_iterations(&ip),
+            "{tag}: {} interior-point iterations with active-set steps, {} without",
+            qp_iterations(&steps),
+            qp_iterations(&ip)
         );
     }
 }

@@ -35,6 +35,11 @@ pub struct SqpSettings {
     /// full interior-point QP. The result passes the same test as the QP's, which remains the
     /// fallback.
     pub active_set_corrections: bool,
+    /// Solve each QP step first on the last step's active set (an equality QP, one linear
+    /// solve), and take it if it is the QP's solution: every other row and bound holds at it
+    /// and every active multiplier has its inequality's sign (a few rounds fixing the set);
+    /// otherwise the interior-point QP. Not with a trust region or in elastic mode.
+    pub active_set_steps: bool,
     /// After a step the line search cut below 0.1, bound the next steps componentwise by
     /// twice the accepted step (doubling after full steps, dropped after four of them): the
     /// QP then stops proposing long moves along directions where the model is flat.
@@ -144,6 +149,7 @@ impl SqpSettings {
             corrections: true,
             second_order_correction: true,
             active_set_corrections: true,
+            active_set_steps: true,
             trust_region: true,
             second_order_correction_from: 0,
             safeguards_from: 12,

@@ -421,6 +421,10 @@ pub(crate) fn clip_psd(b: &DMatrix<f64>) -> DMatrix<f64> {
     out
 }
 
+/// Largest violation of a screened row (or bound) by a QP step that is accepted without solving
+/// the QP again with the row in it; the row joins the working set for the next iteration.
+const SCREEN_RESOLVE_TOL: f64 = 1e-4;
+
 /// Which rows go into the QP.
 struct WorkingSet {
     include: Vec<bool>,
@@ -647,14 +651,21 @@ fn solve_qp<P: Nlp>(
             QpOutcome::Failed => return QpResult::Failed(sol.status_text),
         }
         let dx: Vec<f64> = sol.x[..n].to_vec();
-        // check every screened row and bound at the linearised point
+        // check every screened row and bound at the linearised point: a violated one goes in,
+        // and with it every screened row the step brings within its margin (the next QP would
+        // likely violate those: one round instead of two)
         let mut added = false;
+        let mut near: Vec<usize> = Vec::new();
+        let mut worst_added = 0.0f64;
         for i in 0..st.m {
             if st.row_cone[i] == Cone::Nonnegative && !ws.include[i] {
                 let lin = ev.rows[i] + jac_rows[i].iter().map(|&(c, v)| v * dx[c]).sum::<f64>();
                 if lin < 0.0 {
                     ws.include[i] = true;
                     added = true;
+                    worst_added = worst_added.min(lin);
+                } else if lin <= st.row_margin[i].unwrap_or(0.0) {
+                    near.push(i);
                 }
             }
         }
@@ -663,14 +674,24 @@ fn solve_qp<P: Nlp>(
             if !ws.bound_hi[j] && xn > hi[j] {
                 ws.bound_hi[j] = true;
                 added = true;
+                worst_added = worst_added.min(hi[j] - xn);
             }
             if !ws.bound_lo[j] && xn < lo[j] {
                 ws.bound_lo[j] = true;
                 added = true;
+                worst_added = worst_added.min(xn - lo[j]);
             }
         }
-        if added && round < settings.max_screen_rounds {
-            continue;
+        if worst_added >= -SCREEN_RESOLVE_TOL {
+            added = false;
+        }
+        if added && std::env::var_os("LGRHP_SQP_DEBUG").is_some() {
+            eprintln!("  screening: worst violated screened row {worst_added:.2e}");
+        }
+        if added {
+            for i in near {
+                ws.include[i] = true;
+            }
         }
         let mut z = vec![0.0; st.m];
         for &(r, i) in &row_of {
@@ -685,7 +706,7 @@ fn solve_qp<P: Nlp>(
             }
         }
         let relaxation = elastic_vars.iter().map(|&t| sol.x[t].max(0.0)).sum();
-        return QpResult::Step(QpStep {
+        let step = QpStep {
             dx,
             z,
             zb,
@@ -695,7 +716,48 @@ fn solve_qp<P: Nlp>(
             iterations: total_iters,
             rounds: round,
             elastic: elastic_price.is_some(),
-        });
+        };
+        if added && round < settings.max_screen_rounds {
+            // before solving the larger QP again: its solution is likely this one's active set
+            // and the rows this step violates, as equalities (a linear solve, checked against
+            // every row; see predicted_step)
+            if settings.active_set_steps
+                && elastic_price.is_none()
+                && !feasibility_only
+                && trust.is_none()
+            {
+                let mut active = ActiveSet::of_step(p, st, ev, x, jac_rows, &step);
+                for i in 0..st.m {
+                    if st.row_cone[i] == Cone::Nonnegative && !active.rows[i] {
+                        let lin = ev.rows[i]
+                            + jac_rows[i]
+                                .iter()
+                                .map(|&(c, v)| v * step.dx[c])
+                                .sum::<f64>();
+                        active.rows[i] = lin < 0.0;
+                    }
+                }
+                for j in 0..n {
+                    let xn = x[j] + step.dx[j];
+                    active.hi[j] |= xn > hi[j];
+                    active.lo[j] |= !active.hi[j] && xn < lo[j];
+                }
+                let mut its = 0u64;
+                let predicted =
+                    predicted_step(p, st, ev, x, hm, &mut active, jac_rows, settings, &mut its);
+                total_iters += its as u32;
+                if let Some(mut s) = predicted {
+                    for i in 0..st.m {
+                        ws.include[i] |= active.rows[i];
+                    }
+                    s.iterations = total_iters;
+                    s.rounds = round + 1;
+                    return QpResult::Step(s);
+                }
+            }
+            continue;
+        }
+        return QpResult::Step(step);
     }
     QpResult::Failed("screening did not settle".into())
 }
@@ -776,8 +838,35 @@ fn solve_active_qp<P: Nlp>(
     hm: &HessianModel,
     active: &ActiveSet,
     jac_rows: &[Vec<(usize, f64)>],
-    settings: &SqpSettings,
 ) -> Option<(Vec<f64>, u32)> {
+    equality_qp(p, st, rows_at_x, x, hm, active, jac_rows, None).map(|s| (s.dx, s.iterations))
+}
+
+/// The solution of an equality-constrained QP over an active set, with the multipliers of its
+/// rows (indexed by NLP row; 0 off the active set) and bounds (as in [`QpStep::zb`]).
+struct EqualityQpSolution {
+    dx: Vec<f64>,
+    z: Vec<f64>,
+    zb: Vec<f64>,
+    rows: usize,
+    iterations: u32,
+}
+
+/// `min ½ dᵀHd + gᵀd` (g = `gradient`, or 0) s.t. `rows_i + J_i d = 0` on the equality rows
+/// and the active rows, and the active bounds held where they are. The multipliers follow the
+/// sign convention of [`solve_qp`]'s: a row's or an upper bound's multiplier is ≥ 0 at a
+/// solution of the inequality QP, a lower bound's ≤ 0 (in `zb`).
+#[allow(clippy::too_many_arguments)]
+fn equality_qp<P: Nlp>(
+    p: &P,
+    st: &Structure,
+    rows_at_x: &[f64],
+    x: &[f64],
+    hm: &HessianModel,
+    active: &ActiveSet,
+    jac_rows: &[Vec<(usize, f64)>],
+    gradient: Option<&[f64]>,
+) -> Option<EqualityQpSolution> {
     if !st.soc_blocks.is_empty() {
         return None;
     }
@@ -787,38 +876,161 @@ fn solve_active_qp<P: Nlp>(
     qp.p_rows.extend_from_slice(&hm.rows);
     qp.p_cols.extend_from_slice(&hm.cols);
     qp.p_vals.extend_from_slice(&hm.vals);
-    let mut rows = 0;
+    if let Some(g) = gradient {
+        qp.q.copy_from_slice(g);
+    }
+    let mut row_of: Vec<(usize, usize)> = Vec::new(); // (qp row, nlp row)
     for i in 0..st.m {
         if st.row_cone[i] == Cone::Zero || active.rows[i] {
             let entries: Vec<(usize, f64)> = jac_rows[i].iter().map(|&(c, v)| (c, -v)).collect();
-            qp.push_row(entries, rows_at_x[i]);
-            rows += 1;
+            let r = qp.push_row(entries, rows_at_x[i]);
+            row_of.push((r, i));
         }
     }
+    let mut bound_of: Vec<(usize, usize)> = Vec::new(); // (qp row, variable)
     for j in 0..n {
         // an active bound is kept where it is (d_j = bound − x_j)
         if active.hi[j] {
-            qp.push_row([(j, 1.0)], hi[j] - x[j]);
-            rows += 1;
+            bound_of.push((qp.push_row([(j, 1.0)], hi[j] - x[j]), j));
         } else if active.lo[j] {
-            qp.push_row([(j, 1.0)], lo[j] - x[j]);
-            rows += 1;
+            bound_of.push((qp.push_row([(j, 1.0)], lo[j] - x[j]), j));
         }
     }
+    let rows = row_of.len() + bound_of.len();
     qp.push_cone(QpCone::Zero(rows));
-    let sol = qp.solve(
-        settings.qp_max_iterations,
-        settings.qp_tol,
-        settings.qp_refinement_steps,
-        settings.qp_linear_solver,
-    );
+    let sol = qp.solve_equality();
     if std::env::var_os("LGRHP_SQP_DEBUG").is_some() {
         eprintln!(
-            "  qp: {} interior-point iterations, {} ({} vars, {} equality rows, active-set projection)",
-            sol.iterations, sol.status_text, n, rows
+            "  qp: {} interior-point iterations, {} ({} vars, {} equality rows, active-set {})",
+            sol.iterations,
+            sol.status_text,
+            n,
+            rows,
+            if gradient.is_some() {
+                "step"
+            } else {
+                "projection"
+            }
         );
     }
-    (sol.outcome == QpOutcome::Solved).then(|| (sol.x[..n].to_vec(), sol.iterations))
+    if sol.outcome != QpOutcome::Solved {
+        return None;
+    }
+    let mut z = vec![0.0; st.m];
+    for &(r, i) in &row_of {
+        z[i] = sol.z[r];
+    }
+    let mut zb = vec![0.0; n];
+    for &(r, j) in &bound_of {
+        zb[j] = sol.z[r];
+    }
+    Some(EqualityQpSolution {
+        dx: sol.x[..n].to_vec(),
+        z,
+        zb,
+        rows,
+        iterations: sol.iterations,
+    })
+}
+
+/// The QP step solved on a predicted active set (the last step's): the equality QP over it,
+/// accepted as the QP's solution only if it is one, i.e. every inequality row and bound off
+/// the set holds at the step (to `tol`) and every multiplier on it has the sign of an
+/// inequality's (to `tol` relative to the largest); a convex QP's KKT conditions are then met.
+/// A few rounds add the violated rows and drop the wrong-signed ones; `None` sends the
+/// iteration to the interior-point QP. The set is updated to the one of the accepted step.
+#[allow(clippy::too_many_arguments)]
+fn predicted_step<P: Nlp>(
+    p: &P,
+    st: &Structure,
+    ev: &Evaluation,
+    x: &[f64],
+    hm: &HessianModel,
+    active: &mut ActiveSet,
+    jac_rows: &[Vec<(usize, f64)>],
+    settings: &SqpSettings,
+    qp_iterations: &mut u64,
+) -> Option<QpStep> {
+    let (lo, hi) = p.bounds();
+    let n = st.n;
+    let tol = ACTIVE_SET_STEP_TOL.min(10.0 * settings.qp_tol);
+    for round in 0..ACTIVE_SET_STEP_ROUNDS {
+        let sol = equality_qp(p, st, &ev.rows, x, hm, active, jac_rows, Some(&ev.gradient))?;
+        *qp_iterations += u64::from(sol.iterations);
+        let zmax = inf_norm(&sol.z).max(inf_norm(&sol.zb)).max(1.0);
+        let mut changed = false;
+        let (mut added_rows, mut dropped_rows) = (0usize, 0usize);
+        let mut worst_lin = 0.0f64;
+        for i in 0..st.m {
+            if st.row_cone[i] != Cone::Nonnegative {
+                continue;
+            }
+            if active.rows[i] {
+                if sol.z[i] < -tol * zmax {
+                    active.rows[i] = false;
+                    changed = true;
+                    dropped_rows += 1;
+                }
+            } else {
+                let lin = ev.rows[i] + jac_rows[i].iter().map(|&(c, v)| v * sol.dx[c]).sum::<f64>();
+                if lin < -tol {
+                    active.rows[i] = true;
+                    changed = true;
+                    added_rows += 1;
+                    worst_lin = worst_lin.min(lin);
+                }
+            }
+        }
+        let mut bounds_changed = 0usize;
+        for j in 0..n {
+            let xn = x[j] + sol.dx[j];
+            if active.hi[j] {
+                if sol.zb[j] < -tol * zmax {
+                    active.hi[j] = false;
+                    changed = true;
+                    bounds_changed += 1;
+                }
+            } else if active.lo[j] {
+                if sol.zb[j] > tol * zmax {
+                    active.lo[j] = false;
+                    changed = true;
+                    bounds_changed += 1;
+                }
+            } else if xn > hi[j] + tol {
+                active.hi[j] = true;
+                changed = true;
+                bounds_changed += 1;
+            } else if xn < lo[j] - tol {
+                active.lo[j] = true;
+                changed = true;
+                bounds_changed += 1;
+            }
+        }
+        if std::env::var_os("LGRHP_SQP_DEBUG").is_some() {
+            eprintln!(
+                "  active-set step round {round}: {added_rows} rows added (worst {worst_lin:.1e}), {dropped_rows} dropped, {bounds_changed} bounds changed"
+            );
+        }
+        if added_rows + dropped_rows + bounds_changed > ACTIVE_SET_STEP_MAX_CHANGES {
+            // far from the QP's set (typically the corner forces, which the objective leaves
+            // almost free, redistributed across the friction pyramids): the interior point
+            return None;
+        }
+        if !changed {
+            return Some(QpStep {
+                dx: sol.dx,
+                z: sol.z,
+                zb: sol.zb,
+                relaxation: 0.0,
+                rows: sol.rows,
+                vars: n,
+                iterations: 0, // counted above, round by round
+                rounds: round,
+                elastic: false,
+            });
+        }
+    }
+    None
 }
 
 /// Consecutive elastic iterations over which a stalled violation means local infeasibility.
@@ -845,8 +1057,18 @@ fn elastic_stalled(thetas: &[f64], elastic_run: usize, tol_primal: f64) -> bool 
 /// violation (above it, it must cut it tenfold; see the line search).
 const ACTIVE_SET_NEAR_FEASIBLE: f64 = 1e-3;
 
-/// Projections onto a growing active set tried per correction or polish.
+/// Projections onto a growing active set tried per correction or polish, and equality QPs
+/// tried per predicted step.
 const ACTIVE_SET_ROUNDS: usize = 3;
+
+/// Equality QPs tried per predicted step ([`predicted_step`]).
+const ACTIVE_SET_STEP_ROUNDS: usize = 6;
+
+/// Changes of the set in one round beyond which a predicted step is abandoned.
+const ACTIVE_SET_STEP_MAX_CHANGES: usize = 150;
+
+/// Feasibility and multiplier-sign tolerance of a predicted step ([`predicted_step`]).
+const ACTIVE_SET_STEP_TOL: f64 = 1e-7;
 
 /// Feasibility polishes tried per solve (see the main loop).
 const MAX_POLISH_ATTEMPTS: usize = 3;
@@ -1019,7 +1241,7 @@ pub fn solve<P: Nlp>(
             }) {
                 for _round in 0..ACTIVE_SET_ROUNDS {
                     let Some((dx, it)) =
-                        solve_active_qp(p, &st, &ev.rows, &x, &hm, active, &jac_rows, settings)
+                        solve_active_qp(p, &st, &ev.rows, &x, &hm, active, &jac_rows)
                     else {
                         break;
                     };
@@ -1094,20 +1316,45 @@ pub fn solve<P: Nlp>(
         } else {
             settings.qp_tol
         };
-        let mut step = match solve_qp(
-            p,
-            &st,
-            &ev,
-            &x,
-            &hm,
-            &mut ws,
-            settings,
-            None,
-            &jac_rows,
-            qp_tol,
-            false,
-            trust.as_deref(),
-        ) {
+        // the QP step solved on the last step's active set, if it is the QP's solution
+        let mut predicted_set = None;
+        if settings.active_set_steps && trust.is_none() && elastic_run == 0 {
+            if let Some(mut active) = last_active.clone() {
+                if let Some(s) = predicted_step(
+                    p,
+                    &st,
+                    &ev,
+                    &x,
+                    &hm,
+                    &mut active,
+                    &jac_rows,
+                    settings,
+                    &mut qp_iterations,
+                ) {
+                    predicted_set = Some((s, active));
+                }
+            }
+        }
+        let prediction = predicted_set.as_ref().map(|(_, a)| a.clone());
+        let mut step = match predicted_set
+            .map(|(s, _)| s)
+            .map(QpResult::Step)
+            .unwrap_or_else(|| {
+                solve_qp(
+                    p,
+                    &st,
+                    &ev,
+                    &x,
+                    &hm,
+                    &mut ws,
+                    settings,
+                    None,
+                    &jac_rows,
+                    qp_tol,
+                    false,
+                    trust.as_deref(),
+                )
+            }) {
             QpResult::Infeasible if trust.is_some() => {
                 // the box cuts off every feasible step: the next QP without it
                 trust = None;
@@ -1164,10 +1411,22 @@ pub fn solve<P: Nlp>(
             break;
         };
         // (only where the active-set corrections may use it: it costs a pass over every row)
-        last_active = (!step.elastic
-            && settings.active_set_corrections
-            && iterations < settings.safeguards_from)
-            .then(|| ActiveSet::of_step(p, &st, &ev, &x, &jac_rows, &step));
+        last_active = if let Some(active) = prediction {
+            // the rows the prediction found active join the working set of the next QPs
+            for i in 0..m {
+                ws.include[i] |= active.rows[i];
+            }
+            for j in 0..n {
+                ws.bound_hi[j] |= active.hi[j];
+                ws.bound_lo[j] |= active.lo[j];
+            }
+            Some(active)
+        } else {
+            (!step.elastic
+                && (settings.active_set_steps
+                    || (settings.active_set_corrections && iterations < settings.safeguards_from)))
+                .then(|| ActiveSet::of_step(p, &st, &ev, &x, &jac_rows, &step))
+        };
         if step.elastic {
             elastic_thetas.push(k.theta1);
         } else {
@@ -1367,16 +1626,9 @@ pub fn solve<P: Nlp>(
                     trial_rows.copy_from_slice(&trial.rows);
                     let mut active = active.clone();
                     for _round in 0..ACTIVE_SET_ROUNDS {
-                        let Some((c, it)) = solve_active_qp(
-                            p,
-                            &st,
-                            &trial_rows,
-                            &xt,
-                            &hm,
-                            &active,
-                            &jac_rows,
-                            settings,
-                        ) else {
+                        let Some((c, it)) =
+                            solve_active_qp(p, &st, &trial_rows, &xt, &hm, &active, &jac_rows)
+                        else {
                             break;
                         };
                         qp_iterations += u64::from(it);
