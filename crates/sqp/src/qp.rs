@@ -168,6 +168,48 @@ impl Qp {
     }
 }
 
+/// How much more fill than with a fresh AMD ordering a reused ordering may cause.
+const ORDERING_FILL_LIMIT: f64 = 1.25;
+
+/// The elimination order of the last equality QP's KKT matrix, by node label (a variable, or a
+/// constraint row named by the caller), reused for the next equality QP: consecutive ones of a
+/// solve differ in a few rows, and the AMD ordering is about half the cost of a factorisation
+/// at n = 4. Nodes new to the set go last; a reused order that causes more than
+/// [`ORDERING_FILL_LIMIT`] times the fill of the last fresh one is replaced by a fresh one.
+#[derive(Default)]
+pub(crate) struct EqualityOrdering {
+    /// labels in elimination order
+    order: Vec<usize>,
+    /// nnz(L) with the last fresh AMD ordering
+    fresh_nnz: usize,
+}
+
+impl EqualityOrdering {
+    /// The cached order restricted to `labels` (node k has label `labels[k]`), the nodes it
+    /// does not know appended; `None` without a cached order.
+    fn order_for(&self, labels: &[usize]) -> Option<Vec<usize>> {
+        if self.order.is_empty() {
+            return None;
+        }
+        let space = labels.iter().chain(&self.order).max().map_or(0, |&l| l + 1);
+        let mut node_of = vec![usize::MAX; space];
+        for (k, &l) in labels.iter().enumerate() {
+            node_of[l] = k;
+        }
+        let mut placed = vec![false; labels.len()];
+        let mut perm = Vec::with_capacity(labels.len());
+        for &l in &self.order {
+            let k = node_of[l];
+            if k != usize::MAX && !placed[k] {
+                placed[k] = true;
+                perm.push(k);
+            }
+        }
+        perm.extend((0..labels.len()).filter(|&k| !placed[k]));
+        Some(perm)
+    }
+}
+
 /// Primal regularisation of the equality QP's KKT matrix (on top of the Hessian model's own).
 const EQ_DELTA: f64 = 1e-9;
 /// Dual regularisation (the −εI block) of the equality QP's KKT matrix.
@@ -184,7 +226,10 @@ impl Qp {
     /// Clarabel's convention (`P x + q + Aᵀ z = 0`), so the result stands in for
     /// [`Qp::solve`]'s. An inconsistent or (numerically) rank-deficient set of rows leaves a
     /// residual and is reported as infeasible.
-    pub fn solve_equality(&self) -> QpSolution {
+    pub fn solve_equality(
+        &self,
+        ordering: Option<(&[usize], &mut EqualityOrdering)>,
+    ) -> QpSolution {
         let (n, m) = (self.n, self.b.len());
         if self.cones.iter().any(|c| !matches!(c, QpCone::Zero(_))) {
             return failed(n, m, "solve_equality: the QP has inequality rows".into());
@@ -211,16 +256,48 @@ impl Qp {
             ci.push(j);
             vi.push(if j < n { EQ_DELTA } else { -EQ_EPS });
         }
-        let k = CscMatrix::new_from_triplets(dim, dim, ri, ci, vi);
+        let k = csc_from_triplets(dim, &ri, &ci, &vi);
+        let t_csc = t0.elapsed().as_secs_f64() * 1e3;
         let mut signs = vec![1i8; dim];
         signs[n..].fill(-1);
-        let settings = QDLDLSettingsBuilder::default().Dsigns(signs).build();
-        let Ok(settings) = settings else {
-            return failed(n, m, "QDLDL settings rejected".into());
+        let factorise = |perm: Option<Vec<usize>>| {
+            let mut b = QDLDLSettingsBuilder::default();
+            b.Dsigns(signs.clone());
+            if let Some(p) = perm {
+                b.perm(p);
+            }
+            let settings = b
+                .build()
+                .map_err(|e| format!("QDLDL settings rejected: {e}"))?;
+            QDLDLFactorisation::new(&k, Some(settings))
+                .map_err(|e| format!("LDL factorisation failed: {e:?}"))
         };
-        let mut ldl = match QDLDLFactorisation::new(&k, Some(settings)) {
-            Ok(f) => f,
-            Err(e) => return failed(n, m, format!("LDL factorisation failed: {e:?}")),
+        let mut ldl = match ordering {
+            Some((labels, cache)) if labels.len() == dim => {
+                let reused = cache.order_for(labels);
+                let mut f = match factorise(reused.clone()) {
+                    Ok(f) => f,
+                    Err(e) => return failed(n, m, e),
+                };
+                if reused.is_some()
+                    && f.L.nnz() as f64 > ORDERING_FILL_LIMIT * cache.fresh_nnz as f64
+                {
+                    // the set moved too far from the one the order was made for: a fresh AMD
+                    f = match factorise(None) {
+                        Ok(f) => f,
+                        Err(e) => return failed(n, m, e),
+                    };
+                    cache.fresh_nnz = f.L.nnz();
+                } else if reused.is_none() {
+                    cache.fresh_nnz = f.L.nnz();
+                }
+                cache.order = f.perm.iter().map(|&i| labels[i]).collect();
+                f
+            }
+            _ => match factorise(None) {
+                Ok(f) => f,
+                Err(e) => return failed(n, m, e),
+            },
         };
         let t_factor = t0.elapsed().as_secs_f64() * 1e3;
         let mut rhs: Vec<f64> = self.q.iter().map(|v| -v).collect();
@@ -271,12 +348,50 @@ impl Qp {
             z: sol[n..].to_vec(),
             iterations: 0,
             status_text: format!(
-                "Direct (KKT residual {worst:.1e}, {:.2} ms, {t_factor:.2} ms to factorise, nnz(L) {})",
+                "Direct (KKT residual {worst:.1e}, {:.2} ms, {t_factor:.2} ms to factorise ({t_csc:.2} of it assembling), nnz(L) {})",
                 t0.elapsed().as_secs_f64() * 1e3,
                 ldl.L.nnz()
             ),
         }
     }
+}
+
+/// A square CSC matrix from triplets, duplicates summed: a counting sort by column, then each
+/// (short) column sorted by row. Several times faster than Clarabel's general
+/// `new_from_triplets` on the equality QPs' KKT matrices, where assembly was a third of the work.
+fn csc_from_triplets(dim: usize, ri: &[usize], ci: &[usize], vi: &[f64]) -> CscMatrix<f64> {
+    let mut start = vec![0usize; dim + 1];
+    for &c in ci {
+        start[c + 1] += 1;
+    }
+    for c in 0..dim {
+        start[c + 1] += start[c];
+    }
+    let mut next = start.clone();
+    let mut entries = vec![(0usize, 0.0f64); vi.len()];
+    for k in 0..vi.len() {
+        let c = ci[k];
+        entries[next[c]] = (ri[k], vi[k]);
+        next[c] += 1;
+    }
+    let mut colptr = Vec::with_capacity(dim + 1);
+    let mut rowval = Vec::with_capacity(vi.len());
+    let mut nzval = Vec::with_capacity(vi.len());
+    colptr.push(0);
+    for c in 0..dim {
+        let col = &mut entries[start[c]..start[c + 1]];
+        col.sort_unstable_by_key(|e| e.0);
+        for &(r, v) in col.iter() {
+            if rowval.len() > colptr[c] && rowval.last() == Some(&r) {
+                *nzval.last_mut().expect("an entry") += v;
+            } else {
+                rowval.push(r);
+                nzval.push(v);
+            }
+        }
+        colptr.push(rowval.len());
+    }
+    CscMatrix::new(dim, dim, colptr, rowval, nzval)
 }
 
 fn failed(n: usize, m: usize, text: String) -> QpSolution {
@@ -311,7 +426,7 @@ mod tests {
     #[test]
     fn the_direct_equality_solve_matches_clarabel_and_its_kkt_conditions() {
         let qp = small();
-        let direct = qp.solve_equality();
+        let direct = qp.solve_equality(None);
         let ip = qp.clone().solve(100, 1e-10, 5, QpLinearSolver::Qdldl);
         assert_eq!(direct.outcome, QpOutcome::Solved, "{}", direct.status_text);
         assert_eq!(ip.outcome, QpOutcome::Solved);
@@ -334,22 +449,35 @@ mod tests {
     }
 
     #[test]
+    fn triplets_become_the_same_csc_matrix_as_clarabels() {
+        let ri = [0, 2, 1, 0, 2, 0, 1];
+        let ci = [0, 2, 1, 2, 2, 0, 2];
+        let vi = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0];
+        let ours = csc_from_triplets(3, &ri, &ci, &vi);
+        let theirs = CscMatrix::new_from_triplets(3, 3, ri.to_vec(), ci.to_vec(), vi.to_vec());
+        assert_eq!(ours.colptr, theirs.colptr);
+        assert_eq!(ours.rowval, theirs.rowval);
+        assert_eq!(ours.nzval, theirs.nzval);
+        assert_eq!(ours.nzval, vec![7.0, 3.0, 4.0, 7.0, 7.0]);
+    }
+
+    #[test]
     fn inconsistent_or_inequality_rows_are_not_solved_directly() {
         let mut qp = small();
         // x0 − x2 = 0.7 contradicts x0 − x2 = 0.5
         qp.push_row([(0, 1.0), (2, -1.0)], 0.7);
         qp.push_cone(QpCone::Zero(1));
-        assert_eq!(qp.solve_equality().outcome, QpOutcome::Infeasible);
+        assert_eq!(qp.solve_equality(None).outcome, QpOutcome::Infeasible);
         // a consistent duplicate row is solved (the regularisation spreads its multiplier)
         let mut dup = small();
         dup.push_row([(0, 1.0), (2, -1.0)], 0.5);
         dup.push_cone(QpCone::Zero(1));
-        let s = dup.solve_equality();
+        let s = dup.solve_equality(None);
         assert_eq!(s.outcome, QpOutcome::Solved, "{}", s.status_text);
         assert!((s.x[0] - s.x[2] - 0.5).abs() < 1e-8);
         let mut ineq = small();
         ineq.push_row([(1, 1.0)], 2.0);
         ineq.push_cone(QpCone::Nonneg(1));
-        assert_eq!(ineq.solve_equality().outcome, QpOutcome::Failed);
+        assert_eq!(ineq.solve_equality(None).outcome, QpOutcome::Failed);
     }
 }

@@ -5,7 +5,7 @@ use std::time::Instant;
 use nalgebra::{DMatrix, SymmetricEigen};
 use serde::Serialize;
 
-use crate::qp::{Qp, QpCone, QpOutcome};
+use crate::qp::{EqualityOrdering, Qp, QpCone, QpOutcome};
 use crate::{Cone, Evaluation, Nlp, SqpSettings, SqpSettingsError};
 
 /// How a solve ended. Every variant is an outcome, not an error.
@@ -125,6 +125,8 @@ struct Structure {
     row_block: Vec<usize>,
     /// per SOC block: (start, len)
     soc_blocks: Vec<(usize, usize)>,
+    /// the elimination order of the last equality QP (`equality_qp`), for the next one
+    ordering: std::cell::RefCell<EqualityOrdering>,
 }
 
 fn structure<P: Nlp>(p: &P) -> Result<Structure, SqpError> {
@@ -209,6 +211,7 @@ fn structure<P: Nlp>(p: &P) -> Result<Structure, SqpError> {
         row_margin,
         row_block,
         soc_blocks,
+        ordering: Default::default(),
     })
 }
 
@@ -898,7 +901,12 @@ fn equality_qp<P: Nlp>(
     }
     let rows = row_of.len() + bound_of.len();
     qp.push_cone(QpCone::Zero(rows));
-    let sol = qp.solve_equality();
+    // node labels for the ordering cache: variable j is j, NLP row i is n + i, bound j n + m + j
+    let labels: Vec<usize> = (0..n)
+        .chain(row_of.iter().map(|&(_, i)| n + i))
+        .chain(bound_of.iter().map(|&(_, j)| n + st.m + j))
+        .collect();
+    let sol = qp.solve_equality(Some((&labels, &mut st.ordering.borrow_mut())));
     if std::env::var_os("LGRHP_SQP_DEBUG").is_some() {
         eprintln!(
             "  qp: {} interior-point iterations, {} ({} vars, {} equality rows, active-set {})",
