@@ -58,7 +58,7 @@ fn landing_guess(patch: &Patch, foot: Foot) -> Vector3<f64> {
 pub fn cold_guess(nlp: &CycleNlp) -> Vec<f64> {
     let l = &nlp.layout;
     let spec = &nlp.spec;
-    let (lo, hi) = nlp_bounds(nlp);
+    let (lob, hib) = nlp_bounds(nlp);
     let mut x = vec![0.0; l.num_vars];
     for i in 0..l.num_steps() {
         let p = match (&spec.local_objective, i) {
@@ -69,9 +69,11 @@ pub fn cold_guess(nlp: &CycleNlp) -> Vec<f64> {
     }
     for j in 0..3 * l.num_steps() {
         let d = l.duration(j);
+        // the predicted duration, inside the phase's bounds (with the phase limits a too-short
+        // or negative prediction has the limits as its bounds)
         x[d] = match &spec.local_objective {
-            Some(lo) => lo.durations[j],
-            None => 0.5 * (lo[d] + hi[d]),
+            Some(obj) => obj.durations[j].clamp(lob[d], hib[d]),
+            None => 0.5 * (lob[d] + hib[d]),
         };
     }
     // CoM keyframes at phase boundaries: over the support

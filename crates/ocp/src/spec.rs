@@ -183,14 +183,17 @@ impl CycleSpec {
                         format!("is {slack}; it must lie in [0, 1]"),
                     ));
                 }
+                let phase_limits = lo.phase_limits.unwrap_or(false);
                 for (i, d) in lo.durations.iter().enumerate() {
-                    if !(d.is_finite() && *d > 0.0 && *d <= TS_MAX_LEVEL1) {
+                    // with the phase limits a prediction at or below 0 is usable: its bounds
+                    // are the phase's limits (lg_duration_bounds)
+                    if !(d.is_finite() && (*d > 0.0 || phase_limits) && *d <= TS_MAX_LEVEL1) {
                         return Err(err(
                             format!("local_objective.durations[{i}]"),
-                            format!("is {d}; a predicted phase duration must lie in (0, {TS_MAX_LEVEL1}] s"),
+                            format!("is {d}; a predicted phase duration must lie in (0, {TS_MAX_LEVEL1}] s (or be at most {TS_MAX_LEVEL1} s with phase_limits)"),
                         ));
                     }
-                    if !lg_duration_usable(i, *d, slack, lo.phase_limits.unwrap_or(false)) {
+                    if !lg_duration_usable(i, *d, slack, phase_limits) {
                         return Err(err(
                             format!("local_objective.durations[{i}]"),
                             format!(

@@ -167,28 +167,52 @@ fn an_unusable_prediction_is_a_failed_cycle_not_an_aborted_episode() {
     }
 }
 
-/// With the phase limits the same too-short prediction is usable: its bounds fall back to the
-/// phase's limits, so the cycle is planned.
+/// With the phase limits the same too-short prediction is usable, and so are a zero and a
+/// negative one (the oracle's output for 1014 in a CS2 evaluation, −0.136 s): their bounds fall
+/// back to the phase's limits, so the cycle is planned. A NaN is never usable.
 #[test]
 fn a_too_short_prediction_is_clamped_by_the_phase_limits() {
-    let mut cfg = EpisodeConfig::long(1, 1);
-    cfg.method = lgrhp_rhp::Method::LgRhp {
-        oracle: "fixed-swing".into(),
-        slack: None,
-    };
-    cfg.phase_limits = true;
-    let mut ep = Episode::with_oracle(
-        terrain("flat.json"),
-        cfg,
-        Some(std::sync::Arc::new(FixedSwing(0.0015))),
-    )
-    .unwrap();
-    ep.run(None, |_| {}).unwrap();
-    let rec = ep.record();
-    assert_eq!(rec.cycles.len(), 1);
-    assert_ne!(rec.cycles[0].result.status, "invalid_prediction");
-    let d = &rec.cycles[0].result.plan.durations;
-    assert!((0.7 - 1e-9..=1.2 + 1e-9).contains(&d[1]), "swing {}", d[1]);
+    for swing in [0.0015, 0.0, -0.1] {
+        let mut cfg = EpisodeConfig::long(1, 1);
+        cfg.method = lgrhp_rhp::Method::LgRhp {
+            oracle: "fixed-swing".into(),
+            slack: None,
+        };
+        cfg.phase_limits = true;
+        let mut ep = Episode::with_oracle(
+            terrain("flat.json"),
+            cfg,
+            Some(std::sync::Arc::new(FixedSwing(swing))),
+        )
+        .unwrap();
+        ep.run(None, |_| {}).unwrap();
+        let rec = ep.record();
+        assert_eq!(rec.cycles.len(), 1);
+        assert_ne!(
+            rec.cycles[0].result.status, "invalid_prediction",
+            "swing {swing}"
+        );
+        let d = &rec.cycles[0].result.plan.durations;
+        assert!(
+            (0.7 - 1e-9..=1.2 + 1e-9).contains(&d[1]),
+            "swing {swing}: {}",
+            d[1]
+        );
+    }
+    for phase_limits in [false, true] {
+        assert!(!lgrhp_ocp::robot::lg_duration_usable(
+            1,
+            f64::NAN,
+            0.15,
+            phase_limits
+        ));
+        assert!(!lgrhp_ocp::robot::lg_duration_usable(
+            1,
+            f64::INFINITY,
+            0.15,
+            phase_limits
+        ));
+    }
 }
 
 #[test]
