@@ -170,6 +170,8 @@ impl Qp {
 
 /// How much more fill than with a fresh AMD ordering a reused ordering may cause.
 const ORDERING_FILL_LIMIT: f64 = 1.25;
+/// The share of nodes new to a cached order above which it is not reused at all.
+const ORDERING_NEW_NODES: f64 = 0.05;
 
 /// The elimination order of the last equality QP's KKT matrix, by node label (a variable, or a
 /// constraint row named by the caller), reused for the next equality QP: consecutive ones of a
@@ -204,6 +206,13 @@ impl EqualityOrdering {
                 placed[k] = true;
                 perm.push(k);
             }
+        }
+        // the new nodes go last in their natural order, which is only harmless for a few: a
+        // set that grew a lot (measured: 2 500 → 10 000 rows, a reused order whose fill took
+        // 100 s to factorise) gets a fresh AMD order instead
+        let new_nodes = labels.len() - perm.len();
+        if new_nodes as f64 > ORDERING_NEW_NODES * labels.len() as f64 {
+            return None;
         }
         perm.extend((0..labels.len()).filter(|&k| !placed[k]));
         Some(perm)
@@ -479,5 +488,26 @@ mod tests {
         ineq.push_row([(1, 1.0)], 2.0);
         ineq.push_cone(QpCone::Nonneg(1));
         assert_eq!(ineq.solve_equality(None).outcome, QpOutcome::Failed);
+    }
+
+    #[test]
+    fn a_cached_order_is_reused_for_a_few_new_nodes_only() {
+        let cache = EqualityOrdering {
+            order: (0..100).rev().collect(),
+            fresh_nnz: 1,
+        };
+        // the same nodes in another storage order: the cached order, by label
+        let labels: Vec<usize> = (0..100).collect();
+        let perm = cache.order_for(&labels).expect("an order");
+        assert_eq!(perm, (0..100).rev().collect::<Vec<_>>());
+        // 4 new nodes (of 104) go last, in their natural order
+        let labels: Vec<usize> = (0..104).collect();
+        let perm = cache.order_for(&labels).expect("an order");
+        assert_eq!(&perm[100..], &[100, 101, 102, 103]);
+        assert_eq!(perm[0], 99);
+        // a set that grew by half: no reuse (a fresh AMD order)
+        let labels: Vec<usize> = (0..150).collect();
+        assert!(cache.order_for(&labels).is_none());
+        assert!(EqualityOrdering::default().order_for(&labels).is_none());
     }
 }

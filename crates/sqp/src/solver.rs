@@ -127,6 +127,15 @@ struct Structure {
     soc_blocks: Vec<(usize, usize)>,
     /// the elimination order of the last equality QP (`equality_qp`), for the next one
     ordering: std::cell::RefCell<EqualityOrdering>,
+    /// the solve's wall-clock limit: inner loops (screening rounds, active-set step rounds)
+    /// stop at it, so that one iteration cannot run far past `time_limit_s`
+    deadline: std::cell::Cell<Option<Instant>>,
+}
+
+impl Structure {
+    fn past_deadline(&self) -> bool {
+        self.deadline.get().is_some_and(|d| Instant::now() > d)
+    }
 }
 
 fn structure<P: Nlp>(p: &P) -> Result<Structure, SqpError> {
@@ -212,6 +221,7 @@ fn structure<P: Nlp>(p: &P) -> Result<Structure, SqpError> {
         row_block,
         soc_blocks,
         ordering: Default::default(),
+        deadline: Default::default(),
     })
 }
 
@@ -720,7 +730,9 @@ fn solve_qp<P: Nlp>(
             rounds: round,
             elastic: elastic_price.is_some(),
         };
-        if added && round < settings.max_screen_rounds {
+        // past the time limit the step goes as it is (the line search judges it on every
+        // row; the main loop then stops with the time-limit status)
+        if added && round < settings.max_screen_rounds && !st.past_deadline() {
             // before solving the larger QP again: its solution is likely this one's active set
             // and the rows this step violates, as equalities (a linear solve, checked against
             // every row; see predicted_step)
@@ -900,6 +912,12 @@ fn equality_qp<P: Nlp>(
         }
     }
     let rows = row_of.len() + bound_of.len();
+    if rows > n {
+        // more equalities than unknowns are dependent or inconsistent (no LICQ): not a set the
+        // LDLᵀ can solve, and typically one read off a step that went far off (a stalled
+        // interior point's)
+        return None;
+    }
     qp.push_cone(QpCone::Zero(rows));
     // node labels for the ordering cache: variable j is j, NLP row i is n + i, bound j n + m + j
     let labels: Vec<usize> = (0..n)
@@ -963,6 +981,9 @@ fn predicted_step<P: Nlp>(
     let n = st.n;
     let tol = ACTIVE_SET_STEP_TOL.min(10.0 * settings.qp_tol);
     for round in 0..ACTIVE_SET_STEP_ROUNDS {
+        if st.past_deadline() {
+            return None;
+        }
         let sol = equality_qp(p, st, &ev.rows, x, hm, active, jac_rows, Some(&ev.gradient))?;
         *qp_iterations += u64::from(sol.iterations);
         let zmax = inf_norm(&sol.z).max(inf_norm(&sol.zb)).max(1.0);
@@ -1091,6 +1112,11 @@ pub fn solve<P: Nlp>(
     settings.validate()?;
     let t0 = Instant::now();
     let st = structure(p)?;
+    st.deadline.set(
+        std::time::Duration::try_from_secs_f64(settings.time_limit_s)
+            .ok()
+            .and_then(|d| t0.checked_add(d)),
+    );
     let (n, m) = (st.n, st.m);
     if x0.len() != n {
         return Err(SqpError::Problem(format!(
