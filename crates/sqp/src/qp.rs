@@ -152,7 +152,9 @@ impl Qp {
             // an interior-point run that stalls close to optimality still gives a usable step;
             // the caller checks the step against the linearisation itself
             SolverStatus::MaxIterations | SolverStatus::InsufficientProgress
-                if sol.r_prim < 1e-6 && sol.r_dual < 1e-6 =>
+                if sol.r_prim < 1e-6
+                    && sol.r_dual < 1e-6
+                    && sol.x.iter().all(|v| v.abs() <= STALLED_STEP_MAX) =>
             {
                 QpOutcome::Solved
             }
@@ -167,6 +169,11 @@ impl Qp {
         }
     }
 }
+
+/// The largest component of a stalled interior point's solution still taken as a step: the
+/// variables are scaled to O(1)–O(10^2), and a run that stalls while diverging along a direction
+/// of tiny curvature (seen: components of 1e13 with residuals below 1e-6) has to count as failed.
+const STALLED_STEP_MAX: f64 = 1e6;
 
 /// How much more fill than with a fresh AMD ordering a reused ordering may cause.
 const ORDERING_FILL_LIMIT: f64 = 1.25;
