@@ -129,12 +129,12 @@ struct Structure {
     ordering: std::cell::RefCell<EqualityOrdering>,
     /// the solve's wall-clock limit: inner loops (screening rounds, active-set step rounds)
     /// stop at it, so that one iteration cannot run far past `time_limit_s`
-    deadline: std::cell::Cell<Option<Instant>>,
+    deadline: Option<Instant>,
 }
 
 impl Structure {
     fn past_deadline(&self) -> bool {
-        self.deadline.get().is_some_and(|d| Instant::now() > d)
+        self.deadline.is_some_and(|d| Instant::now() > d)
     }
 }
 
@@ -221,7 +221,7 @@ fn structure<P: Nlp>(p: &P) -> Result<Structure, SqpError> {
         row_block,
         soc_blocks,
         ordering: Default::default(),
-        deadline: Default::default(),
+        deadline: None,
     })
 }
 
@@ -887,6 +887,16 @@ fn equality_qp<P: Nlp>(
     }
     let (lo, hi) = p.bounds();
     let n = st.n;
+    let set_rows = (0..st.m)
+        .filter(|&i| st.row_cone[i] == Cone::Zero || active.rows[i])
+        .count()
+        + (0..n).filter(|&j| active.hi[j] || active.lo[j]).count();
+    if set_rows > n {
+        // more equalities than unknowns are dependent or inconsistent (no LICQ): not a set the
+        // LDLᵀ can solve, and typically one read off a step that went far off (a stalled
+        // interior point's)
+        return None;
+    }
     let mut qp = Qp::new(n);
     qp.p_rows.extend_from_slice(&hm.rows);
     qp.p_cols.extend_from_slice(&hm.cols);
@@ -912,12 +922,6 @@ fn equality_qp<P: Nlp>(
         }
     }
     let rows = row_of.len() + bound_of.len();
-    if rows > n {
-        // more equalities than unknowns are dependent or inconsistent (no LICQ): not a set the
-        // LDLᵀ can solve, and typically one read off a step that went far off (a stalled
-        // interior point's)
-        return None;
-    }
     qp.push_cone(QpCone::Zero(rows));
     // node labels for the ordering cache: variable j is j, NLP row i is n + i, bound j n + m + j
     let labels: Vec<usize> = (0..n)
@@ -1111,12 +1115,11 @@ pub fn solve<P: Nlp>(
 ) -> Result<SqpResult, SqpError> {
     settings.validate()?;
     let t0 = Instant::now();
-    let st = structure(p)?;
-    st.deadline.set(
-        std::time::Duration::try_from_secs_f64(settings.time_limit_s)
-            .ok()
-            .and_then(|d| t0.checked_add(d)),
-    );
+    let mut st = structure(p)?;
+    st.deadline = std::time::Duration::try_from_secs_f64(settings.time_limit_s)
+        .ok()
+        .and_then(|d| t0.checked_add(d));
+    let st = st;
     let (n, m) = (st.n, st.m);
     if x0.len() != n {
         return Err(SqpError::Problem(format!(
@@ -1232,7 +1235,7 @@ pub fn solve<P: Nlp>(
             status = SqpStatus::IterationLimit;
             break;
         }
-        if t0.elapsed().as_secs_f64() > settings.time_limit_s {
+        if st.past_deadline() {
             status = SqpStatus::TimeLimit;
             break;
         }
