@@ -48,7 +48,7 @@ OPTIONS:
                             that are trimmed away anyway
     --quiet                 no progress lines
     and the options of `lgrhp train` (--epochs, --patience, --lr, --batch, --validation,
-    --seed, --no-standardise, --hidden)
+    --seed, --no-standardise, --hidden, --mixture)
 ";
 
 struct Options {

@@ -21,6 +21,11 @@ OPTIONS:
     --seed S              initialisation, shuffling and split (default 0); same seed, same model
     --no-standardise      train on raw inputs and outputs (the authors' choice)
     --hidden 256,256,...  hidden layer widths (default 256,256,256,256)
+    --mixture K           a mixture-density head of K Gaussians, trained on their negative
+                          log-likelihood and predicting the mean of the most probable one
+                          (default 0: the plain head on the MSE). For targets with several
+                          modes, which the MSE averages: see docs/oracle.md
+    --mixture-sigma S     σ of every component, standardised units (default 0.3), or `learned`
     --quiet               no progress line
 
 lgrhp train incremental --help
@@ -109,6 +114,11 @@ pub fn train_option(args: &[String], i: &mut usize, cfg: &mut TrainConfig) -> Re
         "--validation" => cfg.validation_fraction = num(val()?)?,
         "--seed" => cfg.seed = int(val()?)? as u64,
         "--no-standardise" => cfg.standardise = false,
+        "--mixture" => cfg.mixture_components = int(val()?)?,
+        "--mixture-sigma" => {
+            let v = val()?;
+            cfg.mixture_sigma = if v == "learned" { None } else { Some(num(v)?) }
+        }
         "--hidden" => {
             cfg.hidden = val()?
                 .split(',')
@@ -164,8 +174,12 @@ pub fn train_and_save(
         if quiet || (!tty && !l.epoch.is_multiple_of(25)) {
             return;
         }
+        let nll = match (l.train_nll, l.val_nll) {
+            (Some(t), Some(v)) => format!("  NLL {t:.2} / {v:.2}"),
+            _ => String::new(),
+        };
         let line = format!(
-            "train: epoch {:4}/{}  train {:.3e}  validation {:.3e}  {:.0} s",
+            "train: epoch {:4}/{}  train {:.3e}  validation {:.3e}{nll}  {:.0} s",
             l.epoch,
             cfg.max_epochs,
             l.train_loss,

@@ -18,6 +18,13 @@
 //! kept. For a given seed, data set and machine, training is bit-for-bit deterministic (see
 //! [`train`] for what that rests on).
 //!
+//! Optionally ([`TrainConfig::mixture_components`] = K > 0) the last layer is a mixture-density
+//! head: K mixing logits, K means and K log standard deviations of 14 each, trained on the
+//! mixture's negative log-likelihood (σ fixed at [`TrainConfig::mixture_sigma`], 0.3 in
+//! standardised units, unless learned); [`Oracle::predict`] returns the mean of the most probable
+//! component, [`Oracle::predict_components`] all of them. It predicts a mode where the targets
+//! have several, which the MSE averages.
+//!
 //! # Normalisation
 //!
 //! With [`TrainConfig::standardise`] (the default), every input column and every output column is
@@ -77,9 +84,13 @@ mod train;
 
 pub use dataset::Dataset;
 pub use error::OracleError;
-pub use model::{ModelConfig, Normalisation, Oracle, MODEL_FORMAT, MODEL_FORMAT_VERSION};
+pub use model::{
+    ModelConfig, Normalisation, Oracle, MIXTURE_SIGMA_MIN, MODEL_FORMAT, MODEL_FORMAT_VERSION,
+};
 pub use plot::training_curve_svg;
-pub use train::{train, validation_split, EpochLog, Split, TrainConfig, TrainReport};
+pub use train::{
+    train, validation_split, EpochLog, Split, TrainConfig, TrainReport, MAX_MIXTURE_COMPONENTS,
+};
 
 /// Number of input features of the oracle.
 pub const INPUT_DIM: usize = 85;

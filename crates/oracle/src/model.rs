@@ -12,8 +12,16 @@ use crate::{OracleError, INPUT_DIM, LGRHP_VERSION, OUTPUT_DIM, STD_FLOOR};
 
 /// The `format` of `config.json`.
 pub const MODEL_FORMAT: &str = "lgrhp-oracle";
-/// The newest `format_version` of `config.json` this build reads (and the one it writes).
-pub const MODEL_FORMAT_VERSION: u32 = 1;
+/// The newest `format_version` of `config.json` this build reads. Plain (MSE) models are written
+/// as version 1, which every build reads; mixture-density models
+/// ([`ModelConfig::mixture_components`] > 0) as version 2, so that a build that does not know
+/// the mixture head refuses them instead of misreading the output layer.
+pub const MODEL_FORMAT_VERSION: u32 = 2;
+
+/// Smallest standard deviation of a mixture component, in standardised output units: the
+/// network's log σ is clamped to `ln(MIXTURE_SIGMA_MIN)` so that no component can collapse
+/// onto a few training rows.
+pub const MIXTURE_SIGMA_MIN: f64 = 0.05;
 
 const WEIGHTS_FILE: &str = "model.safetensors";
 const CONFIG_FILE: &str = "config.json";
@@ -36,6 +44,13 @@ pub struct ModelConfig {
     pub hidden: Vec<usize>,
     /// Activation of the hidden layers: `"relu"`.
     pub activation: String,
+    /// Number of components of a mixture-density head (0: the plain head, 14 outputs trained on
+    /// the MSE). With K > 0 the last layer writes `K + 2·K·14` numbers: the K mixing logits,
+    /// then the K component means (14 each), then their log standard deviations (14 each), all
+    /// in standardised output units; [`Oracle::predict`] returns the mean of the most probable
+    /// component.
+    #[serde(default)]
+    pub mixture_components: usize,
     /// The configuration it was trained with.
     #[serde(default)]
     pub train_config: TrainConfig,
@@ -45,22 +60,37 @@ impl ModelConfig {
     pub(crate) fn new(train_config: &TrainConfig) -> Self {
         ModelConfig {
             format: MODEL_FORMAT.into(),
-            format_version: MODEL_FORMAT_VERSION,
+            format_version: if train_config.mixture_components > 0 {
+                2
+            } else {
+                1
+            },
             lgrhp_version: LGRHP_VERSION.into(),
             input_dim: INPUT_DIM,
             output_dim: OUTPUT_DIM,
             hidden: train_config.hidden.clone(),
             activation: "relu".into(),
+            mixture_components: train_config.mixture_components,
             train_config: train_config.clone(),
         }
     }
 
-    /// Layer widths from input to output: `[85, hidden.., 14]`.
+    /// Width of the network's last layer: `output_dim`, or `K + 2·K·output_dim` with a mixture
+    /// head of K components.
+    pub fn net_output_width(&self) -> usize {
+        match self.mixture_components {
+            0 => self.output_dim,
+            k => k + 2 * k * self.output_dim,
+        }
+    }
+
+    /// Layer widths from input to output: `[85, hidden.., 14]` (the last one
+    /// [`ModelConfig::net_output_width`]).
     pub fn widths(&self) -> Vec<usize> {
         let mut w = Vec::with_capacity(self.hidden.len() + 2);
         w.push(self.input_dim);
         w.extend_from_slice(&self.hidden);
-        w.push(self.output_dim);
+        w.push(self.net_output_width());
         w
     }
 }
@@ -318,11 +348,13 @@ impl Oracle {
             .collect()
     }
 
-    /// The network on standardised inputs `x` (length 85); the standardised outputs are written
-    /// into `buf_a[..14]`. Both buffers have length `max_width`.
+    /// The network on standardised inputs `x` (length 85); the raw last layer
+    /// ([`ModelConfig::net_output_width`] numbers) is written into `buf_a`. Both buffers have
+    /// length `max_width`.
     #[inline]
     fn run(&self, buf_a: &mut [f32], buf_b: &mut [f32]) {
         let last = self.layers.len() - 1;
+        let width = self.config.net_output_width();
         let (mut cur, mut next) = (buf_a, buf_b);
         for (l, layer) in self.layers.iter().enumerate() {
             layer.forward(cur, next, l < last);
@@ -330,28 +362,43 @@ impl Oracle {
         }
         // After an odd number of layers the result is in what was `buf_b`; copy it back.
         if self.layers.len() % 2 == 1 {
-            next[..OUTPUT_DIM].copy_from_slice(&cur[..OUTPUT_DIM]);
+            next[..width].copy_from_slice(&cur[..width]);
         }
     }
 
-    /// One prediction in original units. Errors if an input is NaN or infinite (naming the
-    /// first such index) or if the result is not finite.
-    pub fn predict(&self, input: &[f64; INPUT_DIM]) -> Result<[f64; OUTPUT_DIM], OracleError> {
+    /// The standardised prediction of the raw last layer `net`: the plain head's 14 outputs, or
+    /// the mean of the mixture component with the largest logit.
+    #[inline]
+    fn head<'a>(&self, net: &'a [f32]) -> &'a [f32] {
+        crate::train::head_prediction(net, self.config.mixture_components)
+    }
+
+    /// Runs the network on one row of original inputs (refusing non-finite ones) and leaves the
+    /// raw last layer in `a`.
+    fn run_row(
+        &self,
+        input: &[f64; INPUT_DIM],
+        a: &mut [f32],
+        b: &mut [f32],
+    ) -> Result<(), OracleError> {
         if let Some(index) = input.iter().position(|v| !v.is_finite()) {
             return Err(OracleError::NonFiniteInput {
                 index,
                 value: input[index],
             });
         }
-        let mut a = vec![0.0f32; self.max_width];
-        let mut b = vec![0.0f32; self.max_width];
         for (j, (dst, &x)) in a.iter_mut().zip(input).enumerate() {
             *dst = self.normalisation.input(j, x);
         }
-        self.run(&mut a, &mut b);
+        self.run(a, b);
+        Ok(())
+    }
+
+    /// One standardised 14-vector in original units, refusing non-finite results.
+    fn to_original(&self, net: &[f32]) -> Result<[f64; OUTPUT_DIM], OracleError> {
         let mut out = [0.0f64; OUTPUT_DIM];
         for (j, o) in out.iter_mut().enumerate() {
-            *o = self.normalisation.output(j, a[j]);
+            *o = self.normalisation.output(j, net[j]);
             if !o.is_finite() {
                 return Err(OracleError::NonFiniteOutput {
                     index: j,
@@ -359,6 +406,43 @@ impl Oracle {
                 });
             }
         }
+        Ok(out)
+    }
+
+    /// One prediction in original units (with a mixture head: the mean of the most probable
+    /// component). Errors if an input is NaN or infinite (naming the first such index) or if
+    /// the result is not finite.
+    pub fn predict(&self, input: &[f64; INPUT_DIM]) -> Result<[f64; OUTPUT_DIM], OracleError> {
+        let mut a = vec![0.0f32; self.max_width];
+        let mut b = vec![0.0f32; self.max_width];
+        self.run_row(input, &mut a, &mut b)?;
+        self.to_original(self.head(&a))
+    }
+
+    /// Every component of a mixture head, most probable first: `(weight, mean)` with the
+    /// weights the softmax of the logits (summing to 1) and the means in original units. A
+    /// plain head gives its one prediction with weight 1.
+    pub fn predict_components(
+        &self,
+        input: &[f64; INPUT_DIM],
+    ) -> Result<Vec<(f64, [f64; OUTPUT_DIM])>, OracleError> {
+        let mut a = vec![0.0f32; self.max_width];
+        let mut b = vec![0.0f32; self.max_width];
+        self.run_row(input, &mut a, &mut b)?;
+        let k = self.config.mixture_components;
+        if k == 0 {
+            return Ok(vec![(1.0, self.to_original(&a[..OUTPUT_DIM])?)]);
+        }
+        let max = a[..k].iter().fold(f32::NEG_INFINITY, |m, &v| m.max(v)) as f64;
+        let exp: Vec<f64> = a[..k].iter().map(|&v| (v as f64 - max).exp()).collect();
+        let total: f64 = exp.iter().sum();
+        let mut out = Vec::with_capacity(k);
+        for (c, e) in exp.iter().enumerate() {
+            let mean = self.to_original(&a[k + c * OUTPUT_DIM..k + (c + 1) * OUTPUT_DIM])?;
+            out.push((e / total, mean));
+        }
+        // Stable: equal weights keep the component order, as `predict` does.
+        out.sort_by(|x, y| y.0.total_cmp(&x.0));
         Ok(out)
     }
 
@@ -387,11 +471,7 @@ impl Oracle {
                 *dst = self.normalisation.input(j, v as f64);
             }
             self.run(&mut a, &mut b);
-            for j in 0..OUTPUT_DIM {
-                let v = self.normalisation.output(j, a[j]);
-                if !v.is_finite() {
-                    return Err(OracleError::NonFiniteOutput { index: j, value: v });
-                }
+            for v in self.to_original(self.head(&a))? {
                 out.push(v as f32);
             }
         }
@@ -585,6 +665,13 @@ fn check_config(c: &ModelConfig) -> Result<(), String> {
     if let Some(k) = c.hidden.iter().position(|&h| h == 0) {
         return Err(format!("hidden[{k}] is 0; layer widths must be positive"));
     }
+    if c.mixture_components > crate::train::MAX_MIXTURE_COMPONENTS {
+        return Err(format!(
+            "mixture_components is {}, at most {} are supported",
+            c.mixture_components,
+            crate::train::MAX_MIXTURE_COMPONENTS
+        ));
+    }
     if c.activation != "relu" {
         return Err(format!(
             "activation is \"{}\", but only \"relu\" is supported",
@@ -615,9 +702,19 @@ fn json_f64(v: f64) -> serde_json::Value {
 }
 
 fn curve_csv(curve: &[EpochLog]) -> String {
-    let mut s = String::from("epoch,train_loss,val_loss\n");
+    let nll = curve.iter().any(|e| e.val_nll.is_some());
+    let mut s = String::from(if nll {
+        "epoch,train_loss,val_loss,train_nll,val_nll\n"
+    } else {
+        "epoch,train_loss,val_loss\n"
+    });
     for e in curve {
-        s.push_str(&format!("{},{},{}\n", e.epoch, e.train_loss, e.val_loss));
+        s.push_str(&format!("{},{},{}", e.epoch, e.train_loss, e.val_loss));
+        if nll {
+            let f = |v: Option<f64>| v.map_or(String::new(), |v| v.to_string());
+            s.push_str(&format!(",{},{}", f(e.train_nll), f(e.val_nll)));
+        }
+        s.push('\n');
     }
     s
 }

@@ -9,7 +9,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::model::{ModelConfig, Normalisation, Oracle};
+use crate::model::{ModelConfig, Normalisation, Oracle, MIXTURE_SIGMA_MIN};
 use crate::{Dataset, OracleError, INPUT_DIM, OUTPUT_DIM};
 
 /// RNG streams derived from [`TrainConfig::seed`], one per use, so that changing one use (say
@@ -45,7 +45,22 @@ pub struct TrainConfig {
     pub standardise: bool,
     /// Seed of the split, the initial weights and the batch order; default 0.
     pub seed: u64,
+    /// Components of a mixture-density head; default 0 (the plain head, trained on the MSE).
+    /// With K > 0 the network predicts K weighted Gaussians (diagonal, σ ≥
+    /// [`crate::MIXTURE_SIGMA_MIN`] in standardised units) and is trained on their negative
+    /// log-likelihood; early stopping follows the validation negative log-likelihood, and
+    /// the prediction is the mean of the most probable component (see [`crate::ModelConfig`]).
+    pub mixture_components: usize,
+    /// The standard deviation (standardised units) of every mixture component: fixed, default
+    /// 0.3; `None` learns one per component and output (floored at
+    /// [`crate::MIXTURE_SIGMA_MIN`]). A learned σ lets a component grow into a broad
+    /// catch-all between the modes, whose mean is then as averaged as the MSE head's (a test
+    /// shows it on synthetic bimodal data); a fixed one makes every component fit a mode.
+    pub mixture_sigma: Option<f64>,
 }
+
+/// Most components of a mixture head.
+pub const MAX_MIXTURE_COMPONENTS: usize = 16;
 
 impl Default for TrainConfig {
     fn default() -> Self {
@@ -58,6 +73,8 @@ impl Default for TrainConfig {
             validation_fraction: 0.2,
             standardise: true,
             seed: 0,
+            mixture_components: 0,
+            mixture_sigma: Some(0.3),
         }
     }
 }
@@ -77,6 +94,17 @@ impl TrainConfig {
         }
         if self.batch_size == 0 {
             return bad("batch_size is 0".into());
+        }
+        if self.mixture_components > MAX_MIXTURE_COMPONENTS {
+            return bad(format!(
+                "mixture_components is {}, at most {MAX_MIXTURE_COMPONENTS} are supported",
+                self.mixture_components
+            ));
+        }
+        if let Some(s) = self.mixture_sigma {
+            if !(s.is_finite() && s > 0.0) {
+                return bad(format!("mixture_sigma is {s}, expected a positive number"));
+            }
         }
         if self.max_epochs == 0 {
             return bad("max_epochs is 0".into());
@@ -101,6 +129,14 @@ pub struct EpochLog {
     pub train_loss: f64,
     /// MSE over the validation rows after the epoch.
     pub val_loss: f64,
+    /// With a mixture head: the mean negative log-likelihood of the training batches
+    /// (standardised units, per row, taken like `train_loss`); the training objective.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub train_nll: Option<f64>,
+    /// With a mixture head: the mean negative log-likelihood of the validation rows
+    /// (standardised units, per row); early stopping follows it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub val_nll: Option<f64>,
 }
 
 /// What training did.
@@ -237,16 +273,89 @@ fn extract(layers: &[Linear]) -> candle_core::Result<LayerWeights> {
         .collect()
 }
 
-/// MSE in original units of the network over prepared rows, with `raw` the original targets.
+/// `ln √(2π)`, the per-dimension constant of a Gaussian's log density.
+const LN_SQRT_2PI: f64 = 0.918_938_533_204_672_8;
+
+/// The mean negative log-likelihood of standardised targets `y` (m × 14) under the mixture
+/// that the raw last layer `net` (m × (K + 2·K·14)) describes: logits, means, log σ (clamped
+/// below at `ln MIXTURE_SIGMA_MIN`).
+fn mixture_nll(
+    net: &Tensor,
+    y: &Tensor,
+    k: usize,
+    sigma: Option<f64>,
+) -> candle_core::Result<Tensor> {
+    let (lo, hi) = match sigma {
+        Some(s) => (s.ln(), s.ln()),
+        None => (MIXTURE_SIGMA_MIN.ln(), 10.0),
+    };
+    let m = net.dims()[0];
+    let log_pi = candle_nn::ops::log_softmax(&net.narrow(1, 0, k)?, 1)?;
+    let mu = net
+        .narrow(1, k, k * OUTPUT_DIM)?
+        .reshape((m, k, OUTPUT_DIM))?;
+    let log_sigma = net
+        .narrow(1, k + k * OUTPUT_DIM, k * OUTPUT_DIM)?
+        .reshape((m, k, OUTPUT_DIM))?
+        .clamp(lo as f32, hi as f32)?;
+    let z = mu
+        .broadcast_sub(&y.reshape((m, 1, OUTPUT_DIM))?)?
+        .mul(&log_sigma.neg()?.exp()?)?;
+    // log N(y | μ_k, σ_k) summed over the 14 dimensions: (m, k).
+    let log_n = ((z.sqr()? * 0.5)? + log_sigma)?
+        .sum(2)?
+        .affine(-1.0, -(OUTPUT_DIM as f64) * LN_SQRT_2PI)?;
+    (log_pi + log_n)?.log_sum_exp(1)?.neg()?.mean_all()
+}
+
+/// The standardised prediction of one row of the raw last layer: the plain head's 14 outputs,
+/// or the mean of the component with the largest logit (the first on a tie).
+pub(crate) fn head_prediction(net: &[f32], k: usize) -> &[f32] {
+    if k == 0 {
+        return &net[..OUTPUT_DIM];
+    }
+    let mut best = 0;
+    for c in 1..k {
+        if net[c] > net[best] {
+            best = c;
+        }
+    }
+    &net[k + best * OUTPUT_DIM..k + (best + 1) * OUTPUT_DIM]
+}
+
+/// The sum over rows of the squared error in original units of the prediction (the mode, for a
+/// mixture head), with `net` the raw last layer of `raw.len() / 14` rows, row-major.
+fn squared_error_sum(net: &[f32], raw: &[f32], k: usize, norm: &Normalisation) -> f64 {
+    let width = if k == 0 {
+        OUTPUT_DIM
+    } else {
+        k + 2 * k * OUTPUT_DIM
+    };
+    let mut sum = 0.0f64;
+    for (row, y) in net.chunks_exact(width).zip(raw.chunks_exact(OUTPUT_DIM)) {
+        for (j, (&p, &y)) in head_prediction(row, k).iter().zip(y).enumerate() {
+            let d = norm.output(j, p) - y as f64;
+            sum += d * d;
+        }
+    }
+    sum
+}
+
+/// The validation losses: the MSE in original units of the network's prediction over prepared
+/// rows (with `raw` the original targets), and with a mixture head the mean negative
+/// log-likelihood of the standardised targets.
 fn evaluate(
     layers: &[Linear],
     prepared: &Prepared,
     raw: &[f32],
     norm: &Normalisation,
+    k: usize,
+    sigma: Option<f64>,
     device: &Device,
-) -> candle_core::Result<f64> {
+) -> candle_core::Result<(f64, Option<f64>)> {
     let n = prepared.x.len() / INPUT_DIM;
     let mut sum = 0.0f64;
+    let mut nll = 0.0f64;
     let mut start = 0;
     while start < n {
         let m = EVAL_CHUNK.min(n - start);
@@ -255,18 +364,26 @@ fn evaluate(
             (m, INPUT_DIM),
             device,
         )?;
-        let pred = forward(layers, &x)?.flatten_all()?.to_vec1::<f32>()?;
-        for (k, (&p, &y)) in pred
-            .iter()
-            .zip(&raw[start * OUTPUT_DIM..(start + m) * OUTPUT_DIM])
-            .enumerate()
-        {
-            let d = norm.output(k % OUTPUT_DIM, p) - y as f64;
-            sum += d * d;
+        let net = forward(layers, &x)?;
+        if k > 0 {
+            let y = Tensor::from_slice(
+                &prepared.y[start * OUTPUT_DIM..(start + m) * OUTPUT_DIM],
+                (m, OUTPUT_DIM),
+                device,
+            )?;
+            nll += mixture_nll(&net, &y, k, sigma)?.to_scalar::<f32>()? as f64 * m as f64;
         }
+        let net = net.flatten_all()?.to_vec1::<f32>()?;
+        sum += squared_error_sum(
+            &net,
+            &raw[start * OUTPUT_DIM..(start + m) * OUTPUT_DIM],
+            k,
+            norm,
+        );
         start += m;
     }
-    Ok(sum / (n * OUTPUT_DIM).max(1) as f64)
+    let mse = sum / (n * OUTPUT_DIM).max(1) as f64;
+    Ok((mse, (k > 0).then(|| nll / n.max(1) as f64)))
 }
 
 /// Makes candle's element-wise CPU kernels run on the calling thread, unless the caller chose
@@ -377,10 +494,15 @@ pub fn train(
     let mut yb = Vec::with_capacity(cfg.batch_size * OUTPUT_DIM);
 
     let mut curve = Vec::new();
-    let mut best: Option<(usize, f64, LayerWeights)> = None;
+    let k = cfg.mixture_components;
+    // The training rows' original targets (for the reported MSE of a mixture head's mode).
+    let train_raw = data.subset(&split.train).outputs;
+    // (epoch, validation MSE, weights, stopping criterion)
+    let mut best: Option<(usize, f64, LayerWeights, f64)> = None;
     for epoch in 1..=cfg.max_epochs {
         order.shuffle(&mut shuffle_rng);
         let mut sum = 0.0f64;
+        let mut nll_sum = 0.0f64;
         for batch in order.chunks(cfg.batch_size) {
             xb.clear();
             yb.clear();
@@ -392,25 +514,50 @@ pub fn train(
             let x = Tensor::from_slice(&xb, (m, INPUT_DIM), &device)?;
             let y = Tensor::from_slice(&yb, (m, OUTPUT_DIM), &device)?;
             let pred = forward(&layers, &x)?;
-            let sq = (pred - y)?.sqr()?;
-            let loss = sq.mean_all()?;
-            opt.backward_step(&loss)?;
-            let reported = if cfg.standardise {
-                sq.broadcast_mul(&std2)?.mean_all()?
+            if k == 0 {
+                let sq = (pred - y)?.sqr()?;
+                let loss = sq.mean_all()?;
+                opt.backward_step(&loss)?;
+                let reported = if cfg.standardise {
+                    sq.broadcast_mul(&std2)?.mean_all()?
+                } else {
+                    loss
+                };
+                sum += reported.to_scalar::<f32>()? as f64 * m as f64;
             } else {
-                loss
-            };
-            sum += reported.to_scalar::<f32>()? as f64 * m as f64;
+                let loss = mixture_nll(&pred, &y, k, cfg.mixture_sigma)?;
+                opt.backward_step(&loss)?;
+                nll_sum += loss.to_scalar::<f32>()? as f64 * m as f64;
+                let raw: Vec<f32> = batch
+                    .iter()
+                    .flat_map(|&r| {
+                        train_raw[r * OUTPUT_DIM..(r + 1) * OUTPUT_DIM]
+                            .iter()
+                            .copied()
+                    })
+                    .collect();
+                let net = pred.flatten_all()?.to_vec1::<f32>()?;
+                sum += squared_error_sum(&net, &raw, k, &norm) / OUTPUT_DIM as f64;
+            }
         }
         let train_loss = sum / n_train as f64;
+        let train_nll = (k > 0).then(|| nll_sum / n_train as f64);
         if !train_loss.is_finite() {
             return Err(OracleError::Diverged {
                 epoch,
                 which: "training",
             });
         }
-        let val_loss = evaluate(&layers, &val_set, &val_raw, &norm, &device)?;
-        if !val_loss.is_finite() {
+        let (val_loss, val_nll) = evaluate(
+            &layers,
+            &val_set,
+            &val_raw,
+            &norm,
+            k,
+            cfg.mixture_sigma,
+            &device,
+        )?;
+        if !val_loss.is_finite() || val_nll.is_some_and(|v| !v.is_finite()) {
             return Err(OracleError::Diverged {
                 epoch,
                 which: "validation",
@@ -420,15 +567,19 @@ pub fn train(
             epoch,
             train_loss,
             val_loss,
+            train_nll,
+            val_nll,
         };
         on_epoch(&log);
         curve.push(log);
+        // Early stopping follows the training objective: the MSE, or the mixture's likelihood.
+        let criterion = val_nll.unwrap_or(val_loss);
         let improved = match &best {
             None => true,
-            Some(b) => val_loss < b.1,
+            Some(b) => criterion < b.3,
         };
         if improved {
-            best = Some((epoch, val_loss, extract(&layers)?));
+            best = Some((epoch, val_loss, extract(&layers)?, criterion));
         }
         let best_epoch = best.as_ref().map_or(epoch, |b| b.0);
         let wait = epoch - best_epoch;
@@ -436,7 +587,7 @@ pub fn train(
             break;
         }
     }
-    let (best_epoch, best_val_loss, weights) = best
+    let (best_epoch, best_val_loss, weights, _) = best
         .ok_or_else(|| OracleError::InvalidConfig("no epoch was run (max_epochs is 0)".into()))?;
     let oracle = Oracle::from_parts(config, norm, weights).map_err(OracleError::InvalidData)?;
     let report = TrainReport {

@@ -317,6 +317,8 @@ fn curve_plot_handles_edge_cases() {
             epoch: 1,
             train_loss: 0.5,
             val_loss: 0.0,
+            train_nll: None,
+            val_nll: None,
         }],
         1,
     );

@@ -269,3 +269,114 @@ fn train_config_json_defaults_missing_fields() {
         (0.2, true, 0)
     );
 }
+
+/// Bimodal targets: output 13 is `0.5 u₁` plus `+D` or `−D`, drawn at random with
+/// probability 0.85 for `+D` where `u₀ > 0` and 0.15 elsewhere. The MSE head predicts the
+/// conditional mean (about ±0.7 D), a value no target has; a mixture head predicts the more
+/// probable mode.
+#[test]
+fn a_mixture_head_predicts_a_mode_where_the_mse_head_averages() {
+    use rand::{Rng, SeedableRng};
+    const D: f64 = 3.0;
+    let f = common::Function::new();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+    let mut data = lgrhp_oracle::Dataset::new();
+    let mut us = Vec::new();
+    for g in 0..40 {
+        for _ in 0..60 {
+            let mut u = [0.0; lgrhp_oracle::INPUT_DIM];
+            for v in u.iter_mut() {
+                *v = rng.gen_range(-1.0..1.0);
+            }
+            let (x, mut y) = f.row(&u);
+            let p_plus = if u[0] > 0.0 { 0.85 } else { 0.15 };
+            y[13] = 0.5 * u[1] + if rng.gen_bool(p_plus) { D } else { -D };
+            data.push(&x, &y, 1000 + g);
+            us.push(u);
+        }
+    }
+    let plain = small_config();
+    let mixture = TrainConfig {
+        mixture_components: 2,
+        max_epochs: 300,
+        patience: 60,
+        ..small_config()
+    };
+    let (mse_oracle, _) = train(&data, &plain, &mut |_| {}).expect("train plain");
+    let (mix_oracle, report) = train(&data, &mixture, &mut |_| {}).expect("train mixture");
+    assert!(report.curve.iter().all(|e| e.val_nll.is_some()));
+    // Fresh points away from the boundary u₀ = 0: the distance of the prediction of output 13
+    // to the nearer mode, relative to D.
+    let (mut mse_gap, mut mix_gap, mut right_mode, n) = (0.0, 0.0, 0, 200);
+    for i in 0..n {
+        let mut u = [0.0; lgrhp_oracle::INPUT_DIM];
+        for v in u.iter_mut() {
+            *v = rng.gen_range(-1.0..1.0);
+        }
+        u[0] = if i % 2 == 0 { 0.6 } else { -0.6 };
+        let (x, _) = f.row(&u);
+        let base = 0.5 * u[1];
+        let gap = |p: f64| ((p - base - D).abs().min((p - base + D).abs())) / D;
+        let pm = mse_oracle.predict(&x).unwrap()[13];
+        let px = mix_oracle.predict(&x).unwrap()[13];
+        mse_gap += gap(pm) / n as f64;
+        mix_gap += gap(px) / n as f64;
+        if (px - base).signum() == u[0].signum() {
+            right_mode += 1;
+        }
+        let comps = mix_oracle.predict_components(&x).unwrap();
+        assert_eq!(comps.len(), 2);
+        assert!((comps.iter().map(|c| c.0).sum::<f64>() - 1.0).abs() < 1e-9);
+        assert!(comps[0].0 >= comps[1].0);
+        assert_eq!(comps[0].1, mix_oracle.predict(&x).unwrap());
+    }
+    println!("mean distance to the nearer mode / D: MSE head {mse_gap:.3}, mixture {mix_gap:.3}; right mode {right_mode}/{n}");
+    assert!(
+        mse_gap > 0.2,
+        "the MSE head should average the modes ({mse_gap})"
+    );
+    assert!(
+        mix_gap < 0.5 * mse_gap,
+        "the mixture should sit on a mode ({mix_gap} vs {mse_gap})"
+    );
+    assert!(
+        right_mode >= 170,
+        "the more probable mode in {right_mode}/{n}"
+    );
+
+    // A learned σ lets one component turn into a broad catch-all that sits between the modes:
+    // the reason the default σ is fixed.
+    let learned = TrainConfig {
+        mixture_sigma: None,
+        ..mixture
+    };
+    let (learned_oracle, _) = train(&data, &learned, &mut |_| {}).expect("train learned σ");
+    let x = f.row(&[0.6; lgrhp_oracle::INPUT_DIM]).0;
+    let comps = learned_oracle.predict_components(&x).unwrap();
+    println!(
+        "learned σ, components at u = 0.6: {:?}",
+        comps.iter().map(|c| (c.0, c.1[13])).collect::<Vec<_>>()
+    );
+    let mode = 0.5 * 0.6 + D;
+    assert!(
+        (comps[0].1[13] - mode).abs() > 0.2 * D,
+        "with a learned σ the most probable component was expected off the mode {mode}: {}",
+        comps[0].1[13]
+    );
+
+    // A mixture model directory round-trips, as format version 2 (a plain one stays 1).
+    let dir = common::temp_dir("mixture-roundtrip");
+    mix_oracle
+        .save(&dir, &report, serde_json::Value::Null)
+        .unwrap();
+    let back = lgrhp_oracle::Oracle::load(&dir).unwrap();
+    assert_eq!(back.config().mixture_components, 2);
+    assert_eq!(back.config().format_version, 2);
+    assert_eq!(back.predict(&x).unwrap(), mix_oracle.predict(&x).unwrap());
+    assert_eq!(mse_oracle.config().format_version, 1);
+    let csv = std::fs::read_to_string(dir.join("training_curve.csv")).unwrap();
+    assert!(
+        csv.starts_with("epoch,train_loss,val_loss,train_nll,val_nll\n"),
+        "{csv:.80}"
+    );
+}
