@@ -30,8 +30,12 @@ lgrhp episode --terrain FILE --method long --lookahead N [OPTIONS]
     --cycles C              cycles to plan (default 30; 8 on large-slope terrains)
     --out FILE              write the episode record there
     --budget-scale S        budget of cycle r = S x motion duration of cycle r-1 (default 1)
-    --warm two-back|shift|cold
-                            warm start (default two-back, the authors')
+    --warm two-back|shift|guided|cold
+                            warm start: two-back (the authors', the long horizons' default)
+                            uses cycle r-2's plan; guided (LG-RHP's default) bends that plan
+                            to start at the state and end at the local objective, with the
+                            predicted landing and durations; shift (n >= 2) advances cycle
+                            r-1's plan; cold starts from the deterministic guess
     --no-fallback           no cold re-solve when a warm-started cycle fails
     --friction pyramid|cone friction model (default pyramid)
     --preset realtime|offline|data
@@ -61,7 +65,8 @@ lgrhp eval --terrains DIR|GLOB|MANIFEST[#split] --method M[,M...] [OPTIONS]
 
 struct Common {
     budget_scale: f64,
-    warm: WarmStart,
+    /// None: [`WarmStart::default_for`] the method.
+    warm: Option<WarmStart>,
     fallback: bool,
     friction: String,
     preset: String,
@@ -76,7 +81,7 @@ impl Default for Common {
     fn default() -> Self {
         Common {
             budget_scale: 1.0,
-            warm: WarmStart::TwoBack,
+            warm: None,
             fallback: true,
             friction: "pyramid".into(),
             preset: "realtime".into(),
@@ -106,7 +111,7 @@ fn common_option(args: &[String], i: &mut usize, c: &mut Common) -> Result<bool,
                 .filter(|s| s.is_finite() && *s > 0.0)
                 .ok_or_else(|| format!("--budget-scale: `{v}` is not a positive number"))?;
         }
-        "--warm" => c.warm = val(i)?.parse().map_err(|e| format!("--warm: {e}"))?,
+        "--warm" => c.warm = Some(val(i)?.parse().map_err(|e| format!("--warm: {e}"))?),
         "--no-fallback" => c.fallback = false,
         "--friction" => c.friction = val(i)?,
         "--preset" => c.preset = val(i)?,
@@ -142,10 +147,10 @@ fn common_option(args: &[String], i: &mut usize, c: &mut Common) -> Result<bool,
 
 fn config(method: Method, cycles: usize, c: &Common) -> EpisodeConfig {
     EpisodeConfig {
+        warm_start: c.warm.unwrap_or_else(|| WarmStart::default_for(&method)),
         method,
         cycles,
         budget_scale: c.budget_scale,
-        warm_start: c.warm,
         cold_fallback: c.fallback,
         friction: c.friction.clone(),
         preset: c.preset.clone(),

@@ -4,8 +4,10 @@
 //!   formulation §1.8) translated by how far the robot has moved since; works for any horizon.
 //! - [`shift_plan`]: the previous cycle's plan with its executed step dropped and the last step
 //!   repeated from the step before it (the same foot swings), for horizons of 2 steps or more.
+//! - [`guide_plan`]: for LG-RHP, a 1-step plan bent so that it starts at the current state and
+//!   ends at the local objective, with the predicted landing point and phase durations.
 
-use crate::io::{KnotJson, PlanJson, Vec3};
+use crate::io::{KnotJson, LocalObjectiveJson, PlanJson, StateJson, Vec3};
 
 fn add(a: Vec3, t: Vec3) -> Vec3 {
     [a[0] + t[0], a[1] + t[1], a[2] + t[2]]
@@ -26,6 +28,59 @@ pub fn translate_plan(plan: &PlanJson, t: Vec3) -> PlanJson {
             })
             .collect(),
     }
+}
+
+/// A 1-step plan (e.g. the translated plan of cycle r−2) bent towards what LG-RHP's cycle asks
+/// for: CoM, CoM velocity and angular momentum of every knot are moved by a blend of two
+/// offsets, `(1 − s)·(start − knot 0) + s·(objective − knot 24)`, with `s` the knot's share of
+/// the plan's own step time (0 at knot 0, 1 at knot 24), so that the plan starts at `start` and
+/// ends at the local objective's state; the landing point and the phase durations become the
+/// objective's. Forces are kept. `None` unless the plan has exactly one step (25 knots, 3
+/// durations, 1 landing) with positive durations.
+pub fn guide_plan(plan: &PlanJson, start: &StateJson, lo: &LocalObjectiveJson) -> Option<PlanJson> {
+    if plan.knots.len() != 25 || plan.durations.len() != 3 || plan.landings.len() != 1 {
+        return None;
+    }
+    let d = &plan.durations;
+    if d.iter().any(|&v| !(v.is_finite() && v > 0.0)) {
+        return None;
+    }
+    let total: f64 = d.iter().sum();
+    let (first, last) = (&plan.knots[0], &plan.knots[24]);
+    let diff = |a: Vec3, b: Vec3| [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+    let offsets = |a: Vec3, b: Vec3, x: Vec3, y: Vec3| (diff(a, x), diff(b, y));
+    let (com0, com1) = offsets(start.com, lo.com, first.com, last.com);
+    let (vel0, vel1) = offsets(start.com_vel, lo.com_vel, first.com_vel, last.com_vel);
+    let (am0, am1) = offsets(start.ang_mom, lo.ang_mom, first.ang_mom, last.ang_mom);
+    let blend = |v: Vec3, o0: Vec3, o1: Vec3, s: f64| {
+        [
+            v[0] + (1.0 - s) * o0[0] + s * o1[0],
+            v[1] + (1.0 - s) * o0[1] + s * o1[1],
+            v[2] + (1.0 - s) * o0[2] + s * o1[2],
+        ]
+    };
+    let knots = plan
+        .knots
+        .iter()
+        .enumerate()
+        .map(|(k, knot)| {
+            // time at knot k: whole phases before it, then its share of its own phase (8 knots)
+            let phase = (k / 8).min(2);
+            let t: f64 = d[..phase].iter().sum::<f64>() + (k - 8 * phase) as f64 / 8.0 * d[phase];
+            let s = (t / total).clamp(0.0, 1.0);
+            KnotJson {
+                com: blend(knot.com, com0, com1, s),
+                com_vel: blend(knot.com_vel, vel0, vel1, s),
+                ang_mom: blend(knot.ang_mom, am0, am1, s),
+                forces: knot.forces.clone(),
+            }
+        })
+        .collect();
+    Some(PlanJson {
+        durations: lo.durations.to_vec(),
+        landings: vec![lo.landing],
+        knots,
+    })
 }
 
 /// The previous plan advanced by one step. `None` for a 1-step plan (nothing would be left)
@@ -104,6 +159,43 @@ mod tests {
         assert_eq!(t.knots[3].com_vel, p.knots[3].com_vel);
         assert_eq!(t.knots[3].forces, p.knots[3].forces);
         assert_eq!(t.durations, p.durations);
+    }
+
+    #[test]
+    fn a_guided_plan_starts_at_the_state_and_ends_at_the_objective() {
+        let p = plan(1);
+        let start = StateJson {
+            com: [0.02, 0.01, 0.76],
+            com_vel: [0.15, 0.0, 0.0],
+            ang_mom: [0.0, 0.1, 0.0],
+        };
+        let lo = LocalObjectiveJson {
+            com: [0.5, 0.05, 0.8],
+            com_vel: [0.3, -0.1, 0.05],
+            ang_mom: [0.0, -0.2, 0.0],
+            landing: [0.6, 0.2, 0.05],
+            durations: [0.3, 0.8, 0.2],
+            slack: None,
+            phase_limits: None,
+            terminal_viability: None,
+        };
+        let g = guide_plan(&p, &start, &lo).unwrap();
+        let close = |a: Vec3, b: Vec3| (0..3).all(|i| (a[i] - b[i]).abs() < 1e-12);
+        assert!(close(g.knots[0].com, start.com) && close(g.knots[0].com_vel, start.com_vel));
+        assert!(close(g.knots[0].ang_mom, start.ang_mom));
+        assert!(close(g.knots[24].com, lo.com) && close(g.knots[24].com_vel, lo.com_vel));
+        assert!(close(g.knots[24].ang_mom, lo.ang_mom));
+        assert_eq!(g.durations, lo.durations.to_vec());
+        assert_eq!(g.landings, vec![lo.landing]);
+        assert_eq!(g.knots[7].forces, p.knots[7].forces);
+        // knot 12 lies halfway through the plan's own time (0.1 + 0.2·4/8 of 0.6 s): the blend
+        // there is (1 − s)·offset₀ + s·offset₁ with s = 0.2 / 0.6
+        let s = 0.2 / 0.6;
+        let expect = p.knots[12].com[0]
+            + (1.0 - s) * (start.com[0] - p.knots[0].com[0])
+            + s * (lo.com[0] - p.knots[24].com[0]);
+        assert!((g.knots[12].com[0] - expect).abs() < 1e-12);
+        assert!(guide_plan(&plan(2), &start, &lo).is_none());
     }
 
     #[test]

@@ -7,7 +7,7 @@ use std::time::Instant;
 use lgrhp_ocp::check::check_plan;
 use lgrhp_ocp::io::{CycleProblemJson, CycleResultJson, PlanJson};
 use lgrhp_ocp::spec::MAX_HORIZON;
-use lgrhp_ocp::warm::{shift_plan, translate_plan};
+use lgrhp_ocp::warm::{guide_plan, shift_plan, translate_plan};
 use lgrhp_ocp::{solve_problem, FrictionModel, SolveOptions};
 use lgrhp_sqp::SqpSettings;
 use lgrhp_terrain::file::{Terrain, TerrainFile};
@@ -184,14 +184,29 @@ pub enum WarmStart {
     Shift,
     /// Every cycle from the deterministic cold guess.
     Cold,
+    /// LG-RHP: the `two-back` plan bent to start at the current state and end at the local
+    /// objective, with the predicted landing and durations ([`guide_plan`]); other methods
+    /// use `two-back`.
+    Guided,
 }
 
 impl WarmStart {
+    /// The default of a method when none is asked for: [`WarmStart::Guided`] for LG-RHP
+    /// (the same outcomes as `two-back` on the shipped suites, 15–25 % faster cycles:
+    /// docs/oracle.md), [`WarmStart::TwoBack`] (the authors') for the long horizons.
+    pub fn default_for(method: &Method) -> Self {
+        match method {
+            Method::LgRhp { .. } => WarmStart::Guided,
+            Method::Long { .. } => WarmStart::TwoBack,
+        }
+    }
+
     pub fn as_str(self) -> &'static str {
         match self {
             WarmStart::TwoBack => "two-back",
             WarmStart::Shift => "shift",
             WarmStart::Cold => "cold",
+            WarmStart::Guided => "guided",
         }
     }
 }
@@ -203,8 +218,9 @@ impl FromStr for WarmStart {
             "two-back" => Ok(WarmStart::TwoBack),
             "shift" => Ok(WarmStart::Shift),
             "cold" => Ok(WarmStart::Cold),
+            "guided" => Ok(WarmStart::Guided),
             _ => Err(format!(
-                "unknown warm start `{s}` (two-back, shift or cold)"
+                "unknown warm start `{s}` (two-back, shift, guided or cold)"
             )),
         }
     }
@@ -467,7 +483,7 @@ impl Episode {
         };
         match self.config.warm_start {
             WarmStart::Cold => None,
-            WarmStart::TwoBack => two_back(),
+            WarmStart::TwoBack | WarmStart::Guided => two_back(),
             WarmStart::Shift if self.config.method.lookahead() >= 2 => {
                 let plan = self.plans.get(r.checked_sub(1)?)?;
                 shift_plan(plan).map(|p| (p, WarmStart::Shift.as_str()))
@@ -543,7 +559,14 @@ impl Episode {
         let mut attempts = Vec::new();
         let mut starts: Vec<(Option<PlanJson>, &str)> = Vec::new();
         if let Some((p, name)) = self.warm_start() {
-            starts.push((Some(p), name));
+            let guided = match (&base.local_objective, self.config.warm_start) {
+                (Some(lo), WarmStart::Guided) => guide_plan(&p, &self.state.state, lo),
+                _ => None,
+            };
+            match guided {
+                Some(g) => starts.push((Some(g), WarmStart::Guided.as_str())),
+                None => starts.push((Some(p), name)),
+            }
         }
         if starts.is_empty() || self.config.cold_fallback {
             starts.push((None, WarmStart::Cold.as_str()));

@@ -290,3 +290,58 @@ fn an_ensemble_averages_its_members_and_passes_errors_on() {
     let e = Ensemble(vec![Arc::new(Constant(1.0)), Arc::new(Failing)]);
     assert_eq!(e.predict(&[0.0; 85]).unwrap_err(), "broken");
 }
+
+/// The guided warm start (LG-RHP's default): from cycle 2 on, the first attempt starts from the
+/// two-back plan bent onto the state and the local objective — its knot 0 is the cycle's
+/// initial state, its knot 24 the objective's state, its durations and landing the predicted
+/// ones — and the episode plans the same steps as with the plain two-back start.
+#[test]
+fn the_guided_warm_start_begins_at_the_state_and_ends_at_the_objective() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../oracles/default");
+    let oracle = lgrhp_oracle::Oracle::load(&dir).expect("the shipped oracle");
+    let method = lgrhp_rhp::Method::LgRhp {
+        oracle: "default".into(),
+        slack: None,
+    };
+    assert_eq!(
+        lgrhp_rhp::WarmStart::default_for(&method),
+        lgrhp_rhp::WarmStart::Guided
+    );
+    let run = |warm: lgrhp_rhp::WarmStart| {
+        let mut cfg = EpisodeConfig::long(1, 5);
+        cfg.method = method.clone();
+        cfg.warm_start = warm;
+        let mut ep = Episode::with_oracle(
+            terrain("moderate.json"),
+            cfg,
+            Some(std::sync::Arc::new(oracle.clone())),
+        )
+        .unwrap();
+        ep.run(None, |_| {}).unwrap();
+        ep.record()
+    };
+    let guided = run(lgrhp_rhp::WarmStart::Guided);
+    let plain = run(lgrhp_rhp::WarmStart::TwoBack);
+    assert!(guided.summary.completed && plain.summary.completed);
+    for (g, p) in guided.cycles.iter().zip(&plain.cycles).skip(2) {
+        assert_eq!(g.attempts[0].start, "guided", "cycle {}", g.index);
+        assert_eq!(p.attempts[0].start, "two-back", "cycle {}", p.index);
+        let w = g.problem.warm_start.as_ref().expect("a warm start");
+        let lo = g.problem.local_objective.as_ref().unwrap();
+        let s = &g.problem.state;
+        let close = |a: [f64; 3], b: [f64; 3]| (0..3).all(|i| (a[i] - b[i]).abs() < 1e-9);
+        assert!(close(w.knots[0].com, s.com) && close(w.knots[0].com_vel, s.com_vel));
+        assert!(close(w.knots[24].com, lo.com) && close(w.knots[24].ang_mom, lo.ang_mom));
+        assert_eq!(w.durations, lo.durations.to_vec());
+        assert_eq!(w.landings, vec![lo.landing]);
+        assert!(g.check.as_ref().unwrap().passes, "{:?}", g.check);
+        // the same step, whichever start (a local solver may end in another local optimum;
+        // on this terrain it does not)
+        let (a, b) = (&g.result.plan.landings[0], &p.result.plan.landings[0]);
+        assert!(
+            (0..3).all(|i| (a[i] - b[i]).abs() < 1e-4),
+            "cycle {}: landing {a:?} vs {b:?}",
+            g.index
+        );
+    }
+}

@@ -57,7 +57,7 @@ pub struct EpisodeSpec {
     pub cycles: Option<usize>,
     /// Budget of cycle r = this × the motion duration of cycle r−1 (default 1).
     pub budget_scale: Option<f64>,
-    /// `two-back` (default), `shift` or `cold`.
+    /// `two-back` (the long horizons' default), `shift`, `guided` (LG-RHP's default) or `cold`.
     pub warm_start: Option<String>,
     /// `pyramid` (default) or `cone`.
     pub friction: Option<String>,
@@ -154,7 +154,7 @@ impl EpisodeSpec {
             )));
         }
         let warm_start = match &self.warm_start {
-            None => WarmStart::TwoBack,
+            None => WarmStart::default_for(&method),
             Some(w) => w
                 .parse()
                 .map_err(|e| ApiError::bad_request(format!("warm_start: {e}")))?,

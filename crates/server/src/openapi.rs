@@ -70,7 +70,7 @@ pub fn document() -> Value {
                     "viability": {"type": "number", "exclusiveMinimum": 0, "maximum": 0.5},
                     "phase_limits": {"type": "boolean"},
                     "cycles": {"type": "integer", "minimum": 1}, "budget_scale": {"type": "number", "exclusiveMinimum": 0},
-                    "warm_start": {"type": "string", "enum": ["two-back", "shift", "cold"]},
+                    "warm_start": {"type": "string", "enum": ["two-back", "shift", "guided", "cold"]},
                     "friction": {"type": "string", "enum": ["pyramid", "cone"]},
                     "preset": {"type": "string", "enum": ["realtime", "offline", "data"]}}},
                 "Episode": {"type": "object", "properties": {
