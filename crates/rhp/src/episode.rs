@@ -192,7 +192,7 @@ pub enum WarmStart {
 
 impl WarmStart {
     /// The default of a method when none is asked for: [`WarmStart::Guided`] for LG-RHP
-    /// (the same outcomes as `two-back` on the shipped suites, 15–25 % faster cycles:
+    /// (the same outcomes as `two-back` on the shipped suites, median solve 15–27 % shorter:
     /// docs/oracle.md), [`WarmStart::TwoBack`] (the authors') for the long horizons.
     pub fn default_for(method: &Method) -> Self {
         match method {
