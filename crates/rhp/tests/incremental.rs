@@ -215,26 +215,38 @@ fn a_too_short_prediction_is_clamped_by_the_phase_limits() {
     }
 }
 
+/// An LG-RHP episode of `cycles` cycles with `oracle` (named "default") on the demo moderate
+/// terrain, its configuration adjusted by `adjust`; the record.
+fn shipped_oracle_episode(
+    oracle: &lgrhp_oracle::Oracle,
+    cycles: usize,
+    adjust: impl FnOnce(&mut EpisodeConfig),
+) -> lgrhp_rhp::EpisodeRecord {
+    let mut cfg = EpisodeConfig::long(1, cycles);
+    cfg.method = lgrhp_rhp::Method::LgRhp {
+        oracle: "default".into(),
+        slack: None,
+    };
+    adjust(&mut cfg);
+    let mut ep = Episode::with_oracle(
+        terrain("moderate.json"),
+        cfg,
+        Some(std::sync::Arc::new(oracle.clone())),
+    )
+    .unwrap();
+    ep.run(None, |_| {}).unwrap();
+    ep.record()
+}
+
 #[test]
 fn phase_limits_keep_lg_rhp_durations_within_the_long_horizons_limits() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../oracles/default");
     let oracle = lgrhp_oracle::Oracle::load(&dir).expect("the shipped oracle");
     let run = |limits: bool| {
-        let mut cfg = EpisodeConfig::long(1, 3);
-        cfg.method = lgrhp_rhp::Method::LgRhp {
-            oracle: "default".into(),
-            slack: None,
-        };
-        cfg.preset = "data".into();
-        cfg.phase_limits = limits;
-        let mut ep = Episode::with_oracle(
-            terrain("moderate.json"),
-            cfg,
-            Some(std::sync::Arc::new(oracle.clone())),
-        )
-        .unwrap();
-        ep.run(None, |_| {}).unwrap();
-        ep.record()
+        shipped_oracle_episode(&oracle, 3, |cfg| {
+            cfg.preset = "data".into();
+            cfg.phase_limits = limits;
+        })
     };
     let within = |d: &[f64]| {
         (0.05 - 1e-9..=0.5 + 1e-9).contains(&d[0])
@@ -308,17 +320,7 @@ fn the_guided_warm_start_begins_at_the_state_and_ends_at_the_objective() {
         lgrhp_rhp::WarmStart::Guided
     );
     let run = |warm: lgrhp_rhp::WarmStart| {
-        let mut cfg = EpisodeConfig::long(1, 5);
-        cfg.method = method.clone();
-        cfg.warm_start = warm;
-        let mut ep = Episode::with_oracle(
-            terrain("moderate.json"),
-            cfg,
-            Some(std::sync::Arc::new(oracle.clone())),
-        )
-        .unwrap();
-        ep.run(None, |_| {}).unwrap();
-        ep.record()
+        shipped_oracle_episode(&oracle, 5, |cfg| cfg.warm_start = warm)
     };
     let guided = run(lgrhp_rhp::WarmStart::Guided);
     let plain = run(lgrhp_rhp::WarmStart::TwoBack);
