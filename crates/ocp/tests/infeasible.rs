@@ -33,3 +33,29 @@ fn cs2_lg_rhp_dead_end_is_locally_infeasible() {
         worst.violation
     );
 }
+
+/// `examples/lg-rhp-cs1-89-cycle13.problem.json` is cycle 13 of LG-RHP on the CS1 test terrain
+/// of seed 89 (the shipped oracle, terminal viability, phase limits), with its guided warm
+/// start: a dead end (the long horizons n = 1, 2, 3 from the same state, `--preset offline`,
+/// are all locally infeasible). Its second QP made Clarabel stop with InsufficientProgress
+/// (twice, the retry included), and the solve used to end there as `qp_failure` after one
+/// iteration; a failed QP now goes on in the elastic mode, which finds the problem infeasible.
+#[test]
+fn a_failed_qp_goes_on_in_the_elastic_mode() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../examples/lg-rhp-cs1-89-cycle13.problem.json");
+    let text = std::fs::read_to_string(&path).expect("read the example problem");
+    let p: CycleProblemJson = serde_json::from_str(&text).expect("a cycle problem");
+    assert!(
+        p.warm_start.is_some(),
+        "the example keeps its guided warm start"
+    );
+    let s = solve_problem(&p, &SolveOptions::default()).expect("a valid problem");
+    let r = &s.result;
+    assert_eq!(r.status, "locally_infeasible", "{:?}", r.worst_constraint);
+    assert!(s.sqp.qp_message.is_none(), "{:?}", s.sqp.qp_message);
+    assert!(
+        s.sqp.log.iter().any(|l| l.elastic),
+        "the solve went through the elastic mode"
+    );
+}

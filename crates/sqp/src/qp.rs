@@ -232,8 +232,16 @@ const EQ_DELTA: f64 = 1e-9;
 const EQ_EPS: f64 = 1e-9;
 /// Iterative-refinement steps against the unregularised KKT matrix.
 const EQ_REFINEMENT: usize = 3;
-/// Relative residual of the unregularised KKT system above which the rows count as inconsistent.
+/// At most this many, while each halves the residual.
+const EQ_REFINEMENT_MAX: usize = 30;
+/// Relative residual of the rows (`Ad = b`) of the unregularised KKT system above which they
+/// count as inconsistent.
 const EQ_RESIDUAL: f64 = 1e-8;
+/// Relative residual of stationarity (`Hd + q − Aᵀz`) accepted: the interior point's own
+/// accuracy (Clarabel's tolerances are 1e-6 relative; 1e-7 with margin). Flat directions of the
+/// Hessian model (corner-force redistributions the objective leaves free) keep the direct solve
+/// from going much below that; a stricter test sent such steps to the interior point.
+const EQ_DUAL_RESIDUAL: f64 = 1e-7;
 
 impl Qp {
     /// Solves a QP whose rows are all equalities (`A x = b`, only zero cones) directly: one
@@ -339,21 +347,41 @@ impl Qp {
         ldl.solve(&mut sol);
         let mut kv = vec![0.0; dim];
         let mut res = vec![0.0; dim];
-        for _ in 0..EQ_REFINEMENT {
+        // the residual in two parts: stationarity (the first n rows: Hd + q − Aᵀz, whose
+        // accuracy the Hessian model's flat directions limit, as they limit an interior point's)
+        // and the rows (Ad = b: an inconsistent set shows here)
+        let part =
+            |v: &[f64], r: std::ops::Range<usize>| v[r].iter().fold(0.0f64, |a, x| a.max(x.abs()));
+        let (scale_d, scale_p) = (part(&rhs, 0..n).max(1.0), part(&rhs, n..dim).max(1.0));
+        let meets = |res: &[f64]| {
+            part(res, 0..n) <= EQ_DUAL_RESIDUAL * scale_d
+                && part(res, n..dim) <= EQ_RESIDUAL * scale_p
+        };
+        // refinement against the unregularised matrix until the residual meets the test, at
+        // least EQ_REFINEMENT steps and at most EQ_REFINEMENT_MAX, stopping when a step no
+        // longer halves it (flat or dependent directions: more steps would not help)
+        let mut worst = f64::INFINITY;
+        let mut steps = 0;
+        loop {
             k0_mul(&sol, &mut kv);
             for i in 0..dim {
                 res[i] = rhs[i] - kv[i];
+            }
+            let w = part(&res, 0..dim);
+            let stalled = w > 0.5 * worst;
+            worst = w;
+            if steps >= EQ_REFINEMENT && (meets(&res) || stalled || steps >= EQ_REFINEMENT_MAX) {
+                break;
             }
             ldl.solve(&mut res);
             for i in 0..dim {
                 sol[i] += res[i];
             }
+            steps += 1;
         }
-        k0_mul(&sol, &mut kv);
-        let scale = rhs.iter().fold(1.0f64, |a, v| a.max(v.abs()));
-        let worst = (0..dim).fold(0.0f64, |a, i| a.max((rhs[i] - kv[i]).abs()));
+        // (res holds the residual of `sol` here)
         let finite = sol.iter().all(|v| v.is_finite());
-        let outcome = if finite && worst <= EQ_RESIDUAL * scale {
+        let outcome = if finite && meets(&res) {
             QpOutcome::Solved
         } else {
             QpOutcome::Infeasible
@@ -364,7 +392,7 @@ impl Qp {
             z: sol[n..].to_vec(),
             iterations: 0,
             status_text: format!(
-                "Direct (KKT residual {worst:.1e}, {:.2} ms, {t_factor:.2} ms to factorise ({t_csc:.2} of it assembling), nnz(L) {})",
+                "Direct (KKT residual {worst:.1e} after {steps} refinement steps, {:.2} ms, {t_factor:.2} ms to factorise ({t_csc:.2} of it assembling), nnz(L) {})",
                 t0.elapsed().as_secs_f64() * 1e3,
                 ldl.L.nnz()
             ),

@@ -1399,6 +1399,16 @@ pub fn solve<P: Nlp>(
             }
             QpResult::Step(s) => Some(s),
             QpResult::Infeasible => None,
+            // an interior point that makes no progress on the QP (Clarabel's
+            // InsufficientProgress, or its iteration cap, each after a retry) is typically
+            // one of a nearly infeasible linearisation: its elastic form, feasible by
+            // construction, is the way out; only a failure of that too ends the solve
+            QpResult::Failed(msg) if elastic_run == 0 && !msg.starts_with("QP unbounded") => {
+                if std::env::var_os("LGRHP_SQP_DEBUG").is_some() {
+                    eprintln!("  QP failed ({msg}): its elastic form instead");
+                }
+                None
+            }
             QpResult::Failed(msg) => {
                 qp_message = Some(msg);
                 status = SqpStatus::QpFailure;
