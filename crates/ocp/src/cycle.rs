@@ -155,7 +155,19 @@ pub struct CycleNlp {
     num_rows: usize,
     exact_hessian: bool,
     friction_margin: Option<f64>,
+    /// per variable, its weight in the SQP's proximal term (corner forces: [`FORCE_PROXIMAL_WEIGHT`])
+    prox: Vec<f64>,
 }
+
+/// The weight of the corner forces in the SQP's proximal term, relative to the other variables'.
+/// The cost sees the forces only through their sum per knot (its curvature on ΣF), so the
+/// redistribution of a foot's load over its four corners is flat in the QP's objective: each
+/// interior-point QP lands somewhere on that flat face, the active set of its friction rows
+/// changes from one SQP iteration to the next by hundreds of rows, and the next iteration's
+/// active-set step (docs/solver.md), which follows a direction the set leaves free and flat,
+/// overshoots. A proximal term on the corner forces makes that step unique (the least change
+/// of the forces). Measured on the CS1/CS2 LG-RHP evaluations, docs/solver.md.
+pub const FORCE_PROXIMAL_WEIGHT: f64 = 5.0;
 
 /// Objective split into its terms.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -176,6 +188,18 @@ impl CycleNlp {
     /// the QP (see [`CycleNlp::with_options`]).
     pub fn new(spec: CycleSpec, friction: FrictionModel) -> Self {
         Self::with_options(spec, friction, false, None)
+    }
+
+    /// Sets the corner forces' weight in the SQP's proximal term (default
+    /// [`FORCE_PROXIMAL_WEIGHT`]; 1 weighs them as every other variable).
+    pub fn set_force_proximal_weight(&mut self, w: f64) {
+        for kn in &self.layout.knots {
+            for c in &kn.contacts {
+                if let Some(f) = c.force {
+                    self.prox[f..f + 12].fill(w);
+                }
+            }
+        }
     }
 
     /// [`CycleNlp::with_options`] without friction screening.
@@ -216,7 +240,9 @@ impl CycleNlp {
             num_rows: 0,
             exact_hessian: exact,
             friction_margin,
+            prox: vec![1.0; n],
         };
+        nlp.set_force_proximal_weight(FORCE_PROXIMAL_WEIGHT);
         nlp.set_bounds();
         let x = vec![0.5; n];
         let mut blocks = Vec::new();
@@ -1043,6 +1069,9 @@ impl Nlp for CycleNlp {
     }
     fn variable_label(&self, j: usize) -> String {
         self.layout.label(j)
+    }
+    fn proximal_weight(&self, j: usize) -> f64 {
+        self.prox[j]
     }
     fn correct(&self, x: &mut [f64]) -> bool {
         self.rollout(x);

@@ -178,6 +178,14 @@ pub trait Nlp {
     fn correct(&self, _x: &mut [f64]) -> bool {
         false
     }
+    /// The weight of variable j in the Hessian model's proximal term (`hessian_regularisation`
+    /// × weight on the diagonal; default 1). A problem with directions its objective leaves flat
+    /// (here: corner forces, redistributed freely over a foot's corners) can weight them up, so
+    /// that the QP's step along them is unique and small, and consecutive QPs keep their active
+    /// sets; the solution it converges to is not changed by the term.
+    fn proximal_weight(&self, _j: usize) -> f64 {
+        1.0
+    }
     /// A human name for variable j (diagnostics).
     fn variable_label(&self, j: usize) -> String {
         format!("x[{j}]")

@@ -36,6 +36,11 @@ pub(crate) enum QpOutcome {
     Infeasible,
     Unbounded,
     Failed,
+    /// An equality QP whose rows are consistent but whose stationarity the direct solve could
+    /// not meet (a direction the Hessian model leaves flat and the set leaves free: the set
+    /// misses a row that bounds the step). The solution is a usable guess of the step, not a
+    /// solution.
+    Inexact,
 }
 
 pub(crate) struct QpSolution {
@@ -381,8 +386,12 @@ impl Qp {
         }
         // (res holds the residual of `sol` here)
         let finite = sol.iter().all(|v| v.is_finite());
-        let outcome = if finite && meets(&res) {
+        let outcome = if !finite {
+            QpOutcome::Infeasible
+        } else if meets(&res) {
             QpOutcome::Solved
+        } else if part(&res, n..dim) <= EQ_RESIDUAL * scale_p {
+            QpOutcome::Inexact
         } else {
             QpOutcome::Infeasible
         };

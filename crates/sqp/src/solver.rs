@@ -342,6 +342,8 @@ fn kkt<P: Nlp>(
 /// Convex Hessian model as upper-triangular triplets.
 struct HessianModel {
     blocks: Vec<DMatrix<f64>>,
+    /// per variable, its weight in the proximal term ([`Nlp::proximal_weight`])
+    prox_weights: Vec<f64>,
     rows: Vec<usize>,
     cols: Vec<usize>,
     vals: Vec<f64>,
@@ -356,6 +358,16 @@ impl HessianModel {
             .collect();
         HessianModel {
             blocks,
+            prox_weights: (0..p.num_vars())
+                .map(|j| {
+                    let w = p.proximal_weight(j);
+                    if w.is_finite() && w > 0.0 {
+                        w
+                    } else {
+                        1.0
+                    }
+                })
+                .collect(),
             rows: Vec::new(),
             cols: Vec::new(),
             vals: Vec::new(),
@@ -402,7 +414,7 @@ impl HessianModel {
         for j in 0..n {
             self.rows.push(j);
             self.cols.push(j);
-            self.vals.push(reg);
+            self.vals.push(reg * self.prox_weights[j]);
         }
     }
 }
@@ -661,7 +673,7 @@ fn solve_qp<P: Nlp>(
             QpOutcome::Unbounded => {
                 return QpResult::Failed(format!("QP unbounded ({})", sol.status_text))
             }
-            QpOutcome::Failed => return QpResult::Failed(sol.status_text),
+            QpOutcome::Failed | QpOutcome::Inexact => return QpResult::Failed(sol.status_text),
         }
         let dx: Vec<f64> = sol.x[..n].to_vec();
         // check every screened row and bound at the linearised point: a violated one goes in,
@@ -865,6 +877,8 @@ struct EqualityQpSolution {
     zb: Vec<f64>,
     rows: usize,
     iterations: u32,
+    /// Stationarity met (not [`QpOutcome::Inexact`]): only such a solution is a QP step.
+    exact: bool,
 }
 
 /// `min ½ dᵀHd + gᵀd` (g = `gradient`, or 0) s.t. `rows_i + J_i d = 0` on the equality rows
@@ -943,7 +957,10 @@ fn equality_qp<P: Nlp>(
             }
         );
     }
-    if sol.outcome != QpOutcome::Solved {
+    // an inexact solution only where the caller can use it as a guess (a predicted step's
+    // intermediate rounds); a projection must be exact
+    let exact = sol.outcome == QpOutcome::Solved;
+    if !(exact || (sol.outcome == QpOutcome::Inexact && gradient.is_some())) {
         return None;
     }
     let mut z = vec![0.0; st.m];
@@ -960,6 +977,7 @@ fn equality_qp<P: Nlp>(
         zb,
         rows,
         iterations: sol.iterations,
+        exact,
     })
 }
 
@@ -1050,6 +1068,11 @@ fn predicted_step<P: Nlp>(
             return None;
         }
         if !changed {
+            if !sol.exact {
+                // a set no row of which the step violates, but with a flat free direction:
+                // not the QP's solution
+                return None;
+            }
             return Some(QpStep {
                 dx: sol.dx,
                 z: sol.z,
