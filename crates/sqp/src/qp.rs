@@ -535,6 +535,34 @@ mod tests {
     }
 
     #[test]
+    fn a_flat_free_direction_is_inexact_not_solved() {
+        // min ½x0² + x1 s.t. x0 = 0.5: unbounded along x1 (no curvature, no row), so no
+        // stationary point exists; the rows are consistent, so the answer is a guess, not a
+        // solution, and not a proof of infeasibility either
+        let mut qp = Qp::new(2);
+        qp.p_rows.push(0);
+        qp.p_cols.push(0);
+        qp.p_vals.push(1.0);
+        qp.q[1] = 1.0;
+        qp.push_row([(0, 1.0)], 0.5);
+        qp.push_cone(QpCone::Zero(1));
+        let s = qp.solve_equality(None);
+        assert_eq!(s.outcome, QpOutcome::Inexact, "{}", s.status_text);
+        assert!(
+            (s.x[0] - 0.5).abs() < 1e-9,
+            "the row holds: x0 = {}",
+            s.x[0]
+        );
+        // with curvature along x1 the same QP is solved: x1 = −1 (½x1² + x1)
+        qp.p_rows.push(1);
+        qp.p_cols.push(1);
+        qp.p_vals.push(1.0);
+        let s = qp.solve_equality(None);
+        assert_eq!(s.outcome, QpOutcome::Solved, "{}", s.status_text);
+        assert!((s.x[1] + 1.0).abs() < 1e-9 && (s.x[0] - 0.5).abs() < 1e-9);
+    }
+
+    #[test]
     fn a_cached_order_is_reused_for_a_few_new_nodes_only() {
         let cache = EqualityOrdering {
             order: (0..100).rev().collect(),
