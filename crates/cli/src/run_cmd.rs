@@ -40,6 +40,9 @@ lgrhp episode --terrain FILE --method long --lookahead N [OPTIONS]
     --friction pyramid|cone friction model (default pyramid)
     --preset realtime|offline|data
                             solver preset (default realtime)
+    --settings FILE         solver settings over the preset: a JSON object of SqpSettings
+                            fields (docs/solver.md), e.g. {\"max_iterations\": 50}; kept in the
+                            record's config
     --quiet                 no per-cycle lines
 ";
 
@@ -58,8 +61,8 @@ lgrhp eval --terrains DIR|GLOB|MANIFEST[#split] --method M[,M...] [OPTIONS]
     --jobs J                worker threads (default: the machine's cores)
     --out DIR               output directory (default eval-out)
     --title T               report title
-    --budget-scale S, --warm W, --no-fallback, --friction F, --preset P, --phase-limits,
-    --viability TAU: as for `episode`
+    --budget-scale S, --warm W, --no-fallback, --friction F, --preset P, --settings FILE,
+    --phase-limits, --viability TAU: as for `episode`
     --quiet                 no progress bar
 ";
 
@@ -75,6 +78,8 @@ struct Common {
     slack: Option<f64>,
     phase_limits: bool,
     viability: Option<f64>,
+    /// `--settings FILE`: solver settings over the preset
+    settings: Option<serde_json::Map<String, serde_json::Value>>,
 }
 
 impl Default for Common {
@@ -90,6 +95,7 @@ impl Default for Common {
             slack: None,
             phase_limits: false,
             viability: None,
+            settings: None,
         }
     }
 }
@@ -115,6 +121,26 @@ fn common_option(args: &[String], i: &mut usize, c: &mut Common) -> Result<bool,
         "--no-fallback" => c.fallback = false,
         "--friction" => c.friction = val(i)?,
         "--preset" => c.preset = val(i)?,
+        "--settings" => {
+            let path = val(i)?;
+            let text = std::fs::read_to_string(&path)
+                .map_err(|e| format!("--settings: cannot read {path}: {e}"))?;
+            let map: serde_json::Map<String, serde_json::Value> = serde_json::from_str(&text)
+                .map_err(|e| {
+                    format!("--settings: {path}: not a JSON object of solver settings: {e}")
+                })?;
+            // checked now (unknown fields, bad values) rather than at the first cycle
+            let mut probe = serde_json::to_value(lgrhp_sqp::SqpSettings::realtime())
+                .map_err(|e| format!("--settings: {e}"))?;
+            if let Some(obj) = probe.as_object_mut() {
+                obj.extend(map.clone());
+            }
+            let s: lgrhp_sqp::SqpSettings =
+                serde_json::from_value(probe).map_err(|e| format!("--settings: {path}: {e}"))?;
+            s.validate()
+                .map_err(|e| format!("--settings: {path}: {e}"))?;
+            c.settings = Some(map);
+        }
         "--quiet" => c.quiet = true,
         "--oracle" => c.oracle = Some(val(i)?),
         "--phase-limits" => c.phase_limits = true,
@@ -156,6 +182,7 @@ fn config(method: Method, cycles: usize, c: &Common) -> EpisodeConfig {
         preset: c.preset.clone(),
         phase_limits: c.phase_limits,
         viability: c.viability,
+        settings: c.settings.clone(),
     }
 }
 

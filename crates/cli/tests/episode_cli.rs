@@ -213,3 +213,53 @@ fn bad_terrain_files_are_refused_with_one_clear_line_each() {
         &["--lookahead", "4"],
     );
 }
+
+/// `--settings FILE` lays solver settings over the preset: one SQP iteration is not enough for
+/// the first cycle of the demo walk (an iteration limit, with the settings kept in the record's
+/// config); a misspelt field or a bad value exits 2 naming it, before any cycle runs.
+#[test]
+fn solver_settings_over_the_preset_reach_the_solver_and_the_record() {
+    let dir = scratch("settings");
+    let one = dir.join("one.json");
+    std::fs::write(&one, r#"{"max_iterations": 1}"#).unwrap();
+    let rec = dir.join("rec.json");
+    let args = [
+        "episode",
+        "--terrain",
+        &demo("moderate.json"),
+        "--method",
+        "long",
+        "--lookahead",
+        "2",
+        "--cycles",
+        "2",
+        "--no-fallback",
+        "--quiet",
+        "--settings",
+        one.to_str().unwrap(),
+        "--out",
+        rec.to_str().unwrap(),
+    ];
+    let out = run(&args);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let r: Value = serde_json::from_str(&std::fs::read_to_string(&rec).unwrap()).unwrap();
+    assert_eq!(r["config"]["settings"]["max_iterations"], 1);
+    let last = &r["cycles"][0]["result"];
+    assert_eq!(last["status"], "iteration_limit", "{last}");
+    assert_eq!(last["iterations"], 1);
+    for (tag, body, needle) in [
+        ("unknown", r#"{"max_iteration": 1}"#, "max_iteration"),
+        ("value", r#"{"tol_primal": -1.0}"#, "tol_primal"),
+        ("json", "[1, 2]", "not a JSON object"),
+    ] {
+        let f = dir.join(format!("{tag}.json"));
+        std::fs::write(&f, body).unwrap();
+        let mut a = args.to_vec();
+        a[12] = f.to_str().unwrap();
+        let out = run(&a);
+        let err = text(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{tag}: {err}");
+        assert!(err.contains(needle), "{tag}: `{err}` lacks `{needle}`");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

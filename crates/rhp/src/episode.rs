@@ -269,6 +269,11 @@ pub struct EpisodeConfig {
     /// `LocalObjectiveJson::terminal_viability`). Omitted from the JSON when none.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub viability: Option<f64>,
+    /// Solver settings over the preset: a JSON object of `SqpSettings` fields (e.g.
+    /// `{"max_iterations": 50}`), each replacing the preset's value. Omitted from the JSON when
+    /// none, so older configurations keep their hash.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub settings: Option<serde_json::Map<String, serde_json::Value>>,
 }
 
 impl EpisodeConfig {
@@ -284,6 +289,7 @@ impl EpisodeConfig {
             preset: default_preset(),
             phase_limits: false,
             viability: None,
+            settings: None,
         }
     }
 
@@ -296,6 +302,23 @@ impl EpisodeConfig {
                 self.preset
             ))
         })?;
+        let settings = match &self.settings {
+            None => settings,
+            Some(over) => {
+                let mut v = serde_json::to_value(&settings)
+                    .map_err(|e| EpisodeError::Config(format!("settings: {e}")))?;
+                if let Some(obj) = v.as_object_mut() {
+                    for (k, val) in over {
+                        obj.insert(k.clone(), val.clone());
+                    }
+                }
+                let s: SqpSettings = serde_json::from_value(v)
+                    .map_err(|e| EpisodeError::Config(format!("settings: {e}")))?;
+                s.validate()
+                    .map_err(|e| EpisodeError::Config(format!("settings: {e}")))?;
+                s
+            }
+        };
         Ok(SolveOptions {
             friction,
             settings,

@@ -177,6 +177,7 @@ impl EpisodeSpec {
                     )))
                 }
             },
+            settings: None,
         };
         let episode = Episode::with_oracle(file.clone(), config.clone(), oracle.clone())
             .map_err(|e| ApiError::bad_request(e.to_string()))?;
