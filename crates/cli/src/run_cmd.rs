@@ -129,16 +129,8 @@ fn common_option(args: &[String], i: &mut usize, c: &mut Common) -> Result<bool,
                 .map_err(|e| {
                     format!("--settings: {path}: not a JSON object of solver settings: {e}")
                 })?;
-            // checked now (unknown fields, bad values) rather than at the first cycle
-            let mut probe = serde_json::to_value(lgrhp_sqp::SqpSettings::realtime())
-                .map_err(|e| format!("--settings: {e}"))?;
-            if let Some(obj) = probe.as_object_mut() {
-                obj.extend(map.clone());
-            }
-            let s: lgrhp_sqp::SqpSettings =
-                serde_json::from_value(probe).map_err(|e| format!("--settings: {path}: {e}"))?;
-            s.validate()
-                .map_err(|e| format!("--settings: {path}: {e}"))?;
+            // the fields and values are checked with the preset they go over, by the
+            // episode's configuration check (before any cycle runs)
             c.settings = Some(map);
         }
         "--quiet" => c.quiet = true,

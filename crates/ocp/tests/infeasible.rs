@@ -12,12 +12,17 @@ use std::path::Path;
 use lgrhp_ocp::io::CycleProblemJson;
 use lgrhp_ocp::{solve_problem, SolveOptions};
 
+fn example(name: &str) -> CycleProblemJson {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../examples")
+        .join(name);
+    let text = std::fs::read_to_string(&path).expect("read the example problem");
+    serde_json::from_str(&text).expect("a cycle problem")
+}
+
 #[test]
 fn cs2_lg_rhp_dead_end_is_locally_infeasible() {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../examples/lg-rhp-cs2-1034-cycle6.problem.json");
-    let text = std::fs::read_to_string(&path).expect("read the example problem");
-    let p: CycleProblemJson = serde_json::from_str(&text).expect("a cycle problem");
+    let p = example("lg-rhp-cs2-1034-cycle6.problem.json");
     let s = solve_problem(&p, &SolveOptions::default()).expect("a valid problem");
     let r = &s.result;
     assert_eq!(r.status, "locally_infeasible", "{:?}", r.worst_constraint);
@@ -42,10 +47,7 @@ fn cs2_lg_rhp_dead_end_is_locally_infeasible() {
 /// iteration; a failed QP now goes on in the elastic mode, which finds the problem infeasible.
 #[test]
 fn a_failed_qp_goes_on_in_the_elastic_mode() {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../examples/lg-rhp-cs1-89-cycle13.problem.json");
-    let text = std::fs::read_to_string(&path).expect("read the example problem");
-    let p: CycleProblemJson = serde_json::from_str(&text).expect("a cycle problem");
+    let p = example("lg-rhp-cs1-89-cycle13.problem.json");
     assert!(
         p.warm_start.is_some(),
         "the example keeps its guided warm start"

@@ -308,9 +308,7 @@ impl EpisodeConfig {
                 let mut v = serde_json::to_value(&settings)
                     .map_err(|e| EpisodeError::Config(format!("settings: {e}")))?;
                 if let Some(obj) = v.as_object_mut() {
-                    for (k, val) in over {
-                        obj.insert(k.clone(), val.clone());
-                    }
+                    obj.extend(over.clone());
                 }
                 let s: SqpSettings = serde_json::from_value(v)
                     .map_err(|e| EpisodeError::Config(format!("settings: {e}")))?;

@@ -473,6 +473,9 @@ struct QpStep {
 enum QpResult {
     Step(QpStep),
     Infeasible,
+    /// The QP's objective is unbounded below on its rows: a Hessian model or problem defect,
+    /// which no relaxation mends.
+    Unbounded(String),
     Failed(String),
 }
 
@@ -671,7 +674,7 @@ fn solve_qp<P: Nlp>(
             QpOutcome::Solved => {}
             QpOutcome::Infeasible => return QpResult::Infeasible,
             QpOutcome::Unbounded => {
-                return QpResult::Failed(format!("QP unbounded ({})", sol.status_text))
+                return QpResult::Unbounded(format!("QP unbounded ({})", sol.status_text))
             }
             QpOutcome::Failed | QpOutcome::Inexact => return QpResult::Failed(sol.status_text),
         }
@@ -1426,13 +1429,13 @@ pub fn solve<P: Nlp>(
             // InsufficientProgress, or its iteration cap, each after a retry) is typically
             // one of a nearly infeasible linearisation: its elastic form, feasible by
             // construction, is the way out; only a failure of that too ends the solve
-            QpResult::Failed(msg) if elastic_run == 0 && !msg.starts_with("QP unbounded") => {
+            QpResult::Failed(msg) if elastic_run == 0 => {
                 if std::env::var_os("LGRHP_SQP_DEBUG").is_some() {
                     eprintln!("  QP failed ({msg}): its elastic form instead");
                 }
                 None
             }
-            QpResult::Failed(msg) => {
+            QpResult::Failed(msg) | QpResult::Unbounded(msg) => {
                 qp_message = Some(msg);
                 status = SqpStatus::QpFailure;
                 break;
@@ -1464,7 +1467,7 @@ pub fn solve<P: Nlp>(
                     penalty = penalty.max(price);
                     step = Some(s)
                 }
-                QpResult::Failed(msg) => {
+                QpResult::Failed(msg) | QpResult::Unbounded(msg) => {
                     qp_message = Some(msg);
                     status = SqpStatus::QpFailure;
                     break;
