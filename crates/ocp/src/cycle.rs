@@ -191,8 +191,14 @@ impl CycleNlp {
     }
 
     /// Sets the corner forces' weight in the SQP's proximal term (default
-    /// [`FORCE_PROXIMAL_WEIGHT`]; 1 weighs them as every other variable).
-    pub fn set_force_proximal_weight(&mut self, w: f64) {
+    /// [`FORCE_PROXIMAL_WEIGHT`]; 1 weighs them as every other variable). A weight that is not
+    /// a finite positive number is refused, and the weights stay as they were.
+    pub fn set_force_proximal_weight(&mut self, w: f64) -> Result<(), String> {
+        if !(w.is_finite() && w > 0.0) {
+            return Err(format!(
+                "force proximal weight: {w} is not a finite positive number"
+            ));
+        }
         for kn in &self.layout.knots {
             for c in &kn.contacts {
                 if let Some(f) = c.force {
@@ -200,6 +206,7 @@ impl CycleNlp {
                 }
             }
         }
+        Ok(())
     }
 
     /// [`CycleNlp::with_options`] without friction screening.
@@ -242,7 +249,8 @@ impl CycleNlp {
             friction_margin,
             prox: vec![1.0; n],
         };
-        nlp.set_force_proximal_weight(FORCE_PROXIMAL_WEIGHT);
+        nlp.set_force_proximal_weight(FORCE_PROXIMAL_WEIGHT)
+            .expect("the default weight is positive");
         nlp.set_bounds();
         let x = vec![0.5; n];
         let mut blocks = Vec::new();

@@ -17,12 +17,18 @@ use lgrhp_ocp::solve::{guess_from_plan, solve_nlp, WARM_FRICTION_MARGIN};
 use lgrhp_ocp::spec::CycleSpec;
 use lgrhp_ocp::SolveOptions;
 
+/// A shipped example problem (`examples/NAME`).
+fn example(name: &str) -> CycleProblemJson {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../examples")
+        .join(name);
+    let text = std::fs::read_to_string(&path).expect("read the example problem");
+    serde_json::from_str(&text).expect("a cycle problem")
+}
+
 #[test]
 fn weighting_the_corner_forces_keeps_the_plan_and_saves_interior_point_iterations() {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../examples/lg-rhp-cs1-34-cycle10.problem.json");
-    let text = std::fs::read_to_string(&path).expect("read the example problem");
-    let p: CycleProblemJson = serde_json::from_str(&text).expect("a cycle problem");
+    let p = example("lg-rhp-cs1-34-cycle10.problem.json");
     let opts = SolveOptions::default();
     let solve = |w: f64| {
         let spec = CycleSpec::from_json(&p).expect("a valid problem");
@@ -32,7 +38,7 @@ fn weighting_the_corner_forces_keeps_the_plan_and_saves_interior_point_iteration
             opts.exact_hessian,
             Some(WARM_FRICTION_MARGIN),
         );
-        nlp.set_force_proximal_weight(w);
+        nlp.set_force_proximal_weight(w).expect("a positive weight");
         let x0 = guess_from_plan(&nlp, p.warm_start.as_ref().expect("a warm start")).unwrap();
         solve_nlp(&nlp, &x0, true, &opts, Instant::now()).expect("solvable")
     };
@@ -55,4 +61,33 @@ fn weighting_the_corner_forces_keeps_the_plan_and_saves_interior_point_iteration
         2 * i5 <= i1,
         "interior-point iterations: {i5} with the weight, {i1} without"
     );
+}
+
+#[test]
+fn a_weight_that_is_not_a_positive_number_is_refused_and_changes_nothing() {
+    let p = example("seed0_n1.problem.json");
+    let spec = CycleSpec::from_json(&p).expect("a valid problem");
+    let mut nlp = CycleNlp::new(spec, SolveOptions::default().friction);
+    use lgrhp_sqp::Nlp;
+    let before: Vec<f64> = (0..nlp.num_vars())
+        .map(|j| nlp.proximal_weight(j))
+        .collect();
+    assert!(before.contains(&FORCE_PROXIMAL_WEIGHT) && before.contains(&1.0));
+    for w in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+        let e = nlp.set_force_proximal_weight(w).unwrap_err();
+        assert!(e.contains("not a finite positive number"), "{e}");
+        let after: Vec<f64> = (0..nlp.num_vars())
+            .map(|j| nlp.proximal_weight(j))
+            .collect();
+        assert_eq!(after, before, "weight {w}");
+    }
+    nlp.set_force_proximal_weight(2.0).unwrap();
+    let n2 = (0..nlp.num_vars())
+        .filter(|&j| nlp.proximal_weight(j) == 2.0)
+        .count();
+    let n5 = before
+        .iter()
+        .filter(|&&w| w == FORCE_PROXIMAL_WEIGHT)
+        .count();
+    assert_eq!(n2, n5, "every corner force and nothing else");
 }

@@ -63,6 +63,9 @@ pub struct EpisodeSpec {
     pub friction: Option<String>,
     /// `realtime` (default), `offline` or `data`.
     pub preset: Option<String>,
+    /// Solver settings over the preset: an object of `SqpSettings` fields (e.g.
+    /// `{"max_iterations": 50}`), checked before the first cycle and kept in the record.
+    pub settings: Option<Value>,
 }
 
 /// A checked episode, ready to plan.
@@ -177,7 +180,16 @@ impl EpisodeSpec {
                     )))
                 }
             },
-            settings: None,
+            settings: match &self.settings {
+                None => None,
+                Some(Value::Object(m)) => Some(m.clone()),
+                Some(other) => {
+                    return Err(ApiError::bad_request(format!(
+                        "settings: expected an object of solver settings (fields of SqpSettings), got {}",
+                        lgrhp_terrain::file::kind_of(other)
+                    )))
+                }
+            },
         };
         let episode = Episode::with_oracle(file.clone(), config.clone(), oracle.clone())
             .map_err(|e| ApiError::bad_request(e.to_string()))?;

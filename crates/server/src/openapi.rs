@@ -72,7 +72,8 @@ pub fn document() -> Value {
                     "cycles": {"type": "integer", "minimum": 1}, "budget_scale": {"type": "number", "exclusiveMinimum": 0},
                     "warm_start": {"type": "string", "enum": ["two-back", "shift", "guided", "cold"]},
                     "friction": {"type": "string", "enum": ["pyramid", "cone"]},
-                    "preset": {"type": "string", "enum": ["realtime", "offline", "data"]}}},
+                    "preset": {"type": "string", "enum": ["realtime", "offline", "data"]},
+                    "settings": {"description": "solver settings over the preset (fields of SqpSettings, e.g. {\"max_iterations\": 50})", "type": "object"}}},
                 "Episode": {"type": "object", "properties": {
                     "id": {"type": "integer"},
                     "status": {"type": "string", "enum": ["queued", "running", "done", "cancelled", "error", "interrupted"]},

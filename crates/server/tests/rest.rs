@@ -257,6 +257,21 @@ async fn limits_answer_4xx() {
             StatusCode::BAD_REQUEST,
             "viability: 0.9",
         ),
+        (
+            json!({"terrain_id": 1, "settings": {"max_iterations": 0}}),
+            StatusCode::BAD_REQUEST,
+            "settings: invalid SQP setting `max_iterations`",
+        ),
+        (
+            json!({"terrain_id": 1, "settings": {"max_iteration": 7}}),
+            StatusCode::BAD_REQUEST,
+            "unknown field `max_iteration`",
+        ),
+        (
+            json!({"terrain_id": 1, "settings": [1, 2]}),
+            StatusCode::BAD_REQUEST,
+            "settings: expected an object of solver settings (fields of SqpSettings), got an array",
+        ),
     ] {
         let (st, v) = call(&s, "POST", "/api/episodes", Some(body.to_string())).await;
         assert_eq!(st, status, "{body}: {v}");
@@ -533,4 +548,21 @@ async fn lg_rhp_with_terminal_viability() {
             assert_eq!(c["check"]["passes"], true, "{}", c["check"]);
         }
     }
+}
+
+/// Solver settings over the preset reach the solver and the record: a cap of 2 SQP iterations
+/// stops the cold first cycle (8 iterations unconstrained) at the cap.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn solver_settings_reach_the_solver_and_the_record() {
+    let s = memory_state();
+    let body = json!({"terrain_id": 1, "cycles": 2, "settings": {"max_iterations": 2}});
+    let (st, v) = call(&s, "POST", "/api/episodes", Some(body.to_string())).await;
+    assert_eq!(st, StatusCode::ACCEPTED, "{v}");
+    let v = wait_for(&s, v["id"].as_i64().unwrap(), Duration::from_secs(600)).await;
+    assert_eq!(v["status"], "done", "{}", v["error"]);
+    let rec = &v["record"];
+    assert_eq!(rec["config"]["settings"]["max_iterations"], 2);
+    let first = &rec["cycles"][0]["result"];
+    assert_eq!(first["status"], "iteration_limit", "{first}");
+    assert_eq!(first["iterations"], 2);
 }

@@ -309,6 +309,14 @@ async fn protocol_errors_over_channels() {
             "unknown field",
         ),
         (
+            Incoming::Text(
+                json!({"v": 1, "type": "create", "terrain_id": 1, "settings": {"qp_tol": -1.0}})
+                    .to_string(),
+            ),
+            400,
+            "settings: invalid SQP setting `qp_tol`",
+        ),
+        (
             Incoming::Text(json!({"v": 1, "type": "create", "terrain": {"name": "x"}}).to_string()),
             400,
             "start: missing",

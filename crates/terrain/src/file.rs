@@ -221,8 +221,8 @@ fn json_error(e: &serde_json::Error, text: &str) -> TerrainFileError {
     TerrainFileError::new("json", format!("invalid JSON: {e}{hint}"))
 }
 
-/// What kind of JSON value this is, in words.
-fn kind_of(v: &Value) -> &'static str {
+/// What kind of JSON value this is, in words (for error messages).
+pub fn kind_of(v: &Value) -> &'static str {
     match v {
         Value::Null => "null",
         Value::Bool(_) => "a boolean",
