@@ -377,6 +377,7 @@ fn lg_rhp_rollouts(
             quiet,
             cancel: None,
             oracle: Some(oracle.clone()),
+            ground_truth_fails: Vec::new(),
         };
         let out = run_eval(&job)?;
         for (&k, rec) in todo

@@ -408,16 +408,18 @@ pub fn eval(args: &[String]) -> Result<(), String> {
     if let Some(k) = limit {
         terrains.truncate(k);
     }
-    let manifest_cycles = {
+    let manifest = {
         let path = spec.split('#').next().unwrap_or(&spec);
         if path.ends_with(".json") {
-            Manifest::read(std::path::Path::new(path))
-                .ok()
-                .map(|m| m.cycles)
+            Manifest::read(std::path::Path::new(path)).ok()
         } else {
             None
         }
     };
+    let manifest_cycles = manifest.as_ref().map(|m| m.cycles);
+    let ground_truth_fails = manifest
+        .and_then(|m| m.ground_truth_fails)
+        .map_or_else(Vec::new, |g| g.seeds);
     let cycles = cycles
         .or(manifest_cycles)
         .unwrap_or_else(|| terrains.first().map_or(30, |(_, t)| default_cycles(t)));
@@ -429,6 +431,7 @@ pub fn eval(args: &[String]) -> Result<(), String> {
         quiet: c.quiet,
         cancel: None,
         oracle,
+        ground_truth_fails,
     };
     lgrhp_rhp::eval::validate(&job)?;
     if !c.quiet {

@@ -376,6 +376,9 @@ fn report(
             );
         }
     }
+    if let Some(ms) = get("cs2") {
+        lgrhp_rhp::report::population_section(&mut s, ms, "###");
+    }
     let _ = writeln!(
         s,
         "\n## Table VI: incremental training, episodic success on the training terrains\n"

@@ -26,6 +26,10 @@ pub struct EvalJob {
     pub cancel: Option<std::sync::Arc<AtomicBool>>,
     /// The oracle of `lg-rhp` methods.
     pub oracle: Option<std::sync::Arc<dyn crate::episode::Predictor>>,
+    /// Generator seeds of the terrains the ground truth fails on (the suite's
+    /// `ground_truth_fails`): the metrics are also given without them
+    /// ([`MethodMetrics::ground_truth_population`]).
+    pub ground_truth_fails: Vec<u64>,
 }
 
 /// The records (per method, in terrain order) and their statistics.
@@ -152,9 +156,33 @@ pub fn run_eval(job: &EvalJob) -> Result<EvalOutcome, String> {
         .methods
         .iter()
         .zip(&records)
-        .map(|(m, recs)| method_metrics(&m.method.name(), &recs.iter().collect::<Vec<_>>()))
+        .map(|(m, recs)| metrics_with_population(&m.method.name(), recs, &job.ground_truth_fails))
         .collect();
     Ok(EvalOutcome { records, metrics })
+}
+
+/// The method's statistics, and those over the episodes whose terrain is not one the ground
+/// truth fails on (generator seed in `fails`), when some is.
+pub fn metrics_with_population(
+    method: &str,
+    records: &[EpisodeRecord],
+    fails: &[u64],
+) -> MethodMetrics {
+    let all: Vec<&EpisodeRecord> = records.iter().collect();
+    let mut m = method_metrics(method, &all);
+    let crossed: Vec<&EpisodeRecord> = records
+        .iter()
+        .filter(|r| {
+            r.terrain
+                .generator
+                .as_ref()
+                .is_none_or(|g| !fails.contains(&g.seed))
+        })
+        .collect();
+    if crossed.len() < all.len() {
+        m.ground_truth_population = Some(Box::new(method_metrics(method, &crossed)));
+    }
+    m
 }
 
 /// `DIR/records/<method>/<terrain>.json`.

@@ -135,6 +135,11 @@ pub struct MethodMetrics {
     /// more than 5 % fail to converge).
     #[serde(default)]
     pub min_budget_scale_95: Option<f64>,
+    /// The same statistics over the paper's population: the episodes on terrains the ground
+    /// truth crosses, when the suite's manifest names those it does not
+    /// (`Manifest::ground_truth_fails`) and some episode ran on one of them; none otherwise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ground_truth_population: Option<Box<MethodMetrics>>,
 }
 
 /// The budget scales of the sweep.

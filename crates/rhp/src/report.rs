@@ -43,6 +43,55 @@ fn f3(v: f64) -> String {
     }
 }
 
+/// The cycle-wise rates (Tables I / IV) and the episodic success (Table V) over the paper's
+/// population, the terrains the ground truth crosses (`MethodMetrics::ground_truth_population`),
+/// as a section of level `level` (`##`); nothing if no method has it.
+pub fn population_section(s: &mut String, metrics: &[MethodMetrics], level: &str) {
+    let rows: Vec<(&MethodMetrics, &MethodMetrics)> = metrics
+        .iter()
+        .filter_map(|m| m.ground_truth_population.as_deref().map(|p| (m, p)))
+        .collect();
+    if rows.is_empty() {
+        return;
+    }
+    let _ = writeln!(
+        s,
+        "\n{level} Over the terrains the ground truth crosses (the paper's population)\n"
+    );
+    let _ = writeln!(
+        s,
+        "The paper evaluates only terrains with a successful ground-truth rollout; the suite's \
+         manifest names the ones here on which the ground truth (n = 4) fails \
+         (`ground_truth_fails`), and these rows leave them out. The tables above count every terrain.\n"
+    );
+    let _ = writeln!(
+        s,
+        "| method | episodes (of all) | offline % | online % | time out % | fail % | episodic success % | time out % | fail (convergence) % |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
+    for (m, p) in rows {
+        let c = if p.episodic_counted == 0 {
+            f64::NAN
+        } else {
+            p.episodic_counted as f64
+        };
+        let _ = writeln!(
+            s,
+            "| {} | {} ({}) | {} | {} | {} | {} | {} | {} | {} |",
+            m.method,
+            p.episodes,
+            m.episodes,
+            f2(p.offline_pct),
+            f2(p.online_pct),
+            f2(p.time_out_pct),
+            f2(p.fail_pct),
+            f1(100.0 * p.episodic_success as f64 / c),
+            f1(100.0 * p.episodic_time_out as f64 / c),
+            f1(100.0 * p.episodic_fail as f64 / c)
+        );
+    }
+}
+
 /// The Markdown report.
 pub fn markdown(
     ctx: &ReportContext,
@@ -150,6 +199,7 @@ pub fn markdown(
             p(m.episodic_fail)
         );
     }
+    population_section(&mut s, metrics, "##");
     let _ = writeln!(s, "\n## Beyond the paper\n");
     let _ = writeln!(
         s,

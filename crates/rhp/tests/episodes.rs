@@ -6,11 +6,11 @@ use std::path::{Path, PathBuf};
 
 use lgrhp_ocp::check::check_plan;
 use lgrhp_ocp::{solve_problem, SolveOptions};
-use lgrhp_rhp::eval::{run_eval, EvalJob};
+use lgrhp_rhp::eval::{metrics_with_population, run_eval, EvalJob};
 use lgrhp_rhp::metrics::method_metrics;
 use lgrhp_rhp::report::{write_report, ReportContext};
 use lgrhp_rhp::{Episode, EpisodeConfig, EpisodeError, EpisodeRecord, Method};
-use lgrhp_terrain::file::TerrainFile;
+use lgrhp_terrain::file::{GeneratorJson, TerrainFile};
 
 fn terrain(name: &str) -> TerrainFile {
     let p = Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -176,6 +176,49 @@ fn metrics_follow_the_paper_on_edited_records() {
     assert_eq!(m3.cycles_planned, 12);
 }
 
+/// The paper's population: the same statistics without the episodes on terrains the ground
+/// truth fails on (by generator seed), and the report's section for it.
+#[test]
+fn the_papers_population_leaves_out_the_terrains_the_ground_truth_fails_on() {
+    let mut rec = run(terrain("moderate.json"), EpisodeConfig::long(2, 6));
+    assert!(rec.summary.completed);
+    let seed = |r: &mut EpisodeRecord, s: u64| {
+        r.terrain.generator = Some(GeneratorJson {
+            kind: "moderate".into(),
+            seed: s,
+            steps: r.terrain.patches.len(),
+            slope_draw: None,
+        })
+    };
+    seed(&mut rec, 7);
+    let mut failed = rec.clone();
+    failed.cycles[4].result.status = "iteration_limit".into();
+    failed.cycles.truncate(5);
+    failed.summary.completed = false;
+    seed(&mut failed, 11);
+    let recs = vec![rec.clone(), failed];
+    let m = metrics_with_population("x", &recs, &[11]);
+    assert_eq!((m.episodes, m.episodic_counted, m.fail), (2, 2, 1));
+    let p = m
+        .ground_truth_population
+        .as_deref()
+        .expect("one episode left out");
+    assert_eq!(*p, method_metrics("x", &[&rec]));
+    assert_eq!((p.episodes, p.fail, p.episodic_fail), (1, 0, 0));
+    // nothing to leave out: no second set
+    assert!(metrics_with_population("x", &recs, &[])
+        .ground_truth_population
+        .is_none());
+    assert!(metrics_with_population("x", &recs, &[99])
+        .ground_truth_population
+        .is_none());
+    // the report shows it, with the count of all episodes beside it
+    let mut md = String::new();
+    lgrhp_rhp::report::population_section(&mut md, &[m], "##");
+    assert!(md.contains("the paper's population"), "{md}");
+    assert!(md.contains("| x | 1 (2) | 100.00 |"), "{md}");
+}
+
 #[test]
 fn an_unreachable_patch_ends_the_episode_at_that_cycle() {
     let mut file = terrain("flat.json");
@@ -248,6 +291,7 @@ fn eval_runs_methods_side_by_side_and_writes_the_report() {
         quiet: true,
         cancel: None,
         oracle: None,
+        ground_truth_fails: Vec::new(),
     };
     let out = run_eval(&job).expect("eval runs");
     assert_eq!(out.records.len(), 2);
@@ -304,6 +348,7 @@ fn eval_runs_methods_side_by_side_and_writes_the_report() {
         quiet: true,
         cancel: None,
         oracle: None,
+        ground_truth_fails: Vec::new(),
     };
     let e = run_eval(&job).err().unwrap();
     assert!(e.contains("bad.json") && e.contains("patches[1]"), "{e}");

@@ -255,6 +255,16 @@ pub struct ManifestFiles {
     pub test: Option<String>,
 }
 
+/// Seeds of a suite on which the ground truth fails ([`Manifest::ground_truth_fails`]).
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GroundTruthFails {
+    /// Seeds, of either split.
+    pub seeds: Vec<u64>,
+    /// The command whose run showed it (and where its figures are documented).
+    pub command: String,
+}
+
 /// A suite of generated terrains (module docs).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Manifest {
@@ -280,6 +290,12 @@ pub struct Manifest {
     /// [`crate::generate::large_slope_at`]); seeds not listed use draw 0.
     #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
     pub slope_draws: std::collections::BTreeMap<u64, usize>,
+    /// The seeds on which the ground truth (the long horizon, n = 4) fails, and the run that
+    /// showed it. The paper evaluates only terrains with a successful ground-truth rollout
+    /// (its CS2 episodes start from stored rollouts, and only fully successful ones are kept);
+    /// evaluations report their statistics over the rest as well, as the paper's population.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ground_truth_fails: Option<GroundTruthFails>,
     /// The directory the manifest was read from (not in the file); `files` are relative to it.
     #[serde(skip)]
     pub dir: Option<PathBuf>,
@@ -367,6 +383,14 @@ impl Manifest {
                 "slope_draws",
                 format!("seed {s} is in neither split"),
             ));
+        }
+        if let Some(g) = &self.ground_truth_fails {
+            if let Some(s) = g.seeds.iter().find(|s| !seen.contains(*s)) {
+                return Err(TerrainFileError::new(
+                    "ground_truth_fails",
+                    format!("seed {s} is in neither split"),
+                ));
+            }
         }
         Ok(())
     }

@@ -874,3 +874,40 @@ fn slope_draws_of_a_file_and_a_manifest() {
         assert!(e.to_string().contains(words), "{e}");
     }
 }
+
+#[test]
+fn a_manifest_names_the_seeds_the_ground_truth_fails_on_and_they_are_checked() {
+    let m = Manifest::from_json(
+        r#"{"suite": "s", "kind": "large-slope", "steps": 12, "cycles": 8, "train": [1], "test": [2, 4],
+            "ground_truth_fails": {"seeds": [4], "command": "lgrhp eval ..."}}"#,
+    )
+    .unwrap();
+    assert_eq!(m.ground_truth_fails.as_ref().unwrap().seeds, vec![4]);
+    let back = Manifest::from_json(&m.to_json_pretty()).unwrap();
+    assert_eq!(back, m);
+    for (bad, field, words) in [
+        (
+            r#"{"suite": "s", "kind": "moderate", "steps": 12, "cycles": 8, "train": [1], "test": [2], "ground_truth_fails": {"seeds": [3], "command": "x"}}"#,
+            "ground_truth_fails",
+            "seed 3 is in neither split",
+        ),
+        (
+            r#"{"suite": "s", "kind": "moderate", "steps": 12, "cycles": 8, "train": [1], "test": [2], "ground_truth_fails": {"seeds": [2]}}"#,
+            "manifest",
+            "missing field `command`",
+        ),
+    ] {
+        let e = Manifest::from_json(bad).unwrap_err();
+        assert_eq!(e.field, field, "{e}");
+        assert!(e.to_string().contains(words), "{e}");
+    }
+    // the shipped CS2 manifest's list is checked against its splits on reading
+    let cs2 = read_manifest("cs2");
+    if let Some(g) = &cs2.ground_truth_fails {
+        assert!(g
+            .seeds
+            .iter()
+            .all(|s| cs2.test.contains(s) || cs2.train.contains(s)));
+        assert!(g.command.contains("long:4"), "{}", g.command);
+    }
+}
