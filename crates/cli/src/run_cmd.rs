@@ -43,6 +43,9 @@ lgrhp episode --terrain FILE --method long --lookahead N [OPTIONS]
     --settings FILE         solver settings over the preset: a JSON object of SqpSettings
                             fields (docs/solver.md), e.g. {\"max_iterations\": 50}; kept in the
                             record's config
+    --rescue N              LG-RHP, beyond the authors: solve each next cycle ahead, and where
+                            it fails (a dead end), plan the cycle again with the long horizon
+                            of N steps and execute its first step (docs/oracle.md)
     --quiet                 no per-cycle lines
 ";
 
@@ -62,7 +65,7 @@ lgrhp eval --terrains DIR|GLOB|MANIFEST[#split] --method M[,M...] [OPTIONS]
     --out DIR               output directory (default eval-out)
     --title T               report title
     --budget-scale S, --warm W, --no-fallback, --friction F, --preset P, --settings FILE,
-    --phase-limits, --viability TAU: as for `episode`
+    --phase-limits, --viability TAU, --rescue N: as for `episode` (--rescue applies to lg-rhp)
     --quiet                 no progress bar
 ";
 
@@ -80,6 +83,8 @@ struct Common {
     viability: Option<f64>,
     /// `--settings FILE`: solver settings over the preset
     settings: Option<serde_json::Map<String, serde_json::Value>>,
+    /// `--rescue N`: LG-RHP looks one cycle ahead and rescues dead ends with long-nN
+    rescue: Option<usize>,
 }
 
 impl Default for Common {
@@ -96,6 +101,7 @@ impl Default for Common {
             phase_limits: false,
             viability: None,
             settings: None,
+            rescue: None,
         }
     }
 }
@@ -136,6 +142,13 @@ fn common_option(args: &[String], i: &mut usize, c: &mut Common) -> Result<bool,
         "--quiet" => c.quiet = true,
         "--oracle" => c.oracle = Some(val(i)?),
         "--phase-limits" => c.phase_limits = true,
+        "--rescue" => {
+            let v = val(i)?;
+            c.rescue = Some(
+                v.parse::<usize>()
+                    .map_err(|_| format!("--rescue: `{v}` is not a number of steps"))?,
+            );
+        }
         "--viability" => {
             let v = val(i)?;
             c.viability = Some(
@@ -164,6 +177,8 @@ fn common_option(args: &[String], i: &mut usize, c: &mut Common) -> Result<bool,
 }
 
 fn config(method: Method, cycles: usize, c: &Common) -> EpisodeConfig {
+    // the long horizons plan their own lookahead
+    let rescue = c.rescue.filter(|_| matches!(method, Method::LgRhp { .. }));
     EpisodeConfig {
         warm_start: c.warm.unwrap_or_else(|| WarmStart::default_for(&method)),
         method,
@@ -175,6 +190,7 @@ fn config(method: Method, cycles: usize, c: &Common) -> EpisodeConfig {
         phase_limits: c.phase_limits,
         viability: c.viability,
         settings: c.settings.clone(),
+        rescue,
     }
 }
 

@@ -31,6 +31,9 @@ OPTIONS:
                               `lgrhp episode --help`), as extra rows of every table
                               (DIR/cs1-viability, DIR/cs2-viability)
     --phase-limits            with --viability: that LG-RHP keeps the phase limits too
+    --rescue N                with --viability: one more LG-RHP variant, that one with the
+                              look-ahead and the long-nN rescue of dead ends (`lgrhp episode
+                              --help`), as extra rows (DIR/cs1-rescue, DIR/cs2-rescue)
     --rerun                   run every evaluation again
 ";
 
@@ -82,6 +85,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
     let (mut out, mut both, mut inc1, mut inc2) = (None, None, None, None);
     let (mut jobs, mut limit, mut cycles, mut rerun) = (None, None, None, false);
     let (mut viability, mut phase_limits) = (None::<String>, false);
+    let mut rescue = None::<String>;
     let mut i = 0;
     while i < args.len() {
         let a = args[i].as_str();
@@ -108,6 +112,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
             "--rerun" => rerun = true,
             "--viability" => viability = Some(val()?),
             "--phase-limits" => phase_limits = true,
+            "--rescue" => rescue = Some(val()?),
             s => {
                 return Err(format!(
                     "tables: unknown option {s} (see lgrhp tables --help)"
@@ -119,6 +124,9 @@ pub fn run(args: &[String]) -> Result<(), String> {
     let out = out.ok_or("tables needs --out DIR")?;
     if phase_limits && viability.is_none() {
         return Err("tables: --phase-limits goes with --viability TAU".into());
+    }
+    if rescue.is_some() && viability.is_none() {
+        return Err("tables: --rescue goes with --viability TAU".into());
     }
     for d in [&inc1, &inc2].into_iter().flatten() {
         if !d.join("incremental.json").exists() {
@@ -152,9 +160,21 @@ pub fn run(args: &[String]) -> Result<(), String> {
                     manifest: s.manifest.clone(),
                     methods: "lg-rhp".into(),
                     oracle: s.oracle.clone(),
-                    extra,
-                    rows_of: Some((s.name.to_string(), label)),
+                    extra: extra.clone(),
+                    rows_of: Some((s.name.to_string(), label.clone())),
                 });
+                if let Some(k) = &rescue {
+                    let mut extra = extra.clone();
+                    extra.extend(["--rescue".to_string(), k.clone()]);
+                    runs.push(Run {
+                        name: format!("{}-rescue", s.name),
+                        manifest: s.manifest.clone(),
+                        methods: "lg-rhp".into(),
+                        oracle: s.oracle.clone(),
+                        extra,
+                        rows_of: Some((s.name.to_string(), format!("{label} + rescue n{k}"))),
+                    });
+                }
             }
             if let Some(b) = &both {
                 runs.push(Run {

@@ -83,6 +83,39 @@ pub fn guide_plan(plan: &PlanJson, start: &StateJson, lo: &LocalObjectiveJson) -
     })
 }
 
+/// Plan `a` followed by plan `b`, which starts where `a` ends (its first knot replaces `a`'s
+/// last): the warm start of a horizon that spans both. `None` unless both are whole plans.
+pub fn concat_plans(a: &PlanJson, b: &PlanJson) -> Option<PlanJson> {
+    let whole = |p: &PlanJson| {
+        let n = p.landings.len();
+        n >= 1 && p.knots.len() == 24 * n + 1 && p.durations.len() == 3 * n
+    };
+    if !whole(a) || !whole(b) {
+        return None;
+    }
+    let mut knots = a.knots[..a.knots.len() - 1].to_vec();
+    knots.extend_from_slice(&b.knots);
+    Some(PlanJson {
+        durations: a.durations.iter().chain(&b.durations).copied().collect(),
+        landings: a.landings.iter().chain(&b.landings).copied().collect(),
+        knots,
+    })
+}
+
+/// The first `k` steps of a plan (all of it if it has no more): how a plan of a longer horizon
+/// (a rescue's) serves as the warm start of a `k`-step problem later.
+pub fn first_steps(plan: &PlanJson, k: usize) -> PlanJson {
+    let n = plan.landings.len();
+    if k >= n || plan.knots.len() != 24 * n + 1 || plan.durations.len() != 3 * n {
+        return plan.clone();
+    }
+    PlanJson {
+        durations: plan.durations[..3 * k].to_vec(),
+        landings: plan.landings[..k].to_vec(),
+        knots: plan.knots[..=24 * k].to_vec(),
+    }
+}
+
 /// The previous plan advanced by one step. `None` for a 1-step plan (nothing would be left)
 /// or a plan whose knot count does not match its landings.
 pub fn shift_plan(plan: &PlanJson) -> Option<PlanJson> {

@@ -7,7 +7,7 @@ use std::time::Instant;
 use lgrhp_ocp::check::check_plan;
 use lgrhp_ocp::io::{CycleProblemJson, CycleResultJson, PlanJson};
 use lgrhp_ocp::spec::MAX_HORIZON;
-use lgrhp_ocp::warm::{guide_plan, shift_plan, translate_plan};
+use lgrhp_ocp::warm::{concat_plans, first_steps, guide_plan, shift_plan, translate_plan};
 use lgrhp_ocp::{solve_problem, FrictionModel, SolveOptions};
 use lgrhp_sqp::SqpSettings;
 use lgrhp_terrain::file::{Terrain, TerrainFile};
@@ -41,6 +41,9 @@ pub enum Method {
 
 /// Slack ε on moderate terrain (the paper's value).
 pub const SLACK_MODERATE: f64 = 0.6;
+/// With `rescue`: the share of a cycle's budget the look-ahead's solve may take.
+pub const LOOK_AHEAD_SHARE: f64 = 0.25;
+
 /// Slack ε on large slopes (the paper's value, and the one the authors' code hard-coded).
 pub const SLACK_LARGE_SLOPE: f64 = 0.15;
 /// A terrain with a contact patch steeper than this (rad, 15°) counts as a large slope for the
@@ -105,26 +108,40 @@ impl Predictor for BySlope {
 /// pairs it with.
 pub const LARGE_SLOPE_ORACLE: &str = "large-slope";
 
-/// The default oracle of `dir` (`oracles/default`): that oracle alone, or, when a
-/// [`LARGE_SLOPE_ORACLE`] directory with a `config.json` sits beside it, [`BySlope`] over the two.
+/// The directory name, beside the default oracle, of the second moderate-terrain oracle
+/// [`load_default_oracle`] averages it with ([`Ensemble`]): an oracle trained on fresh ground
+/// truth of the current solver (CS1 training shard 0); the pair was chosen on training terrains
+/// none of the two saw as ground truth, against either alone (docs/oracle.md, "The default oracle
+/// on moderate terrain: an ensemble chosen on validation terrains").
+pub const MODERATE_COMPANION_ORACLE: &str = "cs1-shard0";
+
+/// The oracle in `dir`, or an error naming the directory.
+fn load_oracle_dir(dir: &std::path::Path) -> Result<std::sync::Arc<dyn Predictor>, String> {
+    let o = lgrhp_oracle::Oracle::load(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    Ok(std::sync::Arc::new(o))
+}
+
+/// The default oracle of `dir` (`oracles/default`). On moderate terrain: that oracle, averaged
+/// with [`MODERATE_COMPANION_ORACLE`] when a directory of that name with a `config.json` sits
+/// beside it. When a [`LARGE_SLOPE_ORACLE`] directory sits beside it too, [`BySlope`] chooses
+/// between the moderate one and it by terrain. A companion that is there but does not load is an
+/// error naming it, never a silent fallback.
 pub fn load_default_oracle(dir: &std::path::Path) -> Result<std::sync::Arc<dyn Predictor>, String> {
-    let moderate: std::sync::Arc<dyn Predictor> = std::sync::Arc::new(
-        lgrhp_oracle::Oracle::load(dir).map_err(|e| format!("{}: {e}", dir.display()))?,
-    );
-    let large_dir = dir
-        .parent()
-        .map(|p| p.join(LARGE_SLOPE_ORACLE))
-        .filter(|d| d.join("config.json").is_file());
-    match large_dir {
+    let beside = |name: &str| {
+        dir.parent()
+            .map(|p| p.join(name))
+            .filter(|d| d.join("config.json").is_file())
+    };
+    let mut moderate = load_oracle_dir(dir)?;
+    if let Some(d) = beside(MODERATE_COMPANION_ORACLE) {
+        moderate = std::sync::Arc::new(Ensemble(vec![moderate, load_oracle_dir(&d)?]));
+    }
+    match beside(LARGE_SLOPE_ORACLE) {
         None => Ok(moderate),
-        Some(d) => {
-            let large =
-                lgrhp_oracle::Oracle::load(&d).map_err(|e| format!("{}: {e}", d.display()))?;
-            Ok(std::sync::Arc::new(BySlope {
-                moderate,
-                large: std::sync::Arc::new(large),
-            }))
-        }
+        Some(d) => Ok(std::sync::Arc::new(BySlope {
+            moderate,
+            large: load_oracle_dir(&d)?,
+        })),
     }
 }
 
@@ -274,6 +291,15 @@ pub struct EpisodeConfig {
     /// none, so older configurations keep their hash.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub settings: Option<serde_json::Map<String, serde_json::Value>>,
+    /// LG-RHP, beyond the authors: look one cycle ahead, and rescue dead ends with the long
+    /// horizon of this many steps. After a cycle converges, the next cycle's problem (from the
+    /// state its plan ends in, with the oracle's objective for it) is solved at once; if that
+    /// fails, the cycle is planned again with the long horizon, whose later steps prove a next
+    /// step exists, and its first step executes instead. A next cycle solved ahead is not solved
+    /// again (its time counted in the cycle that solved it: `planned_ahead` in its record).
+    /// Omitted from the JSON when none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rescue: Option<usize>,
 }
 
 impl EpisodeConfig {
@@ -290,6 +316,7 @@ impl EpisodeConfig {
             phase_limits: false,
             viability: None,
             settings: None,
+            rescue: None,
         }
     }
 
@@ -345,6 +372,16 @@ impl EpisodeConfig {
                 return bad(format!("slack: {slack} is outside (0, 1)"));
             }
         }
+        if let Some(k) = self.rescue {
+            if !matches!(self.method, Method::LgRhp { .. }) {
+                return bad("rescue: only LG-RHP looks ahead and rescues (method long plans its own horizon)".into());
+            }
+            if !(2..=MAX_HORIZON).contains(&k) {
+                return bad(format!(
+                    "rescue: a {k}-step horizon is outside 2..={MAX_HORIZON}"
+                ));
+            }
+        }
         if !(self.budget_scale.is_finite() && self.budget_scale > 0.0) {
             return bad(format!(
                 "budget_scale: {} must be a positive finite number",
@@ -383,6 +420,26 @@ pub struct Episode {
     oracle: Option<std::sync::Arc<dyn Predictor>>,
     /// Index of the first cycle planned (0 unless started from a state mid-terrain).
     first_cycle: usize,
+    /// With `rescue`: the next cycle, solved ahead by the last one.
+    pending: Option<Planned>,
+}
+
+/// A cycle's problem (without its warm start), solved: the problem as its last attempt solved
+/// it, the result and every attempt.
+#[derive(Clone)]
+struct Planned {
+    base: CycleProblemJson,
+    problem: CycleProblemJson,
+    result: CycleResultJson,
+    attempts: Vec<AttemptJson>,
+    predict_s: Option<f64>,
+}
+
+/// A cycle's problem, or why the cycle fails before any solve.
+enum CycleProblem {
+    Ready(CycleProblemJson, Option<f64>),
+    /// The problem, the status, why, the prediction's time.
+    Fails(CycleProblemJson, &'static str, String, Option<f64>),
 }
 
 impl Episode {
@@ -442,6 +499,7 @@ impl Episode {
             cancelled: false,
             oracle,
             first_cycle,
+            pending: None,
         })
     }
 
@@ -488,6 +546,8 @@ impl Episode {
         .map_err(|e| EpisodeError::Terrain(e.to_string()))?;
         self.file = file;
         self.terrain = t;
+        // a next cycle solved ahead was solved on the old terrain
+        self.pending = None;
         Ok(())
     }
 
@@ -513,70 +573,77 @@ impl Episode {
         }
     }
 
-    /// Plans the next cycle and executes its first step if it converged. `Ok(None)` when the
-    /// episode is already done.
-    pub fn step(&mut self) -> Result<Option<&CycleRecord>, EpisodeError> {
-        if self.done {
-            return Ok(None);
-        }
+    /// The problem of the cycle about to be planned, from the current state (LG-RHP: with the
+    /// oracle's local objective, whose time is returned).
+    fn cycle_problem(&self) -> Result<CycleProblem, EpisodeError> {
         let r = self.state.cycle;
         let n = self.config.method.lookahead();
-        let base: CycleProblemJson =
+        let mut base: CycleProblemJson =
             self.state
                 .problem(&self.terrain, n)
                 .ok_or_else(|| EpisodeError::Problem {
                     cycle: r,
                     message: "the terrain has no patches left for this horizon".into(),
                 })?;
-        let t0 = Instant::now();
+        let (Method::LgRhp { slack, .. }, Some(oracle)) = (&self.config.method, &self.oracle)
+        else {
+            return Ok(CycleProblem::Ready(base, None));
+        };
         // LG-RHP: features, prediction and the local objective (their time counts)
-        let mut base = base;
-        let mut predict_s = None;
-        if let (Method::LgRhp { slack, .. }, Some(oracle)) = (&self.config.method, &self.oracle) {
-            let tp = Instant::now();
-            let x = features(&self.state, &self.terrain).ok_or_else(|| EpisodeError::Problem {
-                cycle: r,
-                message: "no contact surface left for the oracle's features".into(),
-            })?;
-            let y = oracle.predict_on(&x, &self.terrain.patches).map_err(|e| {
-                EpisodeError::Problem {
+        let tp = Instant::now();
+        let x = features(&self.state, &self.terrain).ok_or_else(|| EpisodeError::Problem {
+            cycle: r,
+            message: "no contact surface left for the oracle's features".into(),
+        })?;
+        let y =
+            oracle
+                .predict_on(&x, &self.terrain.patches)
+                .map_err(|e| EpisodeError::Problem {
                     cycle: r,
                     message: format!("oracle: {e}"),
-                }
-            })?;
-            let slack = slack.unwrap_or_else(|| default_slack(&self.terrain));
-            let lo = match local_objective(
-                &self.state,
-                &self.terrain,
-                &y,
-                slack,
-                self.config.phase_limits,
-            ) {
-                Ok(lo) => lo,
-                // a finite prediction the TO cannot use (a phase duration no timing can meet) is a
-                // failure of LG-RHP at this cycle, as it was for the authors (their timing rows
-                // were infeasible then), not malformed input
-                Err(e @ PredictionError::Duration { .. }) => {
-                    return Ok(Some(self.fail_cycle(
-                        base,
-                        "invalid_prediction",
-                        e.to_string(),
-                        t0.elapsed().as_secs_f64(),
-                        Some(tp.elapsed().as_secs_f64()),
-                    )));
-                }
-                Err(e) => {
-                    return Err(EpisodeError::Problem {
-                        cycle: r,
-                        message: e.to_string(),
-                    })
-                }
-            };
-            let mut lo = lo;
-            lo.terminal_viability = self.config.viability;
-            base.local_objective = Some(lo);
-            predict_s = Some(tp.elapsed().as_secs_f64());
-        }
+                })?;
+        let slack = slack.unwrap_or_else(|| default_slack(&self.terrain));
+        let mut lo = match local_objective(
+            &self.state,
+            &self.terrain,
+            &y,
+            slack,
+            self.config.phase_limits,
+        ) {
+            Ok(lo) => lo,
+            // a finite prediction the TO cannot use (a phase duration no timing can meet) is a
+            // failure of LG-RHP at this cycle, as it was for the authors (their timing rows
+            // were infeasible then), not malformed input
+            Err(e @ PredictionError::Duration { .. }) => {
+                return Ok(CycleProblem::Fails(
+                    base,
+                    "invalid_prediction",
+                    e.to_string(),
+                    Some(tp.elapsed().as_secs_f64()),
+                ));
+            }
+            Err(e) => {
+                return Err(EpisodeError::Problem {
+                    cycle: r,
+                    message: e.to_string(),
+                })
+            }
+        };
+        lo.terminal_viability = self.config.viability;
+        base.local_objective = Some(lo);
+        Ok(CycleProblem::Ready(base, Some(tp.elapsed().as_secs_f64())))
+    }
+
+    /// Solves the cycle's problem `base` from its warm start, then (with the fallback, or
+    /// without a warm start) from the cold guess, until an attempt succeeds.
+    fn solve_cycle(
+        &self,
+        base: CycleProblemJson,
+        predict_s: Option<f64>,
+        opts: &SolveOptions,
+        cold_fallback: bool,
+    ) -> Result<Planned, EpisodeError> {
+        let r = self.state.cycle;
         let mut attempts = Vec::new();
         let mut starts: Vec<(Option<PlanJson>, &str)> = Vec::new();
         if let Some((p, name)) = self.warm_start() {
@@ -589,14 +656,14 @@ impl Episode {
                 None => starts.push((Some(p), name)),
             }
         }
-        if starts.is_empty() || self.config.cold_fallback {
+        if starts.is_empty() || cold_fallback {
             starts.push((None, WarmStart::Cold.as_str()));
         }
         let mut last = None;
         for (warm, name) in starts {
             let mut problem = base.clone();
             problem.warm_start = warm;
-            let sol = solve_problem(&problem, &self.opts).map_err(|e| EpisodeError::Problem {
+            let sol = solve_problem(&problem, opts).map_err(|e| EpisodeError::Problem {
                 cycle: r,
                 message: e.to_string(),
             })?;
@@ -612,8 +679,130 @@ impl Episode {
                 break;
             }
         }
-        let compute_s = t0.elapsed().as_secs_f64();
         let (problem, result) = last.expect("at least one attempt");
+        Ok(Planned {
+            base,
+            problem,
+            result,
+            attempts,
+            predict_s,
+        })
+    }
+
+    /// Solves the next cycle as if `plan` had executed (the episode is left as it was): the
+    /// next cycle's plan, or `None` when there is no next cycle to solve (the episode's last
+    /// cycle, or no terrain left for it); a next cycle that fails before any solve comes back as
+    /// a failed result.
+    fn solve_ahead(
+        &mut self,
+        plan: &PlanJson,
+        opts: &SolveOptions,
+    ) -> Result<Option<Planned>, EpisodeError> {
+        if self.state.cycle + 1 >= self.first_cycle + self.config.cycles {
+            return Ok(None);
+        }
+        let saved = self.state.clone();
+        self.starts.push(self.state.state.com);
+        self.plans.push(plan.clone());
+        self.state = self.state.advance(&self.terrain, plan);
+        let next = match self.cycle_problem() {
+            // no cold fallback: a next cycle its warm start does not solve counts as a dead end
+            // (the rescue that follows is safe; the cycle itself, if it comes, has its fallback)
+            Ok(CycleProblem::Ready(base, predict_s)) => {
+                self.solve_cycle(base, predict_s, opts, false).map(Some)
+            }
+            Ok(CycleProblem::Fails(base, status, why, predict_s)) => {
+                let mut result = self.failed_result(status, why);
+                result.solve_ms = 0.0;
+                Ok(Some(Planned {
+                    problem: base.clone(),
+                    base,
+                    result,
+                    attempts: Vec::new(),
+                    predict_s,
+                }))
+            }
+            // no patches (or features) left for it: nothing to look at
+            Err(EpisodeError::Problem { .. }) => Ok(None),
+            Err(e) => Err(e),
+        };
+        self.state = saved;
+        self.starts.pop();
+        self.plans.pop();
+        next
+    }
+
+    /// Plans the next cycle and executes its first step if it converged. `Ok(None)` when the
+    /// episode is already done.
+    pub fn step(&mut self) -> Result<Option<&CycleRecord>, EpisodeError> {
+        if self.done {
+            return Ok(None);
+        }
+        let r = self.state.cycle;
+        let t0 = Instant::now();
+        let (base, predict_s) = match self.cycle_problem()? {
+            CycleProblem::Ready(base, predict_s) => (base, predict_s),
+            CycleProblem::Fails(base, status, why, predict_s) => {
+                self.pending = None;
+                let compute_s = t0.elapsed().as_secs_f64();
+                return Ok(Some(
+                    self.fail_cycle(base, status, why, compute_s, predict_s),
+                ));
+            }
+        };
+        // solved ahead by the last cycle (the same problem): not solved again
+        let ahead = self.pending.take().filter(|p| p.base == base);
+        let planned_ahead = ahead.is_some();
+        let mut planned = match ahead {
+            Some(p) => p,
+            None => self.solve_cycle(base, predict_s, &self.opts, self.config.cold_fallback)?,
+        };
+        if let (Some(k), true) = (self.config.rescue, planned.result.succeeded()) {
+            let plan = planned.result.plan.clone();
+            // the look-ahead gets a share of the budget: a next cycle that does not converge
+            // in it counts as a dead end (its solve would have been late anyway)
+            let mut ahead_opts = self.opts.clone();
+            if let Some(b) = self.budget() {
+                let t = &mut ahead_opts.settings.time_limit_s;
+                *t = t.min((LOOK_AHEAD_SHARE * b).max(0.05));
+            }
+            match self.solve_ahead(&plan, &ahead_opts)? {
+                None => {}
+                Some(next) => {
+                    let ok = next.result.succeeded();
+                    planned
+                        .attempts
+                        .extend(next.attempts.iter().map(|a| AttemptJson {
+                            start: format!("look-ahead: {}", a.start),
+                            ..a.clone()
+                        }));
+                    if next.attempts.is_empty() {
+                        // failed before any solve (an unusable prediction)
+                        planned.attempts.push(AttemptJson {
+                            start: "look-ahead".to_string(),
+                            status: next.result.status.clone(),
+                            iterations: 0,
+                            solve_ms: 0.0,
+                        });
+                    }
+                    if ok {
+                        self.pending = Some(next);
+                    } else if let Some(rescued) = self.rescue(k, r, &plan, &next.result.plan)? {
+                        let lg = planned.attempts;
+                        planned = rescued;
+                        planned.attempts = lg.into_iter().chain(planned.attempts).collect();
+                    }
+                }
+            }
+        }
+        let compute_s = t0.elapsed().as_secs_f64();
+        let Planned {
+            problem,
+            result,
+            attempts,
+            predict_s,
+            ..
+        } = planned;
         let converged = result.succeeded();
         let check = converged.then(|| {
             let mut p = problem.clone();
@@ -651,10 +840,14 @@ impl Episode {
             attempts,
             check,
             predict_s,
+            planned_ahead,
         };
         if converged {
             self.starts.push(self.state.state.com);
-            self.plans.push(record.result.plan.clone());
+            // a rescue's plan is longer than the method's horizon: the warm starts of later
+            // cycles take its first steps
+            let n = self.config.method.lookahead();
+            self.plans.push(first_steps(&record.result.plan, n));
             self.state = self.state.advance(&self.terrain, &record.result.plan);
             if self.state.cycle >= self.first_cycle + self.config.cycles {
                 self.done = true;
@@ -664,6 +857,63 @@ impl Episode {
         }
         self.cycles.push(record);
         Ok(self.cycles.last())
+    }
+
+    /// The cycle planned again with the long horizon of `k` steps (its later steps prove that a
+    /// next step exists from where its first ends): warm-started from this cycle's plan followed
+    /// by the failed look-ahead's last iterate (for k = 2), then from the cold guess; `None` if
+    /// the terrain has no patches for it or it does not converge either.
+    fn rescue(
+        &self,
+        k: usize,
+        r: usize,
+        plan: &PlanJson,
+        ahead: &PlanJson,
+    ) -> Result<Option<Planned>, EpisodeError> {
+        let Some(base) = self.state.problem(&self.terrain, k) else {
+            return Ok(None);
+        };
+        // this cycle's plan followed by the last one's (the other foot's step), moved to where
+        // this one ends; the failed look-ahead's own iterate is a worse guess (measured: the
+        // solve from it failed where the cold guess converged, docs/oracle.md)
+        let warm = (k == 2)
+            .then(|| {
+                let prev = self.plans.last()?;
+                let c0 = prev.knots.first()?.com;
+                let c1 = plan.knots.last()?.com;
+                let moved = translate_plan(prev, [c1[0] - c0[0], c1[1] - c0[1], c1[2] - c0[2]]);
+                concat_plans(plan, &moved)
+            })
+            .flatten();
+        let _ = ahead;
+        let mut attempts = Vec::new();
+        for (warm, name) in [(warm, "warm"), (None, "cold")] {
+            if name == "warm" && warm.is_none() {
+                continue;
+            }
+            let mut problem = base.clone();
+            problem.warm_start = warm;
+            let sol = solve_problem(&problem, &self.opts).map_err(|e| EpisodeError::Problem {
+                cycle: r,
+                message: e.to_string(),
+            })?;
+            attempts.push(AttemptJson {
+                start: format!("rescue: long-n{k}, {name}"),
+                status: sol.result.status.clone(),
+                iterations: sol.result.iterations,
+                solve_ms: sol.result.solve_ms,
+            });
+            if sol.result.succeeded() {
+                return Ok(Some(Planned {
+                    base: base.clone(),
+                    problem,
+                    result: sol.result,
+                    attempts,
+                    predict_s: None,
+                }));
+            }
+        }
+        Ok(None)
     }
 
     /// The budget of the cycle about to be planned: the previous cycle's motion × the budget
@@ -686,7 +936,27 @@ impl Episode {
     ) -> &CycleRecord {
         let r = self.state.cycle;
         let budget_s = self.budget();
-        let result = CycleResultJson {
+        let result = self.failed_result(status, why);
+        self.cycles.push(CycleRecord {
+            index: r,
+            problem,
+            result,
+            budget_s,
+            online: budget_s.map(|b| compute_s <= b),
+            compute_s,
+            motion_s: 0.0,
+            attempts: Vec::new(),
+            check: None,
+            predict_s,
+            planned_ahead: false,
+        });
+        self.done = true;
+        self.cycles.last().expect("just pushed")
+    }
+
+    /// The result of a cycle that failed before any solve (`status`, `why`).
+    fn failed_result(&self, status: &str, why: String) -> CycleResultJson {
+        CycleResultJson {
             status: status.to_string(),
             // finite values: records must read back (JSON has no NaN)
             objective: 0.0,
@@ -704,21 +974,7 @@ impl Episode {
                 violation: f64::MAX,
             }),
             solver: None,
-        };
-        self.cycles.push(CycleRecord {
-            index: r,
-            problem,
-            result,
-            budget_s,
-            online: budget_s.map(|b| compute_s <= b),
-            compute_s,
-            motion_s: 0.0,
-            attempts: Vec::new(),
-            check: None,
-            predict_s,
-        });
-        self.done = true;
-        self.cycles.last().expect("just pushed")
+        }
     }
 
     /// Runs to the end (or until `cancel` is set), calling `on_cycle` after each cycle.

@@ -53,6 +53,10 @@ pub struct CycleRecord {
     /// `compute_s`); the prediction itself is in `problem.local_objective`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub predict_s: Option<f64>,
+    /// With `rescue`: the cycle was solved ahead by the previous one (its solves are in that
+    /// cycle's `compute_s`, its attempts here); omitted when false.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub planned_ahead: bool,
 }
 
 impl CycleRecord {

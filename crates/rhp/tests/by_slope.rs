@@ -4,7 +4,9 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use lgrhp_oracle::{INPUT_DIM, OUTPUT_DIM};
-use lgrhp_rhp::{load_default_oracle, BySlope, Predictor, LARGE_SLOPE_ORACLE};
+use lgrhp_rhp::{
+    load_default_oracle, BySlope, Predictor, LARGE_SLOPE_ORACLE, MODERATE_COMPANION_ORACLE,
+};
 use lgrhp_terrain::{tilted_patch, TiltKind};
 
 struct Constant(f64);
@@ -87,5 +89,53 @@ fn the_default_pairs_with_a_large_slope_oracle_beside_it() {
     .unwrap();
     let e = load_default_oracle(&tmp.join("default")).err().unwrap();
     assert!(e.contains(LARGE_SLOPE_ORACLE), "{e}");
+    let _ = std::fs::remove_dir_all(&tmp);
+}
+
+/// With a moderate-terrain companion beside it, the default's prediction on moderate terrain is
+/// the mean of the two; on a large slope the large-slope oracle's alone. The shipped directories
+/// are the configuration `lgrhp` runs with.
+#[test]
+fn the_default_averages_with_its_moderate_companion_beside_it() {
+    let repo = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let tmp = std::env::temp_dir().join(format!("lgrhp_companion_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&tmp);
+    for name in ["default", MODERATE_COMPANION_ORACLE, LARGE_SLOPE_ORACLE] {
+        copy_dir(&repo.join("oracles").join(name), &tmp.join(name));
+    }
+    let mut x = [0.0; INPUT_DIM];
+    x[2] = 0.75;
+    let one = |name: &str| {
+        lgrhp_oracle::Oracle::load(&tmp.join(name))
+            .unwrap()
+            .predict(&x)
+            .unwrap()
+    };
+    let (a, b, l) = (
+        one("default"),
+        one(MODERATE_COMPANION_ORACLE),
+        one(LARGE_SLOPE_ORACLE),
+    );
+    assert_ne!(a, b);
+    let o = load_default_oracle(&tmp.join("default")).unwrap();
+    let flat = [tilted_patch(0.2, 0.775, 0.0, 1.0, TiltKind::YPositive, 0.1)];
+    let steep = [tilted_patch(0.2, 0.775, 0.0, 1.0, TiltKind::YPositive, 0.4)];
+    let y = o.predict_on(&x, &flat).unwrap();
+    for k in 0..OUTPUT_DIM {
+        assert!(
+            (y[k] - 0.5 * (a[k] + b[k])).abs() <= 1e-12 * (1.0 + y[k].abs()),
+            "output {k}"
+        );
+    }
+    assert_eq!(o.predict_on(&x, &steep).unwrap(), l);
+    // a broken companion is an error naming it
+    std::fs::write(
+        tmp.join(MODERATE_COMPANION_ORACLE)
+            .join("model.safetensors"),
+        b"junk",
+    )
+    .unwrap();
+    let e = load_default_oracle(&tmp.join("default")).err().unwrap();
+    assert!(e.contains(MODERATE_COMPANION_ORACLE), "{e}");
     let _ = std::fs::remove_dir_all(&tmp);
 }

@@ -66,6 +66,9 @@ pub struct EpisodeSpec {
     /// Solver settings over the preset: an object of `SqpSettings` fields (e.g.
     /// `{"max_iterations": 50}`), checked before the first cycle and kept in the record.
     pub settings: Option<Value>,
+    /// LG-RHP: look one cycle ahead and rescue dead ends with the long horizon of this many
+    /// steps (beyond the authors; default none).
+    pub rescue: Option<usize>,
 }
 
 /// A checked episode, ready to plan.
@@ -180,6 +183,7 @@ impl EpisodeSpec {
                     )))
                 }
             },
+            rescue: self.rescue,
             settings: match &self.settings {
                 None => None,
                 Some(Value::Object(m)) => Some(m.clone()),

@@ -903,11 +903,12 @@ fn a_manifest_names_the_seeds_the_ground_truth_fails_on_and_they_are_checked() {
     }
     // the shipped CS2 manifest's list is checked against its splits on reading
     let cs2 = read_manifest("cs2");
-    if let Some(g) = &cs2.ground_truth_fails {
-        assert!(g
-            .seeds
-            .iter()
-            .all(|s| cs2.test.contains(s) || cs2.train.contains(s)));
-        assert!(g.command.contains("long:4"), "{}", g.command);
-    }
+    let g = cs2
+        .ground_truth_fails
+        .as_ref()
+        .expect("the CS2 manifest names them");
+    assert_eq!(g.seeds, vec![1004, 1049, 1099]);
+    assert!(g.seeds.iter().all(|s| cs2.test.contains(s)));
+    assert!(g.command.contains("long:3,long:4"), "{}", g.command);
+    assert!(read_manifest("cs1").ground_truth_fails.is_none());
 }
