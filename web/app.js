@@ -208,7 +208,7 @@ function methodName(cfg) {
   if (!cfg) return "";
   const m = cfg.method;
   if (m.kind === "long") return `long, n = ${m.lookahead}`;
-  return `lg-rhp (${m.oracle}${cfg.viability != null ? `, viability ${cfg.viability} s` : ""})`;
+  return `lg-rhp (${m.oracle}${cfg.viability != null ? `, viability ${cfg.viability} s` : ""}${cfg.rescue != null ? `, rescue n = ${cfg.rescue}` : ""})`;
 }
 
 // ---------- settings and actions ----------
@@ -223,6 +223,7 @@ function settings() {
   else {
     s.oracle = $("oracle").value;
     if ($("viability").checked) { s.viability = 0.28; s.phase_limits = true; }
+    if ($("rescue").checked) s.rescue = 2;
   }
   return s;
 }
@@ -234,6 +235,7 @@ function showSettings(cfg) {
   if (m.kind === "long") $("lookahead").value = m.lookahead;
   else if ([...$("oracle").options].some((o) => o.value === m.oracle)) $("oracle").value = m.oracle;
   $("viability").checked = cfg.viability != null;
+  $("rescue").checked = cfg.rescue != null;
   $("method").onchange();
   $("cycles").value = cfg.cycles;
   $("budgetScale").value = cfg.budget_scale;
@@ -263,6 +265,7 @@ function bind() {
     $("laWrap").hidden = lg;
     $("orWrap").hidden = !lg;
     $("viaWrap").hidden = !lg;
+    $("rescueWrap").hidden = !lg;
   };
   $("btnOpen").onclick = openSession;
   $("btnRefresh").onclick = () => loadTerrains();

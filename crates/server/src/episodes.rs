@@ -152,6 +152,12 @@ impl EpisodeSpec {
                 s.limits.max_lookahead
             )));
         }
+        if let Some(k) = self.rescue.filter(|&k| k > s.limits.max_lookahead) {
+            return Err(ApiError::bad_request(format!(
+                "rescue: a {k}-step horizon exceeds this server's limit of {}",
+                s.limits.max_lookahead
+            )));
+        }
         let cycles = self.cycles.unwrap_or(DEFAULT_CYCLES);
         if cycles > s.limits.max_cycles {
             return Err(ApiError::bad_request(format!(

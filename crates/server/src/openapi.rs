@@ -73,6 +73,7 @@ pub fn document() -> Value {
                     "warm_start": {"type": "string", "enum": ["two-back", "shift", "guided", "cold"]},
                     "friction": {"type": "string", "enum": ["pyramid", "cone"]},
                     "preset": {"type": "string", "enum": ["realtime", "offline", "data"]},
+                    "rescue": {"type": "integer", "minimum": 2, "maximum": 4},
                     "settings": {"description": "solver settings over the preset (fields of SqpSettings, e.g. {\"max_iterations\": 50})", "type": "object"}}},
                 "Episode": {"type": "object", "properties": {
                     "id": {"type": "integer"},

@@ -268,6 +268,16 @@ async fn limits_answer_4xx() {
             "unknown field `max_iteration`",
         ),
         (
+            json!({"terrain_id": 1, "method": "lg-rhp", "rescue": 6}),
+            StatusCode::BAD_REQUEST,
+            "rescue: a 6-step horizon exceeds this server's limit of 4",
+        ),
+        (
+            json!({"terrain_id": 1, "method": "long", "rescue": 2}),
+            StatusCode::BAD_REQUEST,
+            "rescue: only LG-RHP",
+        ),
+        (
             json!({"terrain_id": 1, "settings": [1, 2]}),
             StatusCode::BAD_REQUEST,
             "settings: expected an object of solver settings (fields of SqpSettings), got an array",

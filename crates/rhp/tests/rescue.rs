@@ -1,0 +1,125 @@
+//! LG-RHP's look-ahead and rescue (`EpisodeConfig::rescue`, beyond the authors): on the CS1 test
+//! terrain of seed 74, LG-RHP with the shipped default oracle, terminal viability and phase limits
+//! plans cycles 0–2 and fails at cycle 3 (a state no step leaves: docs/oracle.md). With the
+//! look-ahead, cycle 2 sees that cycle 3 would fail, is planned again with the long horizon
+//! n = 2, and the episode goes on.
+
+use std::path::{Path, PathBuf};
+
+use lgrhp_rhp::{load_default_oracle, Episode, EpisodeConfig, EpisodeRecord, Method, WarmStart};
+use lgrhp_terrain::file::TerrainFile;
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn lg_rhp(cycles: usize, rescue: Option<usize>) -> EpisodeConfig {
+    let method = Method::LgRhp {
+        oracle: "default".into(),
+        slack: None,
+    };
+    EpisodeConfig {
+        warm_start: WarmStart::default_for(&method),
+        method,
+        phase_limits: true,
+        viability: Some(0.28),
+        rescue,
+        ..EpisodeConfig::long(1, cycles)
+    }
+}
+
+fn run(cfg: EpisodeConfig) -> EpisodeRecord {
+    let file = TerrainFile::read(&repo().join("terrains/cs1/test/cs1-seed-74.json")).unwrap();
+    let oracle = load_default_oracle(&repo().join("oracles/default")).unwrap();
+    let mut ep = Episode::with_oracle(file, cfg, Some(oracle)).expect("valid episode");
+    ep.run(None, |_| {}).expect("no malformed cycle");
+    ep.record()
+}
+
+#[test]
+fn the_look_ahead_sees_a_dead_end_and_the_long_horizon_rescues_the_cycle_before_it() {
+    let plain = run(lg_rhp(5, None));
+    assert_eq!(plain.summary.failed_at, Some(3), "{:?}", plain.summary);
+
+    let rec = run(lg_rhp(5, Some(2)));
+    assert!(rec.summary.completed, "{:?}", rec.summary);
+    assert_eq!(rec.cycles.len(), 5);
+    for c in &rec.cycles {
+        assert!(c.converged(), "cycle {}: {}", c.index, c.result.status);
+        let k = c.check.as_ref().expect("checked");
+        assert!(k.passes, "cycle {}: {k:?}", c.index);
+    }
+    // cycle 2: the look-ahead failed and the rescue's plan of two steps executes its first
+    let c2 = &rec.cycles[2];
+    let starts: Vec<&str> = c2.attempts.iter().map(|a| a.start.as_str()).collect();
+    let ahead = c2
+        .attempts
+        .iter()
+        .find(|a| a.start.starts_with("look-ahead"))
+        .expect("a look-ahead");
+    assert!(
+        !matches!(ahead.status.as_str(), "converged" | "near_optimal"),
+        "{starts:?}"
+    );
+    let rescue = c2.attempts.last().unwrap();
+    assert!(rescue.start.starts_with("rescue: long-n2"), "{starts:?}");
+    assert_eq!(c2.problem.horizon.len(), 2);
+    assert!(c2.problem.local_objective.is_none());
+    assert_eq!(c2.result.plan.landings.len(), 2);
+    // the state after it is the rescue plan's knot 24, and the next cycle starts there
+    assert_eq!(
+        rec.cycles[3].problem.state.com,
+        c2.result.plan.knots[24].com
+    );
+    let (f2, f3) = (&c2.problem.feet, &rec.cycles[3].problem.feet);
+    let landed = c2.result.plan.landings[0];
+    if c2.problem.swing == "left" {
+        assert_eq!((f3.left, f3.right), (landed, f2.right));
+    } else {
+        assert_eq!((f3.left, f3.right), (f2.left, landed));
+    }
+    // every other cycle is LG-RHP's 1-step TO, and a cycle the one before solved ahead is not
+    // solved again: its attempts are the look-ahead's, and the time went to the cycle before
+    for c in rec.cycles.iter().filter(|c| c.index != 2) {
+        assert!(c.problem.local_objective.is_some(), "cycle {}", c.index);
+        assert_eq!(c.problem.horizon.len(), 1);
+    }
+    let ahead: Vec<usize> = rec
+        .cycles
+        .iter()
+        .filter(|c| c.planned_ahead)
+        .map(|c| c.index)
+        .collect();
+    assert!(
+        ahead.contains(&4),
+        "cycle 3 solved cycle 4 ahead: {ahead:?}"
+    );
+    assert!(
+        !ahead.contains(&3),
+        "cycle 2's look-ahead failed: {ahead:?}"
+    );
+    // the last cycle has no next one to look at
+    assert!(rec.cycles[4]
+        .attempts
+        .iter()
+        .all(|a| !a.start.starts_with("look-ahead")));
+    // the configuration is in the record (and hashed): absent without the option
+    assert_eq!(rec.config.rescue, Some(2));
+    assert_ne!(rec.config_hash, plain.config_hash);
+    assert!(!serde_json::to_string(&plain.config)
+        .unwrap()
+        .contains("rescue"));
+}
+
+#[test]
+fn a_rescue_is_only_for_lg_rhp_and_takes_a_long_horizon() {
+    let mut long = EpisodeConfig::long(2, 3);
+    long.rescue = Some(2);
+    let e = long.validate().unwrap_err().to_string();
+    assert!(e.contains("rescue: only LG-RHP"), "{e}");
+    for k in [0, 1, 9] {
+        let e = lg_rhp(3, Some(k)).validate().unwrap_err().to_string();
+        assert!(e.contains(&format!("rescue: a {k}-step horizon")), "{e}");
+    }
+    assert!(lg_rhp(3, Some(3)).validate().is_ok());
+}
