@@ -13,6 +13,9 @@ fn repo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
+/// LG-RHP with viability, phase limits and the rescue, independent of the machine's speed: the
+/// `data` preset has no practical wall-clock limit and a budget 1000× the motion gives the
+/// look-ahead (a quarter of the budget) none either, so every solve ends by its iterations.
 fn lg_rhp(cycles: usize, rescue: Option<usize>) -> EpisodeConfig {
     let method = Method::LgRhp {
         oracle: "default".into(),
@@ -24,6 +27,8 @@ fn lg_rhp(cycles: usize, rescue: Option<usize>) -> EpisodeConfig {
         phase_limits: true,
         viability: Some(0.28),
         rescue,
+        preset: "data".into(),
+        budget_scale: 1e3,
         ..EpisodeConfig::long(1, cycles)
     }
 }
