@@ -11,6 +11,7 @@ from conftest import run_viewer_cli
 from lgrhp_viewer.record import (
     FEET,
     KNOTS_PER_STEP,
+    SWING_HEIGHT,
     RecordError,
     episode_from_json,
     load_record,
@@ -97,8 +98,19 @@ def test_sample_matches_knots_and_is_continuous(episode):
     ts = ref.times_for(200.0)
     pts = np.array([ref.sample(t).com for t in ts])
     feet = np.array([[ref.sample(t).feet[f] for f in FEET] for t in ts])
+    dt = ts[1] - ts[0]
     assert np.abs(np.diff(pts, axis=0)).max() < 0.02  # 5 ms apart: no jumps
-    assert np.abs(np.diff(feet, axis=0)).max() < 0.02
+    # the swing foot moves no faster than its minimum-jerk line (peak 1.875 d / T) plus the
+    # bump's rise (peak 3.43 h / T) allow, in the fastest swing of the episode; a jump would be
+    # a whole step length
+    peak = max(
+        (1.875 * np.linalg.norm(c.plan.landings[0] - c.feet[c.swing]) + 3.43 * SWING_HEIGHT)
+        / c.plan.durations[1]
+        for c in episode.cycles
+        if c.plan is not None
+    )
+    assert np.abs(np.diff(feet, axis=0)).max() <= 1.05 * peak * dt
+    assert 1.05 * peak * dt < 0.1, "a step's length is a jump"
 
 
 def test_swing_arc(episode):
