@@ -225,6 +225,7 @@ function settings() {
     if ($("viability").checked) { s.viability = 0.28; s.phase_limits = true; }
     if ($("rescue").checked) s.rescue = 2;
   }
+  if ($("deadline").checked) s.deadline = true;
   return s;
 }
 
@@ -236,6 +237,7 @@ function showSettings(cfg) {
   else if ([...$("oracle").options].some((o) => o.value === m.oracle)) $("oracle").value = m.oracle;
   $("viability").checked = cfg.viability != null;
   $("rescue").checked = cfg.rescue != null;
+  $("deadline").checked = !!cfg.deadline;
   $("method").onchange();
   $("cycles").value = cfg.cycles;
   $("budgetScale").value = cfg.budget_scale;

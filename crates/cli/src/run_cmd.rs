@@ -46,6 +46,9 @@ lgrhp episode --terrain FILE --method long --lookahead N [OPTIONS]
     --rescue N              LG-RHP, beyond the authors: solve each next cycle ahead, and where
                             it fails (a dead end), plan the cycle again with the long horizon
                             of N steps and execute its first step (docs/oracle.md)
+    --deadline              beyond the authors: an anytime stop at the budget; a scored cycle's
+                            solver still iterating when its budget runs out returns its best
+                            feasible point (near_optimal) instead of a better one late
     --quiet                 no per-cycle lines
 ";
 
@@ -65,7 +68,8 @@ lgrhp eval --terrains DIR|GLOB|MANIFEST[#split] --method M[,M...] [OPTIONS]
     --out DIR               output directory (default eval-out)
     --title T               report title
     --budget-scale S, --warm W, --no-fallback, --friction F, --preset P, --settings FILE,
-    --phase-limits, --viability TAU, --rescue N: as for `episode` (--rescue applies to lg-rhp)
+    --phase-limits, --viability TAU, --rescue N, --deadline: as for `episode` (--rescue
+                            applies to lg-rhp)
     --quiet                 no progress bar
 ";
 
@@ -85,6 +89,8 @@ struct Common {
     settings: Option<serde_json::Map<String, serde_json::Value>>,
     /// `--rescue N`: LG-RHP looks one cycle ahead and rescues dead ends with long-nN
     rescue: Option<usize>,
+    /// `--deadline`: the anytime stop at the budget
+    deadline: bool,
 }
 
 impl Default for Common {
@@ -102,6 +108,7 @@ impl Default for Common {
             viability: None,
             settings: None,
             rescue: None,
+            deadline: false,
         }
     }
 }
@@ -142,6 +149,7 @@ fn common_option(args: &[String], i: &mut usize, c: &mut Common) -> Result<bool,
         "--quiet" => c.quiet = true,
         "--oracle" => c.oracle = Some(val(i)?),
         "--phase-limits" => c.phase_limits = true,
+        "--deadline" => c.deadline = true,
         "--rescue" => {
             let v = val(i)?;
             c.rescue = Some(
@@ -191,6 +199,7 @@ fn config(method: Method, cycles: usize, c: &Common) -> EpisodeConfig {
         viability: c.viability,
         settings: c.settings.clone(),
         rescue,
+        deadline: c.deadline,
     }
 }
 

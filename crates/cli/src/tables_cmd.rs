@@ -34,6 +34,9 @@ OPTIONS:
     --rescue N                with --viability: one more LG-RHP variant, that one with the
                               look-ahead and the long-nN rescue of dead ends (`lgrhp episode
                               --help`), as extra rows (DIR/cs1-rescue, DIR/cs2-rescue)
+    --deadline                with --viability: each of those LG-RHP variants once more with the
+                              anytime stop at the budget (`lgrhp episode --help`), as extra rows
+                              (DIR/<suite>-viability-deadline, DIR/<suite>-rescue-deadline)
     --rerun                   run every evaluation again
 ";
 
@@ -86,6 +89,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
     let (mut jobs, mut limit, mut cycles, mut rerun) = (None, None, None, false);
     let (mut viability, mut phase_limits) = (None::<String>, false);
     let mut rescue = None::<String>;
+    let mut deadline = false;
     let mut i = 0;
     while i < args.len() {
         let a = args[i].as_str();
@@ -113,6 +117,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
             "--viability" => viability = Some(val()?),
             "--phase-limits" => phase_limits = true,
             "--rescue" => rescue = Some(val()?),
+            "--deadline" => deadline = true,
             s => {
                 return Err(format!(
                     "tables: unknown option {s} (see lgrhp tables --help)"
@@ -127,6 +132,9 @@ pub fn run(args: &[String]) -> Result<(), String> {
     }
     if rescue.is_some() && viability.is_none() {
         return Err("tables: --rescue goes with --viability TAU".into());
+    }
+    if deadline && viability.is_none() {
+        return Err("tables: --deadline goes with --viability TAU".into());
     }
     for d in [&inc1, &inc2].into_iter().flatten() {
         if !d.join("incremental.json").exists() {
@@ -155,6 +163,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
                     extra.push("--phase-limits".into());
                     label.push_str(" + phase limits");
                 }
+                let first = runs.len();
                 runs.push(Run {
                     name: format!("{}-viability", s.name),
                     manifest: s.manifest.clone(),
@@ -174,6 +183,29 @@ pub fn run(args: &[String]) -> Result<(), String> {
                         extra,
                         rows_of: Some((s.name.to_string(), format!("{label} + rescue n{k}"))),
                     });
+                }
+                if deadline {
+                    // the same variants with the anytime stop at the budget
+                    let variants: Vec<Run> = runs[first..]
+                        .iter()
+                        .map(|r| Run {
+                            name: format!("{}-deadline", r.name),
+                            manifest: r.manifest.clone(),
+                            methods: r.methods.clone(),
+                            oracle: r.oracle.clone(),
+                            extra: r
+                                .extra
+                                .iter()
+                                .cloned()
+                                .chain(["--deadline".into()])
+                                .collect(),
+                            rows_of: r
+                                .rows_of
+                                .as_ref()
+                                .map(|(suite, l)| (suite.clone(), format!("{l} + deadline"))),
+                        })
+                        .collect();
+                    runs.extend(variants);
                 }
             }
             if let Some(b) = &both {

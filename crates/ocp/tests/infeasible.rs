@@ -11,6 +11,16 @@ use std::path::Path;
 
 use lgrhp_ocp::io::CycleProblemJson;
 use lgrhp_ocp::{solve_problem, SolveOptions};
+use lgrhp_sqp::SqpSettings;
+
+/// The real-time settings without their wall-clock limit: iterations, not the machine's load,
+/// end these solves (under a loaded CI machine the second one once ran into the 10 s limit).
+fn data_preset() -> SolveOptions {
+    SolveOptions {
+        settings: SqpSettings::data(),
+        ..SolveOptions::default()
+    }
+}
 
 fn example(name: &str) -> CycleProblemJson {
     let path = Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -23,7 +33,7 @@ fn example(name: &str) -> CycleProblemJson {
 #[test]
 fn cs2_lg_rhp_dead_end_is_locally_infeasible() {
     let p = example("lg-rhp-cs2-1034-cycle6.problem.json");
-    let s = solve_problem(&p, &SolveOptions::default()).expect("a valid problem");
+    let s = solve_problem(&p, &data_preset()).expect("a valid problem");
     let r = &s.result;
     assert_eq!(r.status, "locally_infeasible", "{:?}", r.worst_constraint);
     assert!(r.iterations < 60, "{} iterations", r.iterations);
@@ -52,7 +62,7 @@ fn a_failed_qp_goes_on_in_the_elastic_mode() {
         p.warm_start.is_some(),
         "the example keeps its guided warm start"
     );
-    let s = solve_problem(&p, &SolveOptions::default()).expect("a valid problem");
+    let s = solve_problem(&p, &data_preset()).expect("a valid problem");
     let r = &s.result;
     assert_eq!(r.status, "locally_infeasible", "{:?}", r.worst_constraint);
     assert!(s.sqp.qp_message.is_none(), "{:?}", s.sqp.qp_message);

@@ -300,6 +300,14 @@ pub struct EpisodeConfig {
     /// Omitted from the JSON when none.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rescue: Option<usize>,
+    /// Beyond the authors: an anytime stop at the budget. A scored cycle's solves get the
+    /// solver's soft deadline (`SqpSettings::deadline_s`) at the end of the cycle's budget,
+    /// counted from the cycle's start (the prediction and earlier attempts included): a solve
+    /// still iterating then returns its best feasible point (`near_optimal`) instead of a
+    /// better one late; one without a feasible point goes on (and the cycle is late). Omitted
+    /// from the JSON when false, so older configurations keep their hash.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub deadline: bool,
 }
 
 impl EpisodeConfig {
@@ -317,6 +325,7 @@ impl EpisodeConfig {
             viability: None,
             settings: None,
             rescue: None,
+            deadline: false,
         }
     }
 
@@ -402,6 +411,23 @@ pub enum EpisodeError {
     /// A cycle problem the solver rejected as malformed (a bug or a terrain the validation missed).
     #[error("cycle {cycle}: {message}")]
     Problem { cycle: usize, message: String },
+}
+
+/// `opts` with the solver's soft deadline at `deadline` (at least 1 ms away: a solve that
+/// starts late still returns its first feasible point); `opts` as they are without one.
+fn with_deadline(
+    opts: &SolveOptions,
+    deadline: Option<Instant>,
+) -> std::borrow::Cow<'_, SolveOptions> {
+    match deadline {
+        None => std::borrow::Cow::Borrowed(opts),
+        Some(d) => {
+            let mut o = opts.clone();
+            let left = d.saturating_duration_since(Instant::now()).as_secs_f64();
+            o.settings.deadline_s = Some(left.max(1e-3));
+            std::borrow::Cow::Owned(o)
+        }
+    }
 }
 
 /// A receding-horizon episode in progress.
@@ -642,6 +668,7 @@ impl Episode {
         predict_s: Option<f64>,
         opts: &SolveOptions,
         cold_fallback: bool,
+        deadline: Option<Instant>,
     ) -> Result<Planned, EpisodeError> {
         let r = self.state.cycle;
         let mut attempts = Vec::new();
@@ -663,9 +690,11 @@ impl Episode {
         for (warm, name) in starts {
             let mut problem = base.clone();
             problem.warm_start = warm;
-            let sol = solve_problem(&problem, opts).map_err(|e| EpisodeError::Problem {
-                cycle: r,
-                message: e.to_string(),
+            let sol = solve_problem(&problem, &with_deadline(opts, deadline)).map_err(|e| {
+                EpisodeError::Problem {
+                    cycle: r,
+                    message: e.to_string(),
+                }
             })?;
             attempts.push(AttemptJson {
                 start: name.to_string(),
@@ -708,9 +737,9 @@ impl Episode {
         let next = match self.cycle_problem() {
             // no cold fallback: a next cycle its warm start does not solve counts as a dead end
             // (the rescue that follows is safe; the cycle itself, if it comes, has its fallback)
-            Ok(CycleProblem::Ready(base, predict_s)) => {
-                self.solve_cycle(base, predict_s, opts, false).map(Some)
-            }
+            Ok(CycleProblem::Ready(base, predict_s)) => self
+                .solve_cycle(base, predict_s, opts, false, None)
+                .map(Some),
             Ok(CycleProblem::Fails(base, status, why, predict_s)) => {
                 let mut result = self.failed_result(status, why);
                 result.solve_ms = 0.0;
@@ -753,9 +782,21 @@ impl Episode {
         // solved ahead by the last cycle (the same problem): not solved again
         let ahead = self.pending.take().filter(|p| p.base == base);
         let planned_ahead = ahead.is_some();
+        // the anytime stop: the end of this cycle's budget
+        let deadline = self
+            .budget()
+            .filter(|_| self.config.deadline)
+            .and_then(|b| std::time::Duration::try_from_secs_f64(b).ok())
+            .and_then(|b| t0.checked_add(b));
         let mut planned = match ahead {
             Some(p) => p,
-            None => self.solve_cycle(base, predict_s, &self.opts, self.config.cold_fallback)?,
+            None => self.solve_cycle(
+                base,
+                predict_s,
+                &self.opts,
+                self.config.cold_fallback,
+                deadline,
+            )?,
         };
         if let (Some(k), true) = (self.config.rescue, planned.result.succeeded()) {
             let plan = planned.result.plan.clone();
@@ -787,7 +828,9 @@ impl Episode {
                     }
                     if ok {
                         self.pending = Some(next);
-                    } else if let Some(rescued) = self.rescue(k, r, &plan, &next.result.plan)? {
+                    } else if let Some(rescued) =
+                        self.rescue(k, r, &plan, &next.result.plan, deadline)?
+                    {
                         let lg = planned.attempts;
                         planned = rescued;
                         planned.attempts = lg.into_iter().chain(planned.attempts).collect();
@@ -869,6 +912,7 @@ impl Episode {
         r: usize,
         plan: &PlanJson,
         ahead: &PlanJson,
+        deadline: Option<Instant>,
     ) -> Result<Option<Planned>, EpisodeError> {
         let Some(base) = self.state.problem(&self.terrain, k) else {
             return Ok(None);
@@ -893,7 +937,8 @@ impl Episode {
             }
             let mut problem = base.clone();
             problem.warm_start = warm;
-            let sol = solve_problem(&problem, &self.opts).map_err(|e| EpisodeError::Problem {
+            let opts = with_deadline(&self.opts, deadline);
+            let sol = solve_problem(&problem, &opts).map_err(|e| EpisodeError::Problem {
                 cycle: r,
                 message: e.to_string(),
             })?;

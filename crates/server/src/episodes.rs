@@ -69,6 +69,9 @@ pub struct EpisodeSpec {
     /// LG-RHP: look one cycle ahead and rescue dead ends with the long horizon of this many
     /// steps (beyond the authors; default none).
     pub rescue: Option<usize>,
+    /// Stop a scored cycle's solver at the end of its budget with its best feasible point
+    /// (beyond the authors; default false).
+    pub deadline: Option<bool>,
 }
 
 /// A checked episode, ready to plan.
@@ -190,6 +193,7 @@ impl EpisodeSpec {
                 }
             },
             rescue: self.rescue,
+            deadline: self.deadline.unwrap_or(false),
             settings: match &self.settings {
                 None => None,
                 Some(Value::Object(m)) => Some(m.clone()),

@@ -74,6 +74,7 @@ pub fn document() -> Value {
                     "friction": {"type": "string", "enum": ["pyramid", "cone"]},
                     "preset": {"type": "string", "enum": ["realtime", "offline", "data"]},
                     "rescue": {"type": "integer", "minimum": 2, "maximum": 4},
+                    "deadline": {"type": "boolean", "description": "stop a scored cycle's solver at the end of its budget with its best feasible plan (default false)"},
                     "settings": {"description": "solver settings over the preset (fields of SqpSettings, e.g. {\"max_iterations\": 50})", "type": "object"}}},
                 "Episode": {"type": "object", "properties": {
                     "id": {"type": "integer"},

@@ -576,3 +576,34 @@ async fn solver_settings_reach_the_solver_and_the_record() {
     assert_eq!(first["status"], "iteration_limit", "{first}");
     assert_eq!(first["iterations"], 2);
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_anytime_stop_reaches_the_episode_and_its_record() {
+    let s = memory_state();
+    // a budget of a millionth of the motion is over before cycle 2's solve starts: with the
+    // stop, that solve returns its first feasible point
+    let body = json!({"terrain_id": 1, "cycles": 3, "budget_scale": 1e-6, "deadline": true,
+                      "preset": "data"});
+    let (st, v) = call(&s, "POST", "/api/episodes", Some(body.to_string())).await;
+    assert_eq!(st, StatusCode::ACCEPTED, "{v}");
+    let v = wait_for(&s, v["id"].as_i64().unwrap(), Duration::from_secs(600)).await;
+    assert_eq!(v["status"], "done", "{}", v["error"]);
+    let rec = &v["record"];
+    assert_eq!(rec["config"]["deadline"], true);
+    let c2 = &rec["cycles"][2];
+    let status = c2["result"]["status"].as_str().unwrap_or_default();
+    assert!(
+        status == "near_optimal" || status == "converged",
+        "{}",
+        c2["result"]
+    );
+    assert_eq!(c2["online"], false);
+    let (st, v) = call(
+        &s,
+        "POST",
+        "/api/episodes",
+        Some(json!({"terrain_id": 1, "deadline": "yes"}).to_string()),
+    )
+    .await;
+    assert_eq!(st, StatusCode::BAD_REQUEST, "{v}");
+}

@@ -97,6 +97,13 @@ pub struct SqpSettings {
     pub qp_linear_solver: QpLinearSolver,
     /// Print one line per iteration to stderr.
     pub verbose: bool,
+    /// Soft deadline in seconds from the start of the solve (none by default): once the next
+    /// iteration would end past it (judged by the last one's duration), a solve that has passed
+    /// through a feasible point (primal ≤ `tol_primal`) stops and returns the best of them as
+    /// `NearOptimal`; one that has not goes on until `time_limit_s`. An anytime stop for a
+    /// cycle with a budget: a feasible plan on time rather than a better one late.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub deadline_s: Option<f64>,
 }
 
 /// Clarabel's direct solver for its KKT systems.
@@ -170,6 +177,7 @@ impl SqpSettings {
             qp_tol_adaptive: true,
             qp_linear_solver: QpLinearSolver::Faer,
             verbose: false,
+            deadline_s: None,
         }
     }
 
@@ -238,6 +246,9 @@ impl SqpSettings {
             });
         }
         positive("time_limit_s", self.time_limit_s)?;
+        if let Some(d) = self.deadline_s {
+            positive("deadline_s", d)?;
+        }
         positive("tol_primal", self.tol_primal)?;
         positive("tol_dual", self.tol_dual)?;
         positive("tol_comp", self.tol_comp)?;
@@ -307,6 +318,18 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("max_iterations"));
+        for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+            let s = SqpSettings {
+                deadline_s: Some(bad),
+                ..SqpSettings::realtime()
+            };
+            assert_eq!(s.validate().unwrap_err().field, "deadline_s", "{bad}");
+        }
+        let s = SqpSettings {
+            deadline_s: Some(0.5),
+            ..SqpSettings::realtime()
+        };
+        s.validate().unwrap();
     }
 
     #[test]

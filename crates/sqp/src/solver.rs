@@ -16,7 +16,9 @@ pub enum SqpStatus {
     Converged,
     /// Feasible within `tol_primal`, but the objective stopped improving before the dual
     /// residual reached its tolerance (KNITRO's "near optimal", return code −100, which the
-    /// authors' pipeline counts as a success). The point returned is the best feasible iterate.
+    /// authors' pipeline counts as a success), or a limit (iterations, time, the soft deadline
+    /// `deadline_s`) reached after passing through feasible points. The point returned is the
+    /// best feasible iterate.
     NearOptimal,
     /// The elastic problem is stationary with a positive violation: no feasible point nearby.
     LocallyInfeasible,
@@ -1214,6 +1216,8 @@ pub fn solve<P: Nlp>(
     let mut best: Option<BestPoint> = None;
     let mut best_history: Vec<f64> = Vec::new();
     let mut dual_history: Vec<f64> = Vec::new();
+    // the soft deadline's test: the start of the iteration that just ended
+    let mut iteration_start = t0;
     loop {
         let k = kkt(p, &st, &ev, &x, &z, &zb, &mut viol, &mut scratch);
         kres = k.res;
@@ -1265,6 +1269,17 @@ pub fn solve<P: Nlp>(
             status = SqpStatus::TimeLimit;
             break;
         }
+        if let (Some(d), Some(_)) = (settings.deadline_s, &best) {
+            // another iteration as long as the last would end past the soft deadline: stop
+            // with the best feasible point (returned as near-optimal below)
+            let now = Instant::now();
+            let next_end = (now - t0) + (now - iteration_start);
+            if next_end.as_secs_f64() > d {
+                status = SqpStatus::NearOptimal;
+                break;
+            }
+        }
+        iteration_start = Instant::now();
 
         jacobian_by_rows(p, &ev, &mut jac_rows);
         // working set: rows within their margin, and every row already in it
