@@ -306,6 +306,13 @@ pub fn episode(args: &[String]) -> Result<(), String> {
         }
         Some(m) => return Err(format!("--method: unknown method `{m}` (long or lg-rhp)")),
     };
+    if c.rescue.is_some() && !matches!(method, Method::LgRhp { .. }) {
+        // (eval drops it for its long-horizon methods; one episode says so instead)
+        return Err(
+            "--rescue: only LG-RHP looks ahead and rescues (method long plans its own horizon)"
+                .into(),
+        );
+    }
     let file = TerrainFile::read(std::path::Path::new(&terrain)).map_err(|e| e.to_string())?;
     let cycles = cycles.unwrap_or_else(|| default_cycles(&file));
     let cfg = config(method, cycles, &c);

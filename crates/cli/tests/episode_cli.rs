@@ -263,3 +263,46 @@ fn solver_settings_over_the_preset_reach_the_solver_and_the_record() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `--deadline` reaches the record's config; `--rescue` on one long-horizon episode is refused
+/// (eval drops it for its long methods, one episode says so), before any cycle runs.
+#[test]
+fn the_deadline_reaches_the_record_and_a_rescue_of_a_long_horizon_is_refused() {
+    let dir = scratch("deadline");
+    let rec = dir.join("rec.json");
+    let moderate = demo("moderate.json");
+    let mut args = vec![
+        "episode",
+        "--terrain",
+        &moderate,
+        "--method",
+        "long",
+        "--cycles",
+        "3",
+        "--preset",
+        "data",
+        "--budget-scale",
+        "1e-6",
+        "--deadline",
+        "--quiet",
+        "--out",
+        rec.to_str().unwrap(),
+    ];
+    let out = run(&args);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let r: Value = serde_json::from_str(&std::fs::read_to_string(&rec).unwrap()).unwrap();
+    assert_eq!(r["config"]["deadline"], true);
+    assert_eq!(r["cycles"].as_array().map(|c| c.len()), Some(3));
+    assert_eq!(r["cycles"][2]["online"], false);
+
+    args.extend(["--rescue", "2"]);
+    let out = run(&args);
+    let err = text(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert_eq!(err.lines().count(), 1, "not one line: {err}");
+    assert!(
+        err.contains("--rescue") && err.contains("only LG-RHP"),
+        "{err}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
