@@ -828,9 +828,7 @@ impl Episode {
                     }
                     if ok {
                         self.pending = Some(next);
-                    } else if let Some(rescued) =
-                        self.rescue(k, r, &plan, &next.result.plan, deadline)?
-                    {
+                    } else if let Some(rescued) = self.rescue(k, r, &plan, deadline)? {
                         let lg = planned.attempts;
                         planned = rescued;
                         planned.attempts = lg.into_iter().chain(planned.attempts).collect();
@@ -904,14 +902,13 @@ impl Episode {
 
     /// The cycle planned again with the long horizon of `k` steps (its later steps prove that a
     /// next step exists from where its first ends): warm-started from this cycle's plan followed
-    /// by the failed look-ahead's last iterate (for k = 2), then from the cold guess; `None` if
-    /// the terrain has no patches for it or it does not converge either.
+    /// by the previous cycle's, moved to where this one ends (for k = 2), then from the cold
+    /// guess; `None` if the terrain has no patches for it or it does not converge either.
     fn rescue(
         &self,
         k: usize,
         r: usize,
         plan: &PlanJson,
-        ahead: &PlanJson,
         deadline: Option<Instant>,
     ) -> Result<Option<Planned>, EpisodeError> {
         let Some(base) = self.state.problem(&self.terrain, k) else {
@@ -929,7 +926,6 @@ impl Episode {
                 concat_plans(plan, &moved)
             })
             .flatten();
-        let _ = ahead;
         let mut attempts = Vec::new();
         for (warm, name) in [(warm, "warm"), (None, "cold")] {
             if name == "warm" && warm.is_none() {
