@@ -7,21 +7,13 @@
 //! No wall-clock figure is asserted: a deadline of a nanosecond is past at every check, one of
 //! a million seconds never is, so what the solver does is the same on any machine.
 
-use std::path::Path;
-
 use lgrhp_ocp::check::check_plan;
-use lgrhp_ocp::io::CycleProblemJson;
 use lgrhp_ocp::solve::solve_problem;
 use lgrhp_ocp::SolveOptions;
 use lgrhp_sqp::SqpSettings;
 
-fn example(name: &str) -> CycleProblemJson {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../examples")
-        .join(name);
-    let text = std::fs::read_to_string(&path).expect("read the example problem");
-    serde_json::from_str(&text).expect("a cycle problem")
-}
+mod common;
+use common::example;
 
 fn opts(max_iterations: usize, deadline_s: Option<f64>) -> SolveOptions {
     SolveOptions {

@@ -7,24 +7,16 @@
 //! steps overshoots along a corner-force redistribution the QP's objective leaves flat, and every
 //! iteration falls back to the interior point.
 
-use std::path::Path;
 use std::time::Instant;
 
 use lgrhp_ocp::check::check_plan;
 use lgrhp_ocp::cycle::{CycleNlp, FORCE_PROXIMAL_WEIGHT};
-use lgrhp_ocp::io::CycleProblemJson;
 use lgrhp_ocp::solve::{guess_from_plan, solve_nlp, WARM_FRICTION_MARGIN};
 use lgrhp_ocp::spec::CycleSpec;
 use lgrhp_ocp::SolveOptions;
 
-/// A shipped example problem (`examples/NAME`).
-fn example(name: &str) -> CycleProblemJson {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../examples")
-        .join(name);
-    let text = std::fs::read_to_string(&path).expect("read the example problem");
-    serde_json::from_str(&text).expect("a cycle problem")
-}
+mod common;
+use common::example;
 
 #[test]
 fn weighting_the_corner_forces_keeps_the_plan_and_saves_interior_point_iterations() {

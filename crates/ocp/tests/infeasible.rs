@@ -7,9 +7,6 @@
 //! stall test (`elastic_stalled` in the SQP) the solve ran 69 iterations into a line-search
 //! failure.
 
-use std::path::Path;
-
-use lgrhp_ocp::io::CycleProblemJson;
 use lgrhp_ocp::{solve_problem, SolveOptions};
 use lgrhp_sqp::SqpSettings;
 
@@ -22,13 +19,8 @@ fn data_preset() -> SolveOptions {
     }
 }
 
-fn example(name: &str) -> CycleProblemJson {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../examples")
-        .join(name);
-    let text = std::fs::read_to_string(&path).expect("read the example problem");
-    serde_json::from_str(&text).expect("a cycle problem")
-}
+mod common;
+use common::example;
 
 #[test]
 fn cs2_lg_rhp_dead_end_is_locally_infeasible() {
