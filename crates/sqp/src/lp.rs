@@ -108,7 +108,7 @@ impl Lp {
             QpOutcome::Solved => LpStatus::Optimal,
             QpOutcome::Infeasible => LpStatus::Infeasible,
             QpOutcome::Unbounded => LpStatus::Unbounded,
-            QpOutcome::Failed | QpOutcome::Inexact => LpStatus::Failed,
+            QpOutcome::Failed | QpOutcome::Inexact | QpOutcome::Dependent => LpStatus::Failed,
         };
         let objective = self.c.iter().zip(&sol.x).map(|(c, x)| c * x).sum();
         LpSolution {

@@ -41,6 +41,13 @@ pub(crate) enum QpOutcome {
     /// misses a row that bounds the step). The solution is a usable guess of the step, not a
     /// solution.
     Inexact,
+    /// An equality QP whose rows are linearly dependent and consistent only to within
+    /// [`EQ_RESIDUAL_DEPENDENT`] (e.g. a corner force's normal bound and both its friction rows
+    /// active at once, whose constant terms the curvature of a trial point left slightly apart):
+    /// the regularised solve's compromise, stationary, off the rows by at most that. Usable where
+    /// the caller checks every row of the result itself (the active-set projections), not as a
+    /// QP step.
+    Dependent,
 }
 
 pub(crate) struct QpSolution {
@@ -242,6 +249,9 @@ const EQ_REFINEMENT_MAX: usize = 30;
 /// Relative residual of the rows (`Ad = b`) of the unregularised KKT system above which they
 /// count as inconsistent.
 const EQ_RESIDUAL: f64 = 1e-8;
+/// Relative residual of the rows up to which a set whose refinement stalls above
+/// [`EQ_RESIDUAL`] counts as dependent rather than inconsistent ([`QpOutcome::Dependent`]).
+const EQ_RESIDUAL_DEPENDENT: f64 = 1e-6;
 /// Relative residual of stationarity (`Hd + q − Aᵀz`) accepted: the interior point's own
 /// accuracy (Clarabel's tolerances are 1e-6 relative; 1e-7 with margin). Flat directions of the
 /// Hessian model (corner-force redistributions the objective leaves free) keep the direct solve
@@ -392,6 +402,10 @@ impl Qp {
             QpOutcome::Solved
         } else if part(&res, n..dim) <= EQ_RESIDUAL * scale_p {
             QpOutcome::Inexact
+        } else if part(&res, n..dim) <= EQ_RESIDUAL_DEPENDENT * scale_p
+            && part(&res, 0..n) <= EQ_DUAL_RESIDUAL * scale_d
+        {
+            QpOutcome::Dependent
         } else {
             QpOutcome::Infeasible
         };
@@ -401,7 +415,9 @@ impl Qp {
             z: sol[n..].to_vec(),
             iterations: 0,
             status_text: format!(
-                "Direct (KKT residual {worst:.1e} after {steps} refinement steps, {:.2} ms, {t_factor:.2} ms to factorise ({t_csc:.2} of it assembling), nnz(L) {})",
+                "Direct (KKT residual {worst:.1e} (stationarity {:.1e} of scale {scale_d:.1e}, rows {:.1e} of {scale_p:.1e}) after {steps} refinement steps, {:.2} ms, {t_factor:.2} ms to factorise ({t_csc:.2} of it assembling), nnz(L) {})",
+                part(&res, 0..n),
+                part(&res, n..dim),
                 t0.elapsed().as_secs_f64() * 1e3,
                 ldl.L.nnz()
             ),
@@ -532,6 +548,29 @@ mod tests {
         ineq.push_row([(1, 1.0)], 2.0);
         ineq.push_cone(QpCone::Nonneg(1));
         assert_eq!(ineq.solve_equality(None).outcome, QpOutcome::Failed);
+    }
+
+    #[test]
+    fn a_dependent_set_apart_by_a_rounding_error_is_dependent_not_infeasible() {
+        // x0 − x2 = 0.5 + 3e-7 beside x0 − x2 = 0.5: dependent rows whose constant terms differ
+        // by what the curvature of a trial point leaves (the projections' case): the compromise,
+        // stationary, within 1e-6 of both rows
+        let mut qp = small();
+        qp.push_row([(0, 1.0), (2, -1.0)], 0.5 + 3e-7);
+        qp.push_cone(QpCone::Zero(1));
+        let s = qp.solve_equality(None);
+        assert_eq!(s.outcome, QpOutcome::Dependent, "{}", s.status_text);
+        let d = s.x[0] - s.x[2];
+        assert!(
+            (d - 0.5).abs() <= 3e-7 && (d - 0.5 - 3e-7).abs() <= 3e-7,
+            "x0 − x2 = {d}"
+        );
+        assert!((s.x[0] + s.x[1] + s.x[2] - 1.0).abs() < 1e-9);
+        // the same rows 1e-4 apart: inconsistent
+        let mut far = small();
+        far.push_row([(0, 1.0), (2, -1.0)], 0.5 + 1e-4);
+        far.push_cone(QpCone::Zero(1));
+        assert_eq!(far.solve_equality(None).outcome, QpOutcome::Infeasible);
     }
 
     #[test]

@@ -678,7 +678,9 @@ fn solve_qp<P: Nlp>(
             QpOutcome::Unbounded => {
                 return QpResult::Unbounded(format!("QP unbounded ({})", sol.status_text))
             }
-            QpOutcome::Failed | QpOutcome::Inexact => return QpResult::Failed(sol.status_text),
+            QpOutcome::Failed | QpOutcome::Inexact | QpOutcome::Dependent => {
+                return QpResult::Failed(sol.status_text)
+            }
         }
         let dx: Vec<f64> = sol.x[..n].to_vec();
         // check every screened row and bound at the linearised point: a violated one goes in,
@@ -963,9 +965,17 @@ fn equality_qp<P: Nlp>(
         );
     }
     // an inexact solution only where the caller can use it as a guess (a predicted step's
-    // intermediate rounds); a projection must be exact
+    // intermediate rounds); a projection must be stationary, but takes a dependent set's
+    // compromise (its caller checks every row of the corrected point against the merit or the
+    // tolerances)
     let exact = sol.outcome == QpOutcome::Solved;
-    if !(exact || (sol.outcome == QpOutcome::Inexact && gradient.is_some())) {
+    let usable = match sol.outcome {
+        QpOutcome::Solved => true,
+        QpOutcome::Inexact => gradient.is_some(),
+        QpOutcome::Dependent => gradient.is_none(),
+        _ => false,
+    };
+    if !usable {
         return None;
     }
     let mut z = vec![0.0; st.m];
