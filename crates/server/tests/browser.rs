@@ -202,8 +202,9 @@ fn base64_decode(s: &str) -> Vec<u8> {
     out
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn the_ui_edits_a_patch_and_steps_three_cycles() {
+/// The server on an in-memory database and a headless Chromium on its page (1400 × 1100), or
+/// `None` (with a note) where no Chromium is installed and CI did not ask for one.
+async fn open_ui(profile_name: &str) -> Option<(Browser, PathBuf)> {
     let Some(bin) = chromium() else {
         // CI installs Chromium and sets LGRHP_REQUIRE_CHROMIUM: there a missing browser fails
         assert!(
@@ -211,7 +212,7 @@ async fn the_ui_edits_a_patch_and_steps_three_cycles() {
             "LGRHP_REQUIRE_CHROMIUM is set but no chromium was found"
         );
         eprintln!("skipped: no chromium found (apt-get install chromium, or set LGRHP_CHROMIUM)");
-        return;
+        return None;
     };
     let s = memory_state();
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
@@ -219,7 +220,7 @@ async fn the_ui_edits_a_patch_and_steps_three_cycles() {
     tokio::spawn(lgrhp_server::serve(listener, s, std::future::pending()));
 
     let profile = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
-        .join(format!("chromium-profile-{}", std::process::id()));
+        .join(format!("chromium-{profile_name}-{}", std::process::id()));
     let mut b = Browser::launch(&bin, &profile).await;
     let t = b
         .call(
@@ -240,6 +241,14 @@ async fn the_ui_edits_a_patch_and_steps_three_cycles() {
         json!({"width": 1400, "height": 1100, "deviceScaleFactor": 1, "mobile": false}),
     )
     .await;
+    Some((b, profile))
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_ui_edits_a_patch_and_steps_three_cycles() {
+    let Some((mut b, profile)) = open_ui("profile").await else {
+        return;
+    };
 
     // the page loads, connects and lists the demo terrains
     b.wait_for(
@@ -322,5 +331,51 @@ async fn the_ui_edits_a_patch_and_steps_three_cycles() {
         Duration::from_secs(30),
     )
     .await;
+    let _ = std::fs::remove_dir_all(&profile);
+}
+
+/// The picture of the README and docs/server.md: the large-slope demo walked by LG-RHP with the
+/// shipped oracle, viability and phase limits, all 8 cycles in one Run, in a release build.
+/// Not part of the test run (it takes a minute and only makes the picture); checks that the walk
+/// got over the slope before writing it.
+///
+///     cargo test --release -p lgrhp-server --test browser -- --ignored docs_picture
+///
+/// writes `target/tmp/server-tests/ui-large-slope.png` (copied to docs/server-ui.png).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[ignore = "makes the docs picture: cargo test --release -p lgrhp-server --test browser -- --ignored docs_picture"]
+async fn docs_picture_of_a_walk_over_the_large_slope() {
+    let Some((mut b, profile)) = open_ui("picture").await else {
+        return;
+    };
+    b.wait_for(
+        "document.getElementById('conn').textContent === 'connected' && document.getElementById('terrainSel').options.length === 4",
+        Duration::from_secs(60),
+    )
+    .await;
+    b.eval(
+        "(() => { const m = document.getElementById('method'); m.value = 'lg-rhp'; m.onchange(); \
+           document.getElementById('viability').checked = true; document.getElementById('cycles').value = '8'; \
+           const sel = document.getElementById('terrainSel'); \
+           sel.value = [...sel.options].find((o) => o.text.includes('large-slope-seed-7')).value; \
+           document.getElementById('runN').value = '8'; return true; })()",
+    )
+    .await;
+    b.click("btnOpen").await;
+    b.wait_for(
+        "ui.session !== null && ui.terrain !== null",
+        Duration::from_secs(60),
+    )
+    .await;
+    b.click("btnRun").await;
+    b.wait_for(
+        "ui.cycles.length === 8 && !ui.running",
+        Duration::from_secs(600),
+    )
+    .await;
+    let converged = b.eval("ui.cycles.every((c) => c.converged)").await;
+    assert_eq!(converged, true, "the walk did not get over the slope");
+    let shot = b.screenshot("ui-large-slope.png").await;
+    eprintln!("picture: {}", shot.display());
     let _ = std::fs::remove_dir_all(&profile);
 }
