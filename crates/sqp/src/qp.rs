@@ -264,7 +264,8 @@ impl Qp {
     /// `[P + δI  Aᵀ; A  −εI]`, refined against the unregularised one. The multipliers follow
     /// Clarabel's convention (`P x + q + Aᵀ z = 0`), so the result stands in for
     /// [`Qp::solve`]'s. An inconsistent or (numerically) rank-deficient set of rows leaves a
-    /// residual and is reported as infeasible.
+    /// residual and is reported as infeasible; dependent rows whose residual stays within
+    /// [`EQ_RESIDUAL_DEPENDENT`] as [`QpOutcome::Dependent`].
     pub fn solve_equality(
         &self,
         ordering: Option<(&[usize], &mut EqualityOrdering)>,
