@@ -10,13 +10,9 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use lgrhp_ocp::io::CycleProblemJson;
 use lgrhp_ocp::{solve_problem, SolveOptions};
 
-fn load(name: &str) -> CycleProblemJson {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../examples")
-        .join(name);
-    let text = std::fs::read_to_string(&path).expect("example problem");
-    serde_json::from_str(&text).expect("valid problem")
-}
+#[path = "../tests/common/mod.rs"]
+mod common;
+use common::example as load;
 
 fn cases() -> Vec<(String, CycleProblemJson)> {
     let opts = SolveOptions::default();

@@ -25,6 +25,10 @@ use lgrhp_ocp::io::CycleProblemJson;
 use lgrhp_ocp::{solve_problem, SolveOptions};
 use lgrhp_sqp::SqpSettings;
 
+#[path = "../tests/common/mod.rs"]
+mod common;
+use common::example;
+
 const REPEATS: usize = 5;
 
 /// A named change of a problem's initial state.
@@ -71,9 +75,9 @@ fn main() {
     if full_qp {
         opts.settings.active_set_corrections = false;
     }
+    // the cold solves without the wall-clock limit (the `data` preset's), else as the warm ones
     let mut cold_opts = opts.clone();
-    cold_opts.settings = SqpSettings::data();
-    cold_opts.settings.active_set_corrections = opts.settings.active_set_corrections;
+    cold_opts.settings.time_limit_s = SqpSettings::data().time_limit_s;
     println!(
         "warm solves, corrections {}; {} repeats per problem",
         if full_qp {
@@ -87,12 +91,7 @@ fn main() {
         if !filters.is_empty() && !filters.iter().any(|f| family.name.contains(f.as_str())) {
             continue;
         }
-        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../../examples")
-            .join(family.file);
-        let text = std::fs::read_to_string(&path).expect("example problem");
-        let base: CycleProblemJson = serde_json::from_str(&text).expect("valid problem");
-        run_family(family, &base, &opts, &cold_opts);
+        run_family(family, &example(family.file), &opts, &cold_opts);
     }
 }
 

@@ -161,6 +161,16 @@ impl Browser {
             .await;
     }
 
+    /// Presses "Open session" (with the settings the page shows) and waits for the session.
+    async fn open_session(&mut self) {
+        self.click("btnOpen").await;
+        self.wait_for(
+            "ui.session !== null && ui.terrain !== null",
+            Duration::from_secs(60),
+        )
+        .await;
+    }
+
     async fn screenshot(&mut self, name: &str) -> PathBuf {
         let r = self
             .call("Page.captureScreenshot", json!({"format": "png"}))
@@ -202,7 +212,8 @@ fn base64_decode(s: &str) -> Vec<u8> {
     out
 }
 
-/// The server on an in-memory database and a headless Chromium on its page (1400 × 1100), or
+/// The server on an in-memory database and a headless Chromium on its page (1400 × 1100),
+/// connected and listing the demo terrains, or
 /// `None` (with a note) where no Chromium is installed and CI did not ask for one.
 async fn open_ui(profile_name: &str) -> Option<(Browser, PathBuf)> {
     let Some(bin) = chromium() else {
@@ -241,6 +252,12 @@ async fn open_ui(profile_name: &str) -> Option<(Browser, PathBuf)> {
         json!({"width": 1400, "height": 1100, "deviceScaleFactor": 1, "mobile": false}),
     )
     .await;
+    // the page loads, connects and lists the demo terrains
+    b.wait_for(
+        "document.getElementById('conn').textContent === 'connected' && document.getElementById('terrainSel').options.length === 4",
+        Duration::from_secs(60),
+    )
+    .await;
     Some((b, profile))
 }
 
@@ -250,20 +267,9 @@ async fn the_ui_edits_a_patch_and_steps_three_cycles() {
         return;
     };
 
-    // the page loads, connects and lists the demo terrains
-    b.wait_for(
-        "document.getElementById('conn').textContent === 'connected' && document.getElementById('terrainSel').options.length === 4",
-        Duration::from_secs(60),
-    )
-    .await;
     // open a session on the flat demo terrain with LG-RHP (quick cycles even in debug builds)
     b.eval("(() => { const m = document.getElementById('method'); m.value = 'lg-rhp'; m.onchange(); document.getElementById('preset').value = 'data'; document.getElementById('terrainSel').value = '1'; return true; })()").await;
-    b.click("btnOpen").await;
-    b.wait_for(
-        "ui.session !== null && ui.terrain !== null",
-        Duration::from_secs(60),
-    )
-    .await;
+    b.open_session().await;
 
     // click patch 4 in the top view, then tilt it by 8 degrees about x
     let at = b
@@ -348,11 +354,6 @@ async fn docs_picture_of_a_walk_over_the_large_slope() {
     let Some((mut b, profile)) = open_ui("picture").await else {
         return;
     };
-    b.wait_for(
-        "document.getElementById('conn').textContent === 'connected' && document.getElementById('terrainSel').options.length === 4",
-        Duration::from_secs(60),
-    )
-    .await;
     b.eval(
         "(() => { const m = document.getElementById('method'); m.value = 'lg-rhp'; m.onchange(); \
            document.getElementById('viability').checked = true; document.getElementById('cycles').value = '8'; \
@@ -361,12 +362,7 @@ async fn docs_picture_of_a_walk_over_the_large_slope() {
            document.getElementById('runN').value = '8'; return true; })()",
     )
     .await;
-    b.click("btnOpen").await;
-    b.wait_for(
-        "ui.session !== null && ui.terrain !== null",
-        Duration::from_secs(60),
-    )
-    .await;
+    b.open_session().await;
     b.click("btnRun").await;
     b.wait_for(
         "ui.cycles.length === 8 && !ui.running",
