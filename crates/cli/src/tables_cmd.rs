@@ -479,14 +479,21 @@ fn report(
             let sweep: Vec<String> = m.budget_sweep.iter().map(|(_, v)| f(*v, 1)).collect();
             let _ = writeln!(
                 s,
-                "| {key} | {} | {} | {} |",
+                "| {key} | {}{} | {} | {} |",
                 m.method,
+                lgrhp_rhp::report::post_hoc_mark(m),
                 m.min_budget_scale_95
                     .map(|v| f(v, 3))
                     .unwrap_or_else(|| "none".into()),
                 sweep.join(", ")
             );
         }
+    }
+    if results
+        .iter()
+        .any(|(_, ms)| ms.iter().any(|m| m.budget_sweep_post_hoc))
+    {
+        let _ = writeln!(s, "\n{}", lgrhp_rhp::report::POST_HOC_NOTE);
     }
     let _ = writeln!(
         s,

@@ -127,14 +127,21 @@ pub struct MethodMetrics {
     /// Failures by solver status.
     pub failure_statuses: std::collections::BTreeMap<String, usize>,
     /// Budget sweep, exact from the records (over-budget cycles execute, so a smaller budget
-    /// changes which cycles are online, not the walk): online % of the attempted cycles with
-    /// every budget scaled by s, relative to the budget the episodes ran with.
+    /// changes which cycles are online, not the walk; except with the anytime stop, see
+    /// `budget_sweep_post_hoc`): online % of the attempted cycles with every budget scaled by
+    /// s, relative to the budget the episodes ran with.
     #[serde(default)]
     pub budget_sweep: Vec<(f64, f64)>,
     /// The smallest budget scale at which ≥ 95 % of the attempted cycles are online (none if
     /// more than 5 % fail to converge).
     #[serde(default)]
     pub min_budget_scale_95: Option<f64>,
+    /// The episodes ran with the anytime stop at the budget (`EpisodeConfig::deadline`): a
+    /// smaller budget would stop their solves earlier and change the plans, so the sweep above
+    /// is only the reading of the recorded times at each scale, not what that budget gives
+    /// (`lgrhp eval --deadline --budget-scale s` measures one scale). Exact at s = 1.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub budget_sweep_post_hoc: bool,
     /// The same statistics over the paper's population: the episodes on terrains the ground
     /// truth crosses, when the suite's manifest names those it does not
     /// (`Manifest::ground_truth_fails`) and some episode ran on one of them; none otherwise.
@@ -282,6 +289,7 @@ pub fn method_metrics(method: &str, records: &[&EpisodeRecord]) -> MethodMetrics
     m.compute_max_s = scored_t.iter().copied().fold(f64::NAN, f64::max);
     (m.budget_sweep, m.min_budget_scale_95) =
         budget_sweep(&ratios, m.attempted, &SWEEP_SCALES, 95.0);
+    m.budget_sweep_post_hoc = records.iter().any(|r| r.config.deadline);
     m
 }
 

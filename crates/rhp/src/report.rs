@@ -236,11 +236,25 @@ pub fn markdown(
             }
         );
     }
+    s.push_str(&budget_section(metrics));
+    if !plots.is_empty() {
+        let _ = writeln!(s, "\n## Plots\n");
+        for (title, file) in plots {
+            let _ = writeln!(s, "### {title}\n\n![{title}]({file})\n");
+        }
+    }
+    s
+}
+
+/// The report's budget-sweep section: online % at every scale of [`SWEEP_SCALES`] and the
+/// smallest scale with ≥ 95 % online, one row per method.
+pub fn budget_section(metrics: &[MethodMetrics]) -> String {
+    let mut s = String::new();
     let _ = writeln!(
         s,
         "\n## Budget sweep (online % of attempted cycles with every budget × s)\n\n\
-         Exact from the records: over-budget cycles execute, so a smaller budget changes which \
-         cycles are online, not the walk.\n"
+         Exact from the records (rows marked † excepted): over-budget cycles execute, so a \
+         smaller budget changes which cycles are online, not the walk.\n"
     );
     let _ = write!(s, "| method |");
     for sc in SWEEP_SCALES {
@@ -249,7 +263,7 @@ pub fn markdown(
     let _ = writeln!(s, " smallest s with ≥ 95 % online |");
     let _ = writeln!(s, "|---|{}---|", "---|".repeat(SWEEP_SCALES.len()));
     for m in metrics {
-        let _ = write!(s, "| {} |", m.method);
+        let _ = write!(s, "| {}{} |", m.method, post_hoc_mark(m));
         for (_, v) in &m.budget_sweep {
             let _ = write!(s, " {} |", f1(*v));
         }
@@ -259,14 +273,25 @@ pub fn markdown(
             .unwrap_or_else(|| "none (too many failures)".into());
         let _ = writeln!(s, " {min} |");
     }
-    if !plots.is_empty() {
-        let _ = writeln!(s, "\n## Plots\n");
-        for (title, file) in plots {
-            let _ = writeln!(s, "### {title}\n\n![{title}]({file})\n");
-        }
+    if metrics.iter().any(|m| m.budget_sweep_post_hoc) {
+        let _ = writeln!(s, "\n{POST_HOC_NOTE}");
     }
     s
 }
+
+/// The mark of a budget-sweep row that is not exact (see [`POST_HOC_NOTE`]).
+pub fn post_hoc_mark(m: &MethodMetrics) -> &'static str {
+    if m.budget_sweep_post_hoc {
+        " †"
+    } else {
+        ""
+    }
+}
+
+/// What a row marked by [`post_hoc_mark`] is.
+pub const POST_HOC_NOTE: &str = "† With the anytime stop at the budget (`--deadline`): a smaller \
+budget stops these solves earlier and changes the plans, so the row reads the recorded times at \
+each scale and is exact only at s = 1; `lgrhp eval --deadline --budget-scale s` measures a scale.";
 
 /// Points of a line chart.
 type Series = Vec<(f64, f64)>;
@@ -298,7 +323,7 @@ pub fn budget_sweep_chart(metrics: &[MethodMetrics]) -> String {
                 &format!("{}: s = {x}, {y:.1} % online", m.method),
             );
         }
-        c.legend(&m.method, colour);
+        c.legend(&format!("{}{}", m.method, post_hoc_mark(m)), colour);
     }
     c.render()
 }

@@ -6,6 +6,7 @@
 
 use std::path::{Path, PathBuf};
 
+use lgrhp_rhp::metrics::method_metrics;
 use lgrhp_rhp::{Episode, EpisodeConfig, EpisodeRecord};
 use lgrhp_terrain::file::TerrainFile;
 
@@ -83,4 +84,18 @@ fn scored_cycles_stop_at_their_first_feasible_point_and_unscored_ones_do_not() {
         // far over budgets of a millionth of the motion
         assert_eq!(c.online, c.budget_s.map(|_| false), "cycle {}", c.index);
     }
+    // a smaller budget would change these plans: the metrics say the budget sweep is only a
+    // reading of the recorded times, and the report marks the row
+    let m_plain = method_metrics("plain", &[&plain]);
+    let m_any = method_metrics("anytime", &[&anytime]);
+    assert!(!m_plain.budget_sweep_post_hoc);
+    assert!(m_any.budget_sweep_post_hoc);
+    let json = serde_json::to_value(&m_plain).unwrap();
+    assert!(json.get("budget_sweep_post_hoc").is_none(), "{json}");
+    let md = lgrhp_rhp::report::budget_section(&[m_plain, m_any]);
+    assert!(
+        md.contains("| plain |") && md.contains("| anytime † |"),
+        "{md}"
+    );
+    assert!(md.contains(lgrhp_rhp::report::POST_HOC_NOTE), "{md}");
 }
