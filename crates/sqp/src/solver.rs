@@ -952,8 +952,9 @@ fn equality_qp<P: Nlp>(
     let sol = qp.solve_equality(Some((&labels, &mut st.ordering.borrow_mut())));
     if std::env::var_os("LGRHP_SQP_DEBUG").is_some() {
         eprintln!(
-            "  qp: {} interior-point iterations, {} ({} vars, {} equality rows, active-set {})",
+            "  qp: {} interior-point iterations, {:?}: {} ({} vars, {} equality rows, active-set {})",
             sol.iterations,
+            sol.outcome,
             sol.status_text,
             n,
             rows,
