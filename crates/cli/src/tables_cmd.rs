@@ -282,12 +282,32 @@ pub fn run(args: &[String]) -> Result<(), String> {
     }
     let md = report(&results, inc1.as_deref(), inc2.as_deref(), &both)?;
     std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
+    for (kind, dir) in [("CS1", &inc1), ("CS2", &inc2)] {
+        if let Some(svg) = dir
+            .as_ref()
+            .map(|d| d.join("table6.svg"))
+            .filter(|p| p.exists())
+        {
+            let to = out.join(table6_plot(kind));
+            std::fs::copy(&svg, &to)
+                .map_err(|e| format!("{} -> {}: {e}", svg.display(), to.display()))?;
+        }
+    }
     write_text(&out.join("report.md"), &md)?;
     eprintln!("tables: {}", out.join("report.md").display());
     Ok(())
 }
 
 /// One `lgrhp eval` run of the report.
+/// The paper's Table VI: episodic success after incremental-training iterations 1–5 (%).
+const PAPER_TABLE6_CS1: &[f64] = &[67.2, 76.2, 80.3, 81.8, 82.1];
+const PAPER_TABLE6_CS2: &[f64] = &[71.5, 75.3, 79.5, 80.4, 81.0];
+
+/// The report's copy of a `train incremental` directory's plot.
+fn table6_plot(kind: &str) -> String {
+    format!("table6-{}.svg", kind.to_lowercase())
+}
+
 struct Run {
     name: String,
     manifest: String,
@@ -440,6 +460,11 @@ fn report(
     for (kind, dir) in [("CS1", inc1), ("CS2", inc2)] {
         let Some(dir) = dir else { continue };
         any = true;
+        let paper = if kind == "CS1" {
+            PAPER_TABLE6_CS1
+        } else {
+            PAPER_TABLE6_CS2
+        };
         let v: serde_json::Value = serde_json::from_str(
             &std::fs::read_to_string(dir.join("incremental.json"))
                 .map_err(|e| format!("{}: {e}", dir.display()))?,
@@ -448,12 +473,17 @@ fn report(
         let _ = writeln!(s, "{kind} ({}):\n", dir.display());
         let _ = writeln!(
             s,
-            "| iteration | training points | episodes completed | success % |\n|---|---|---|---|"
+            "| iteration | training points | episodes completed | success % | paper % |\n|---|---|---|---|---|"
         );
         for r in v["iterations"].as_array().into_iter().flatten() {
+            let paper_pct = r["iteration"]
+                .as_u64()
+                .and_then(|i| paper.get((i as usize).checked_sub(1)?))
+                .map(|x| f(*x, 1))
+                .unwrap_or_default();
             let _ = writeln!(
                 s,
-                "| {} | {} | {}/{} | {} |",
+                "| {} | {} | {}/{} | {} | {paper_pct} |",
                 r["iteration"],
                 r["points"],
                 r["completed"],
@@ -463,6 +493,9 @@ fn report(
                     .map(|x| f(x, 1))
                     .unwrap_or_default()
             );
+        }
+        if dir.join("table6.svg").exists() {
+            let _ = writeln!(s, "\n![Table VI, {kind}]({})", table6_plot(kind));
         }
         let _ = writeln!(s);
     }

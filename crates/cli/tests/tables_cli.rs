@@ -92,7 +92,10 @@ fn tables_put_measured_rows_beside_the_papers() {
         0.1
     );
     assert!(Path::new(&out.join("cs2/report.md")).exists());
-    // a second run reuses the evaluations (no episode is run again)
+    // a second run reuses the evaluations (no episode is run again); with a `train incremental`
+    // directory (the committed one of docs/eval) Table VI has its rows beside the paper's and
+    // its plot
+    let inc = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/eval/incremental-cs1-shard0");
     let again = Command::new(BIN)
         .args([
             "tables",
@@ -100,10 +103,37 @@ fn tables_put_measured_rows_beside_the_papers() {
             &out.display().to_string(),
             "--limit",
             "1",
+            "--incremental-cs1",
+            &inc.display().to_string(),
         ])
         .output()
         .unwrap();
-    assert!(again.status.success());
+    assert!(
+        again.status.success(),
+        "{}",
+        String::from_utf8_lossy(&again.stderr)
+    );
     assert!(String::from_utf8_lossy(&again.stderr).contains("reusing"));
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    let iters: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(inc.join("incremental.json")).unwrap())
+            .unwrap();
+    let first = &iters["iterations"][0];
+    let row = format!(
+        "| 1 | {} | {}/{} | {:.1} | 67.2 |",
+        first["points"],
+        first["completed"],
+        first["episodes"],
+        first["success_pct"].as_f64().unwrap()
+    );
+    assert!(report.contains(&row), "no row `{row}` in\n{report}");
+    assert!(
+        report.contains("![Table VI, CS1](table6-cs1.svg)"),
+        "{report}"
+    );
+    assert_eq!(
+        std::fs::read(out.join("table6-cs1.svg")).unwrap(),
+        std::fs::read(inc.join("table6.svg")).unwrap()
+    );
     let _ = std::fs::remove_dir_all(&out);
 }
