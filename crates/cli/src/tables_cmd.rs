@@ -282,7 +282,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
     }
     let md = report(&results, inc1.as_deref(), inc2.as_deref(), &both)?;
     std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
-    for (kind, dir) in [("CS1", &inc1), ("CS2", &inc2)] {
+    for ((kind, _), dir) in PAPER_TABLE6.iter().zip([&inc1, &inc2]) {
         if let Some(svg) = dir
             .as_ref()
             .map(|d| d.join("table6.svg"))
@@ -298,16 +298,18 @@ pub fn run(args: &[String]) -> Result<(), String> {
     Ok(())
 }
 
-/// One `lgrhp eval` run of the report.
-/// The paper's Table VI: episodic success after incremental-training iterations 1–5 (%).
-const PAPER_TABLE6_CS1: &[f64] = &[67.2, 76.2, 80.3, 81.8, 82.1];
-const PAPER_TABLE6_CS2: &[f64] = &[71.5, 75.3, 79.5, 80.4, 81.0];
+/// The paper's Table VI by suite: episodic success after incremental-training iterations 1–5 (%).
+const PAPER_TABLE6: [(&str, [f64; 5]); 2] = [
+    ("CS1", [67.2, 76.2, 80.3, 81.8, 82.1]),
+    ("CS2", [71.5, 75.3, 79.5, 80.4, 81.0]),
+];
 
 /// The report's copy of a `train incremental` directory's plot.
 fn table6_plot(kind: &str) -> String {
     format!("table6-{}.svg", kind.to_lowercase())
 }
 
+/// One `lgrhp eval` run of the report.
 struct Run {
     name: String,
     manifest: String,
@@ -455,16 +457,18 @@ fn report(
         s,
         "\n## Table VI: incremental training, episodic success on the training terrains\n"
     );
-    let _ = writeln!(s, "Paper: CS1 67.2, 76.2, 80.3, 81.8, 82.1 %; CS2 71.5, 75.3, 79.5, 80.4, 81.0 % (iterations 1–5).\n");
+    let papers: Vec<String> = PAPER_TABLE6
+        .iter()
+        .map(|(kind, v)| {
+            let v: Vec<String> = v.iter().map(|x| f(*x, 1)).collect();
+            format!("{kind} {} %", v.join(", "))
+        })
+        .collect();
+    let _ = writeln!(s, "Paper: {} (iterations 1–5).\n", papers.join("; "));
     let mut any = false;
-    for (kind, dir) in [("CS1", inc1), ("CS2", inc2)] {
+    for (&(kind, ref paper), dir) in PAPER_TABLE6.iter().zip([inc1, inc2]) {
         let Some(dir) = dir else { continue };
         any = true;
-        let paper = if kind == "CS1" {
-            PAPER_TABLE6_CS1
-        } else {
-            PAPER_TABLE6_CS2
-        };
         let v: serde_json::Value = serde_json::from_str(
             &std::fs::read_to_string(dir.join("incremental.json"))
                 .map_err(|e| format!("{}: {e}", dir.display()))?,
