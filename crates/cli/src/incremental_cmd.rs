@@ -11,7 +11,7 @@ use lgrhp_rhp::incremental::{
     run_recoveries, unseen_states, Recovery, RecoveryJob, REJOIN_THRESHOLD,
 };
 use lgrhp_rhp::record::EpisodeRecord;
-use lgrhp_rhp::{EpisodeConfig, Method, Predictor};
+use lgrhp_rhp::{Ensemble, EpisodeConfig, Method, Predictor};
 use lgrhp_terrain::file::TerrainFile;
 use lgrhp_terrain::suite::GeneratorKind;
 
@@ -46,6 +46,13 @@ OPTIONS:
     --full-recoveries       plan every recovery cycle (the authors'); by default a recovery
                             stops where it rejoins the ground truth, since the cycles after
                             that are trimmed away anyway
+    --members M             train M oracles per iteration on the same points, seeds S..S+M-1
+                            (S = --seed), and use their ensemble (predictions averaged) as O_i
+                            for the rollouts and the table (default 1: one oracle, the
+                            authors'); members 2..M are OUT/iter-<i>/oracle-<m>
+    --score-members         with --members M > 1, also run LG-RHP with each member alone and
+                            report their episodic success beside the ensemble's (the seed's
+                            spread); M more rollout sets per iteration
     --quiet                 no progress lines
     and the options of `lgrhp train` (--epochs, --patience, --lr, --batch, --validation,
     --seed, --no-standardise, --hidden, --mixture)
@@ -64,6 +71,8 @@ struct Options {
     cycles: Option<usize>,
     slack: Option<f64>,
     full_recoveries: bool,
+    members: usize,
+    score_members: bool,
     quiet: bool,
     train: TrainConfig,
 }
@@ -83,6 +92,8 @@ fn parse(args: &[String]) -> Result<Options, String> {
         cycles: None,
         slack: None,
         full_recoveries: false,
+        members: 1,
+        score_members: false,
         quiet: false,
         train: TrainConfig::default(),
     };
@@ -131,6 +142,8 @@ fn parse(args: &[String]) -> Result<Options, String> {
             "--cycles" => o.cycles = Some(int(val(&mut i)?)?),
             "--slack" => o.slack = Some(num(val(&mut i)?)?),
             "--full-recoveries" => o.full_recoveries = true,
+            "--members" => o.members = int(val(&mut i)?)?,
+            "--score-members" => o.score_members = true,
             "--quiet" => o.quiet = true,
             s => {
                 if !train_option(args, &mut i, &mut o.train)? {
@@ -161,7 +174,29 @@ fn parse(args: &[String]) -> Result<Options, String> {
     if o.recovery_cycles == Some(0) {
         return Err("--recovery-cycles: at least 1".into());
     }
+    if !(1..=MAX_MEMBERS).contains(&o.members) {
+        return Err(format!(
+            "--members: between 1 and {MAX_MEMBERS} oracles per iteration, got {}",
+            o.members
+        ));
+    }
+    if o.score_members && o.members < 2 {
+        return Err("--score-members needs --members M with M >= 2".into());
+    }
     Ok(o)
+}
+
+/// Upper bound of `--members` (each member is a training run and, scored, a rollout set).
+const MAX_MEMBERS: usize = 16;
+
+/// Directory of member m (1-based) of an iteration's oracle: `oracle` for the first, so that a
+/// one-member run has the layout it always had.
+fn member_dir(iter_dir: &Path, m: usize) -> PathBuf {
+    if m == 1 {
+        iter_dir.join("oracle")
+    } else {
+        iter_dir.join(format!("oracle-{m}"))
+    }
 }
 
 /// One row of Table VI.
@@ -170,7 +205,13 @@ struct IterationRow {
     iteration: usize,
     /// Points the oracle was trained on.
     points: usize,
+    /// Mean over the members of their best validation loss.
     best_val_loss: Option<f64>,
+    /// Oracles averaged into this iteration's (1: a single oracle).
+    members: usize,
+    /// Episodic success of each member alone (`--score-members`), in member order.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    member_success_pct: Vec<f64>,
     episodes: usize,
     completed: usize,
     success_pct: f64,
@@ -232,43 +273,90 @@ pub fn run(args: &[String]) -> Result<(), String> {
     let mut rows: Vec<IterationRow> = Vec::new();
     for it in 1..=o.iterations {
         let dir = o.out.join(format!("iter-{it}"));
-        // 1. the oracle of this iteration
-        let oracle_dir = dir.join("oracle");
+        // 1. the oracle of this iteration: one or several members, seeds S, S+1, ...
         let mut data = initial.clone();
         for d in &augmented {
             data.extend(d);
         }
-        let best_val_loss = if oracle_dir.join("manifest.json").exists()
-            && Oracle::load(&oracle_dir).is_ok()
-        {
-            eprintln!(
-                "iteration {it}: oracle {} exists, reused",
-                oracle_dir.display()
-            );
-            read_best_val_loss(&oracle_dir)
+        let mut members: Vec<(PathBuf, Arc<dyn Predictor>)> = Vec::new();
+        let mut val_losses = Vec::new();
+        for m in 1..=o.members {
+            let oracle_dir = member_dir(&dir, m);
+            let mut train = o.train.clone();
+            train.seed = o.train.seed + (m as u64 - 1);
+            let loss = if oracle_dir.join("manifest.json").exists()
+                && Oracle::load(&oracle_dir).is_ok()
+            {
+                eprintln!(
+                    "iteration {it}: oracle {} exists, reused",
+                    oracle_dir.display()
+                );
+                read_best_val_loss(&oracle_dir)
+            } else {
+                eprintln!(
+                    "iteration {it}: training member {m}/{} (seed {}) on {} points",
+                    o.members,
+                    train.seed,
+                    data.len()
+                );
+                let report = train_and_save(&data, sources.clone(), &train, &oracle_dir, o.quiet)?;
+                Some(report.best_val_loss)
+            };
+            val_losses.extend(loss);
+            let oracle =
+                Oracle::load(&oracle_dir).map_err(|e| format!("{}: {e}", oracle_dir.display()))?;
+            members.push((oracle_dir, Arc::new(oracle)));
+        }
+        let best_val_loss = (val_losses.len() == o.members)
+            .then(|| val_losses.iter().sum::<f64>() / val_losses.len() as f64);
+        let oracle_name = members
+            .iter()
+            .map(|(d, _)| d.display().to_string())
+            .collect::<Vec<_>>()
+            .join(",");
+        let oracle: Arc<dyn Predictor> = if members.len() == 1 {
+            members[0].1.clone()
         } else {
-            eprintln!("iteration {it}: training on {} points", data.len());
-            let report = train_and_save(&data, sources.clone(), &o.train, &oracle_dir, o.quiet)?;
-            Some(report.best_val_loss)
+            Arc::new(Ensemble(members.iter().map(|(_, p)| p.clone()).collect()))
         };
-        let oracle =
-            Oracle::load(&oracle_dir).map_err(|e| format!("{}: {e}", oracle_dir.display()))?;
-        let oracle: Arc<dyn Predictor> = Arc::new(oracle);
 
         // 2. LG-RHP on the training terrains
         let mut config = EpisodeConfig::long(1, cycles);
         config.method = Method::LgRhp {
-            oracle: oracle_dir.display().to_string(),
+            oracle: oracle_name,
             slack: o.slack,
         };
         config.preset = "data".into();
         let rollouts = dir.join("rollouts");
         let records = lg_rhp_rollouts(&terrains, &config, &oracle, &rollouts, o.jobs, o.quiet)?;
         let completed = records.iter().filter(|r| r.summary.completed).count();
+        // each member alone, for the seed's spread
+        let mut member_success_pct = Vec::new();
+        if o.score_members {
+            for (m, (mdir, member)) in members.iter().enumerate() {
+                let mut mc = config.clone();
+                mc.method = Method::LgRhp {
+                    oracle: mdir.display().to_string(),
+                    slack: o.slack,
+                };
+                let out = dir.join(format!("rollouts-member-{}", m + 1));
+                let recs = lg_rhp_rollouts(&terrains, &mc, member, &out, o.jobs, o.quiet)?;
+                let done = recs.iter().filter(|r| r.summary.completed).count();
+                let pct = 100.0 * done as f64 / recs.len().max(1) as f64;
+                eprintln!(
+                    "iteration {it}: member {} alone completed {done}/{} ({pct:.1} %)",
+                    m + 1,
+                    recs.len()
+                );
+                member_success_pct.push(pct);
+            }
+        }
         let mut row = IterationRow {
             iteration: it,
             points: data.len(),
             best_val_loss,
+            members: o.members,
+            member_success_pct,
             episodes: records.len(),
             completed,
             success_pct: 100.0 * completed as f64 / records.len().max(1) as f64,
@@ -325,12 +413,13 @@ pub fn run(args: &[String]) -> Result<(), String> {
         rows.push(row);
         write_summary(&o, &source, &before, start_index, recovery_cycles, &rows)?;
     }
+    let last = o.out.join(format!("iter-{}", o.iterations));
     eprintln!(
         "train incremental: final oracle {} ; table {}",
-        o.out
-            .join(format!("iter-{}", o.iterations))
-            .join("oracle")
-            .display(),
+        (1..=o.members)
+            .map(|m| member_dir(&last, m).display().to_string())
+            .collect::<Vec<_>>()
+            .join(","),
         o.out.join("table6.md").display()
     );
     Ok(())
@@ -462,10 +551,29 @@ fn write_summary(
         before.iter().map(|b| b.to_string()).collect::<Vec<_>>().join(", "),
         o.threshold
     ));
-    md.push_str("| iteration | training points | best validation MSE | LG-RHP episodes completed | episodic success % | cycles converged | recoveries (kept) | new points |\n|---|---|---|---|---|---|---|---|\n");
+    let members = rows.iter().map(|r| r.members).max().unwrap_or(1);
+    let scored = rows.iter().any(|r| !r.member_success_pct.is_empty());
+    if members > 1 {
+        md.push_str(&format!(
+            "Each iteration's oracle is the ensemble (predictions averaged) of {members} oracles trained on the same points with seeds {}..{}; the validation MSE is their mean.{}\n\n",
+            o.train.seed,
+            o.train.seed + members as u64 - 1,
+            if scored {
+                " The last column is each member's episodic success alone."
+            } else {
+                ""
+            }
+        ));
+    }
+    md.push_str("| iteration | training points | best validation MSE | LG-RHP episodes completed | episodic success % | cycles converged | recoveries (kept) | new points |");
+    md.push_str(if scored {
+        " members alone: success % (mean) |\n|---|---|---|---|---|---|---|---|---|\n"
+    } else {
+        "\n|---|---|---|---|---|---|---|---|\n"
+    });
     for r in rows {
         md.push_str(&format!(
-            "| {} | {} | {} | {}/{} | {:.1} | {}/{} | {} | {} |\n",
+            "| {} | {} | {} | {}/{} | {:.1} | {}/{} | {} | {} |",
             r.iteration,
             r.points,
             r.best_val_loss
@@ -484,6 +592,22 @@ fn write_summary(
                 .map(|v| v.to_string())
                 .unwrap_or_else(|| "-".into()),
         ));
+        if scored {
+            let v = &r.member_success_pct;
+            md.push_str(&if v.is_empty() {
+                " - |".to_string()
+            } else {
+                format!(
+                    " {} ({:.1}) |",
+                    v.iter()
+                        .map(|x| format!("{x:.0}"))
+                        .collect::<Vec<_>>()
+                        .join(", "),
+                    v.iter().sum::<f64>() / v.len() as f64
+                )
+            });
+        }
+        md.push('\n');
     }
     md.push_str("\n![Episodic success per iteration](table6.svg)\n");
     write_text(&o.out.join("table6.md"), &md)?;
@@ -505,6 +629,27 @@ fn write_summary(
                 r.iteration, r.completed, r.episodes, r.success_pct, r.points
             ),
         );
+        for (m, pct) in r.member_success_pct.iter().enumerate() {
+            chart.marker(
+                r.iteration as f64,
+                *pct,
+                lgrhp_rhp::svg::PALETTE[1],
+                &format!(
+                    "iteration {}, member {} alone: {pct:.1} %",
+                    r.iteration,
+                    m + 1
+                ),
+            );
+        }
+    }
+    if members > 1 {
+        chart.legend(
+            &format!("ensemble of {members} oracles"),
+            lgrhp_rhp::svg::PALETTE[0],
+        );
+        if scored {
+            chart.legend("each member alone", lgrhp_rhp::svg::PALETTE[1]);
+        }
     }
     write_text(&o.out.join("table6.svg"), &chart.render())
 }

@@ -474,20 +474,65 @@ fn report(
                 .map_err(|e| format!("{}: {e}", dir.display()))?,
         )
         .map_err(|e| format!("{}/incremental.json: {e}", dir.display()))?;
+        let rows: Vec<&serde_json::Value> =
+            v["iterations"].as_array().into_iter().flatten().collect();
+        let members = rows
+            .iter()
+            .filter_map(|r| r["members"].as_u64())
+            .max()
+            .unwrap_or(1);
+        let scored = rows.iter().any(|r| {
+            r["member_success_pct"]
+                .as_array()
+                .is_some_and(|a| !a.is_empty())
+        });
         let _ = writeln!(s, "{kind} ({}):\n", dir.display());
+        if members > 1 {
+            let _ = writeln!(
+                s,
+                "Each iteration's oracle is the ensemble of {members} oracles trained on the same points with consecutive seeds.\n"
+            );
+        }
         let _ = writeln!(
             s,
-            "| iteration | training points | episodes completed | success % | paper % |\n|---|---|---|---|---|"
+            "| iteration | training points | episodes completed | success % | paper % |{}\n|---|---|---|---|---|{}",
+            if scored { " members alone: mean % (min–max) |" } else { "" },
+            if scored { "---|" } else { "" }
         );
-        for r in v["iterations"].as_array().into_iter().flatten() {
+        for r in rows {
             let paper_pct = r["iteration"]
                 .as_u64()
                 .and_then(|i| paper.get((i as usize).checked_sub(1)?))
                 .map(|x| f(*x, 1))
                 .unwrap_or_default();
+            let spread = if scored {
+                let v: Vec<f64> = r["member_success_pct"]
+                    .as_array()
+                    .into_iter()
+                    .flatten()
+                    .filter_map(|x| x.as_f64())
+                    .collect();
+                if v.is_empty() {
+                    " – |".to_string()
+                } else {
+                    let (lo, hi) = v
+                        .iter()
+                        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+                            (a.min(*x), b.max(*x))
+                        });
+                    format!(
+                        " {} ({}–{}) |",
+                        f(v.iter().sum::<f64>() / v.len() as f64, 1),
+                        f(lo, 0),
+                        f(hi, 0)
+                    )
+                }
+            } else {
+                String::new()
+            };
             let _ = writeln!(
                 s,
-                "| {} | {} | {}/{} | {} | {paper_pct} |",
+                "| {} | {} | {}/{} | {} | {paper_pct} |{spread}",
                 r["iteration"],
                 r["points"],
                 r["completed"],

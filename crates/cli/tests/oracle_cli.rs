@@ -284,3 +284,149 @@ fn the_shipped_default_oracle_guides_a_cycle() {
     let start_x = rec["terrain"]["start"]["com"][0].as_f64().unwrap();
     assert!(lo["landing"][0].as_f64().unwrap() > start_x - 0.3);
 }
+
+/// `train incremental --members 2 --score-members` on a tiny flat suite: each iteration trains
+/// two oracles with consecutive seeds, runs LG-RHP with their ensemble (the records name both
+/// directories) and with each alone, and the table carries the members' successes; a second run
+/// reuses everything.
+#[test]
+fn incremental_training_with_an_ensemble_per_iteration() {
+    let d = scratch("incremental");
+    let manifest = d.join("suite.json");
+    std::fs::write(
+        &manifest,
+        r#"{"suite": "tiny", "kind": "flat", "steps": 12, "cycles": 2, "train": [7, 8], "test": [9]}"#,
+    )
+    .unwrap();
+    let manifest_s = s(&manifest);
+    let data = s(&d.join("gt"));
+    ok(&[
+        "dataset",
+        "generate",
+        "--terrains",
+        &manifest_s,
+        "--cycles",
+        "2",
+        "--lookahead",
+        "2",
+        "--out",
+        &data,
+        "--quiet",
+        "--jobs",
+        "2",
+    ]);
+    let out = d.join("inc");
+    let out_s = s(&out);
+    let args = [
+        "train",
+        "incremental",
+        "--data",
+        &data,
+        "--terrains",
+        &manifest_s,
+        "--out",
+        &out_s,
+        "--iterations",
+        "1",
+        "--cycles",
+        "2",
+        "--members",
+        "2",
+        "--score-members",
+        "--seed",
+        "3",
+        "--epochs",
+        "3",
+        "--hidden",
+        "32,32",
+        "--validation",
+        "0.5",
+        "--quiet",
+    ];
+    ok(&args);
+    let iter = out.join("iter-1");
+    let member_seed = |dir: &str| -> u64 {
+        let v: Value = serde_json::from_str(
+            &std::fs::read_to_string(iter.join(dir).join("config.json")).unwrap(),
+        )
+        .unwrap();
+        v["train_config"]["seed"]
+            .as_u64()
+            .unwrap_or_else(|| panic!("no seed in {dir}/config.json: {v}"))
+    };
+    assert_eq!(member_seed("oracle"), 3);
+    assert_eq!(member_seed("oracle-2"), 4);
+    let summary: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("incremental.json")).unwrap())
+            .unwrap();
+    let row = &summary["iterations"][0];
+    assert_eq!(row["members"], 2);
+    let alone: Vec<f64> = row["member_success_pct"]
+        .as_array()
+        .expect("members scored")
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    assert_eq!(alone.len(), 2);
+    assert_eq!(row["episodes"], 2);
+    // the ensemble's rollouts name both members; each member's its own directory
+    let records = |dir: &Path| {
+        std::fs::read_dir(dir.join("records/lg-rhp"))
+            .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
+    };
+    let oracle_of = |dir: &Path| -> Vec<String> {
+        let mut v: Vec<String> = records(dir)
+            .filter_map(|e| {
+                let p = e.ok()?.path();
+                let r: Value = serde_json::from_str(&std::fs::read_to_string(&p).ok()?).ok()?;
+                r["config"]["method"]["oracle"].as_str().map(str::to_string)
+            })
+            .collect();
+        v.sort();
+        v.dedup();
+        v
+    };
+    let ens = oracle_of(&iter.join("rollouts"));
+    assert_eq!(ens.len(), 1, "{ens:?}");
+    assert_eq!(
+        ens[0],
+        format!("{},{}", s(&iter.join("oracle")), s(&iter.join("oracle-2")))
+    );
+    for (m, dir) in [(1, "oracle"), (2, "oracle-2")] {
+        let got = oracle_of(&iter.join(format!("rollouts-member-{m}")));
+        assert_eq!(got, vec![s(&iter.join(dir))]);
+        let done = records(&iter.join(format!("rollouts-member-{m}")))
+            .filter_map(|e| {
+                let r: Value =
+                    serde_json::from_str(&std::fs::read_to_string(e.ok()?.path()).ok()?).ok()?;
+                r["summary"]["completed"].as_bool()
+            })
+            .filter(|c| *c)
+            .count();
+        assert_eq!(alone[m - 1], 100.0 * done as f64 / 2.0, "member {m}");
+    }
+    let md = std::fs::read_to_string(out.join("table6.md")).unwrap();
+    assert!(
+        md.contains("ensemble (predictions averaged) of 2 oracles"),
+        "{md}"
+    );
+    assert!(md.contains("members alone"), "{md}");
+
+    // resumed: nothing trained or rolled out again
+    let o = ok(&args);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!err.contains("training member"), "{err}");
+    assert_eq!(err.matches("exists, reused").count(), 2, "{err}");
+
+    // the option's limits
+    for (bad, what) in [
+        (vec!["--members", "0"], "--members"),
+        (vec!["--score-members"], "--score-members"),
+    ] {
+        let mut a: Vec<&str> = args[..9].to_vec();
+        a.extend(bad);
+        let o = run(&a);
+        assert_eq!(o.status.code(), Some(2), "{a:?}");
+        assert!(String::from_utf8_lossy(&o.stderr).contains(what));
+    }
+}

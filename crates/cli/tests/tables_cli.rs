@@ -135,5 +135,60 @@ fn tables_put_measured_rows_beside_the_papers() {
         std::fs::read(out.join("table6-cs1.svg")).unwrap(),
         std::fs::read(inc.join("table6.svg")).unwrap()
     );
+
+    // a run with an ensemble per iteration whose members were scored alone (`--members 3
+    // --score-members`): the report says so and gives the members' mean and range
+    let ens = out.join("inc-ensemble");
+    std::fs::create_dir_all(&ens).unwrap();
+    let mut v = iters.clone();
+    for r in v["iterations"].as_array_mut().unwrap() {
+        r["members"] = 3.into();
+    }
+    v["iterations"][0]["member_success_pct"] = serde_json::json!([35.0, 40.0, 50.0]);
+    std::fs::write(ens.join("incremental.json"), v.to_string()).unwrap();
+    let third = Command::new(BIN)
+        .args([
+            "tables",
+            "--out",
+            &out.display().to_string(),
+            "--limit",
+            "1",
+            "--incremental-cs2",
+            &ens.display().to_string(),
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        third.status.success(),
+        "{}",
+        String::from_utf8_lossy(&third.stderr)
+    );
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(
+        report.contains("the ensemble of 3 oracles trained on the same points"),
+        "{report}"
+    );
+    assert!(
+        report.contains("members alone: mean % (min–max) |"),
+        "{report}"
+    );
+    let row = format!(
+        "| 1 | {} | {}/{} | {:.1} |",
+        first["points"],
+        first["completed"],
+        first["episodes"],
+        first["success_pct"].as_f64().unwrap()
+    );
+    let line = report
+        .lines()
+        .find(|l| l.starts_with(&row) && l.contains("(35–50)"))
+        .unwrap_or_else(|| panic!("no ensemble row `{row}` in\n{report}"));
+    assert!(line.ends_with("| 41.7 (35–50) |"), "{line}");
+    assert!(
+        report
+            .lines()
+            .any(|l| l.starts_with("| 2 |") && l.ends_with("| – |")),
+        "an unscored iteration has a dash: {report}"
+    );
     let _ = std::fs::remove_dir_all(&out);
 }
