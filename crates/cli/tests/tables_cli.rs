@@ -6,6 +6,26 @@ use std::process::Command;
 
 const BIN: &str = env!("CARGO_BIN_EXE_lgrhp");
 
+/// `lgrhp tables` again on the evaluations of `out` (one terrain each), with a `train incremental`
+/// directory for Table VI (`--incremental-cs1` or `--incremental-cs2`); its stderr.
+fn rerun(out: &Path, option: &str, dir: &Path) -> String {
+    let o = Command::new(BIN)
+        .args([
+            "tables",
+            "--out",
+            &out.display().to_string(),
+            "--limit",
+            "1",
+            option,
+            &dir.display().to_string(),
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert!(o.status.success(), "{err}");
+    err
+}
+
 #[test]
 fn tables_put_measured_rows_beside_the_papers() {
     let out = std::env::temp_dir().join(format!("lgrhp_tables_{}", std::process::id()));
@@ -96,24 +116,8 @@ fn tables_put_measured_rows_beside_the_papers() {
     // directory (the committed one of docs/eval) Table VI has its rows beside the paper's and
     // its plot
     let inc = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/eval/incremental-cs1-shard0");
-    let again = Command::new(BIN)
-        .args([
-            "tables",
-            "--out",
-            &out.display().to_string(),
-            "--limit",
-            "1",
-            "--incremental-cs1",
-            &inc.display().to_string(),
-        ])
-        .output()
-        .unwrap();
-    assert!(
-        again.status.success(),
-        "{}",
-        String::from_utf8_lossy(&again.stderr)
-    );
-    assert!(String::from_utf8_lossy(&again.stderr).contains("reusing"));
+    let again = rerun(&out, "--incremental-cs1", &inc);
+    assert!(again.contains("reusing"), "{again}");
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
     let iters: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(inc.join("incremental.json")).unwrap())
@@ -146,23 +150,7 @@ fn tables_put_measured_rows_beside_the_papers() {
     }
     v["iterations"][0]["member_success_pct"] = serde_json::json!([35.0, 40.0, 50.0]);
     std::fs::write(ens.join("incremental.json"), v.to_string()).unwrap();
-    let third = Command::new(BIN)
-        .args([
-            "tables",
-            "--out",
-            &out.display().to_string(),
-            "--limit",
-            "1",
-            "--incremental-cs2",
-            &ens.display().to_string(),
-        ])
-        .output()
-        .unwrap();
-    assert!(
-        third.status.success(),
-        "{}",
-        String::from_utf8_lossy(&third.stderr)
-    );
+    rerun(&out, "--incremental-cs2", &ens);
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(
         report.contains("the ensemble of 3 oracles trained on the same points"),
