@@ -284,9 +284,24 @@ pub fn run(args: &[String]) -> Result<(), String> {
             let oracle_dir = member_dir(&dir, m);
             let mut train = o.train.clone();
             train.seed = o.train.seed + (m as u64 - 1);
-            let loss = if oracle_dir.join("manifest.json").exists()
-                && Oracle::load(&oracle_dir).is_ok()
-            {
+            let existing = oracle_dir
+                .join("manifest.json")
+                .exists()
+                .then(|| Oracle::load(&oracle_dir).ok())
+                .flatten();
+            if let Some(e) = &existing {
+                let was = e.config().train_config.seed;
+                if was != train.seed {
+                    return Err(format!(
+                        "{}: trained with seed {was}, but this run gives member {m} seed {} (--seed {} + {}); resume with the same --seed or use another --out",
+                        oracle_dir.display(),
+                        train.seed,
+                        o.train.seed,
+                        m - 1
+                    ));
+                }
+            }
+            let loss = if existing.is_some() {
                 eprintln!(
                     "iteration {it}: oracle {} exists, reused",
                     oracle_dir.display()

@@ -418,6 +418,19 @@ fn incremental_training_with_an_ensemble_per_iteration() {
     assert!(!err.contains("training member"), "{err}");
     assert_eq!(err.matches("exists, reused").count(), 2, "{err}");
 
+    // resuming with another seed would reuse oracles of the old one: refused, nothing lost
+    let mut other = args.to_vec();
+    let k = other.iter().position(|a| *a == "--seed").unwrap();
+    other[k + 1] = "4";
+    let o = run(&other);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("trained with seed 3") && err.contains("--seed"),
+        "{err}"
+    );
+    assert_eq!(member_seed("oracle"), 3);
+
     // the option's limits
     for (bad, what) in [
         (vec!["--members", "0"], "--members"),
