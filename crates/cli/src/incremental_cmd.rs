@@ -635,7 +635,7 @@ fn write_summary(
     );
     for r in rows {
         chart.bar(
-            r.iteration as f64 - 0.3,
+            r.iteration as f64,
             0.6,
             r.success_pct,
             lgrhp_rhp::svg::PALETTE[0],
@@ -644,9 +644,11 @@ fn write_summary(
                 r.iteration, r.completed, r.episodes, r.success_pct, r.points
             ),
         );
+        // the members side by side across the bar, so that equal values stay apart
+        let k = r.member_success_pct.len();
         for (m, pct) in r.member_success_pct.iter().enumerate() {
             chart.marker(
-                r.iteration as f64,
+                r.iteration as f64 + 0.4 * ((m as f64 + 0.5) / k as f64 - 0.5),
                 *pct,
                 lgrhp_rhp::svg::PALETTE[1],
                 &format!(
