@@ -278,52 +278,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
         for d in &augmented {
             data.extend(d);
         }
-        let mut members: Vec<(PathBuf, Arc<dyn Predictor>)> = Vec::new();
-        let mut val_losses = Vec::new();
-        for m in 1..=o.members {
-            let oracle_dir = member_dir(&dir, m);
-            let mut train = o.train.clone();
-            train.seed = o.train.seed + (m as u64 - 1);
-            let existing = oracle_dir
-                .join("manifest.json")
-                .exists()
-                .then(|| Oracle::load(&oracle_dir).ok())
-                .flatten();
-            if let Some(e) = &existing {
-                let was = e.config().train_config.seed;
-                if was != train.seed {
-                    return Err(format!(
-                        "{}: trained with seed {was}, but this run gives member {m} seed {} (--seed {} + {}); resume with the same --seed or use another --out",
-                        oracle_dir.display(),
-                        train.seed,
-                        o.train.seed,
-                        m - 1
-                    ));
-                }
-            }
-            let loss = if existing.is_some() {
-                eprintln!(
-                    "iteration {it}: oracle {} exists, reused",
-                    oracle_dir.display()
-                );
-                read_best_val_loss(&oracle_dir)
-            } else {
-                eprintln!(
-                    "iteration {it}: training member {m}/{} (seed {}) on {} points",
-                    o.members,
-                    train.seed,
-                    data.len()
-                );
-                let report = train_and_save(&data, sources.clone(), &train, &oracle_dir, o.quiet)?;
-                Some(report.best_val_loss)
-            };
-            val_losses.extend(loss);
-            let oracle =
-                Oracle::load(&oracle_dir).map_err(|e| format!("{}: {e}", oracle_dir.display()))?;
-            members.push((oracle_dir, Arc::new(oracle)));
-        }
-        let best_val_loss = (val_losses.len() == o.members)
-            .then(|| val_losses.iter().sum::<f64>() / val_losses.len() as f64);
+        let (members, best_val_loss) = iteration_members(&o, it, &dir, &data, &sources)?;
         let oracle_name = members
             .iter()
             .map(|(d, _)| d.display().to_string())
@@ -438,6 +393,68 @@ pub fn run(args: &[String]) -> Result<(), String> {
         o.out.join("table6.md").display()
     );
     Ok(())
+}
+
+/// An iteration's oracles: each member's directory and loaded network.
+type Members = Vec<(PathBuf, Arc<dyn Predictor>)>;
+
+/// The oracles of iteration `it` (member m in [`member_dir`], seed `--seed` + m − 1): trained on
+/// `data`, or reused when a previous run left them (refused if trained with another seed); and
+/// the mean of their best validation losses.
+fn iteration_members(
+    o: &Options,
+    it: usize,
+    dir: &Path,
+    data: &Dataset,
+    sources: &[serde_json::Value],
+) -> Result<(Members, Option<f64>), String> {
+    let mut members: Members = Vec::new();
+    let mut val_losses = Vec::new();
+    for m in 1..=o.members {
+        let oracle_dir = member_dir(dir, m);
+        let mut train = o.train.clone();
+        train.seed = o.train.seed + (m as u64 - 1);
+        let existing = oracle_dir
+            .join("manifest.json")
+            .exists()
+            .then(|| Oracle::load(&oracle_dir).ok())
+            .flatten();
+        if let Some(e) = &existing {
+            let was = e.config().train_config.seed;
+            if was != train.seed {
+                return Err(format!(
+                    "{}: trained with seed {was}, but this run gives member {m} seed {} (--seed {} + {}); resume with the same --seed or use another --out",
+                    oracle_dir.display(),
+                    train.seed,
+                    o.train.seed,
+                    m - 1
+                ));
+            }
+        }
+        let (oracle, loss) = if let Some(e) = existing {
+            eprintln!(
+                "iteration {it}: oracle {} exists, reused",
+                oracle_dir.display()
+            );
+            (e, read_best_val_loss(&oracle_dir))
+        } else {
+            eprintln!(
+                "iteration {it}: training member {m}/{} (seed {}) on {} points",
+                o.members,
+                train.seed,
+                data.len()
+            );
+            let report = train_and_save(data, sources.to_vec(), &train, &oracle_dir, o.quiet)?;
+            let oracle =
+                Oracle::load(&oracle_dir).map_err(|e| format!("{}: {e}", oracle_dir.display()))?;
+            (oracle, Some(report.best_val_loss))
+        };
+        val_losses.extend(loss);
+        members.push((oracle_dir, Arc::new(oracle)));
+    }
+    let best_val_loss = (val_losses.len() == o.members)
+        .then(|| val_losses.iter().sum::<f64>() / val_losses.len() as f64);
+    Ok((members, best_val_loss))
 }
 
 fn read_best_val_loss(dir: &Path) -> Option<f64> {
