@@ -828,10 +828,17 @@ impl Episode {
                     }
                     if ok {
                         self.pending = Some(next);
-                    } else if let Some(rescued) = self.rescue(k, r, &plan, deadline)? {
-                        let lg = planned.attempts;
-                        planned = rescued;
-                        planned.attempts = lg.into_iter().chain(planned.attempts).collect();
+                    } else {
+                        match self.rescue(k, r, &plan, deadline)? {
+                            Ok(rescued) => {
+                                let lg = planned.attempts;
+                                planned = rescued;
+                                planned.attempts = lg.into_iter().chain(planned.attempts).collect();
+                            }
+                            // the cycle keeps its own plan; the record keeps the rescue's
+                            // attempts (their time is in the cycle's computation)
+                            Err(failed) => planned.attempts.extend(failed),
+                        }
                     }
                 }
             }
@@ -903,16 +910,17 @@ impl Episode {
     /// The cycle planned again with the long horizon of `k` steps (its later steps prove that a
     /// next step exists from where its first ends): warm-started from this cycle's plan followed
     /// by the previous cycle's, moved to where this one ends (for k = 2), then from the cold
-    /// guess; `None` if the terrain has no patches for it or it does not converge either.
+    /// guess; `Err` with the attempts made (none if the terrain has no patches for it) if it
+    /// does not converge either.
     fn rescue(
         &self,
         k: usize,
         r: usize,
         plan: &PlanJson,
         deadline: Option<Instant>,
-    ) -> Result<Option<Planned>, EpisodeError> {
+    ) -> Result<Result<Planned, Vec<AttemptJson>>, EpisodeError> {
         let Some(base) = self.state.problem(&self.terrain, k) else {
-            return Ok(None);
+            return Ok(Err(Vec::new()));
         };
         // this cycle's plan followed by the last one's (the other foot's step), moved to where
         // this one ends; the failed look-ahead's own iterate is a worse guess (measured: the
@@ -945,7 +953,7 @@ impl Episode {
                 solve_ms: sol.result.solve_ms,
             });
             if sol.result.succeeded() {
-                return Ok(Some(Planned {
+                return Ok(Ok(Planned {
                     base: base.clone(),
                     problem,
                     result: sol.result,
@@ -954,7 +962,7 @@ impl Episode {
                 }));
             }
         }
-        Ok(None)
+        Ok(Err(attempts))
     }
 
     /// The budget of the cycle about to be planned: the previous cycle's motion × the budget

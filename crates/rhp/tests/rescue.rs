@@ -116,6 +116,49 @@ fn the_look_ahead_sees_a_dead_end_and_the_long_horizon_rescues_the_cycle_before_
         .contains("rescue"));
 }
 
+/// A rescue that fails (here: every solve capped at 8 SQP iterations, too few for the long
+/// horizon's; deterministic with the `data` preset) leaves the cycle its own plan, and the record
+/// keeps the rescue's attempts, whose time is in the cycle's computation (before, a failed
+/// rescue's attempts were dropped: a cycle of 20 s showed 0.6 s of solves).
+#[test]
+fn a_failed_rescue_keeps_its_attempts_in_the_record() {
+    let mut cfg = lg_rhp(4, Some(2));
+    let mut settings = serde_json::Map::new();
+    settings.insert("max_iterations".into(), 8.into());
+    cfg.settings = Some(settings);
+    let rec = run(cfg);
+    let c2 = &rec.cycles[2];
+    let starts: Vec<&str> = c2.attempts.iter().map(|a| a.start.as_str()).collect();
+    assert!(c2.converged(), "{starts:?}");
+    // its own 1-step plan, not a rescue's 2-step one
+    assert_eq!(c2.result.plan.landings.len(), 1, "{starts:?}");
+    let rescues: Vec<_> = c2
+        .attempts
+        .iter()
+        .filter(|a| a.start.starts_with("rescue: long-n2"))
+        .collect();
+    assert!(!rescues.is_empty(), "{starts:?}");
+    for a in &rescues {
+        assert!(
+            !matches!(a.status.as_str(), "converged" | "near_optimal"),
+            "{starts:?}"
+        );
+        assert!(a.iterations > 0 && a.solve_ms > 0.0, "{a:?}");
+    }
+    // (its own solve was the look-ahead of cycle 1, counted there)
+    let solved_ms: f64 = c2
+        .attempts
+        .iter()
+        .filter(|a| a.start.starts_with("rescue") || a.start.starts_with("look-ahead"))
+        .map(|a| a.solve_ms)
+        .sum();
+    assert!(
+        c2.compute_s * 1e3 >= solved_ms,
+        "computation {} s against the attempts' {solved_ms} ms",
+        c2.compute_s
+    );
+}
+
 #[test]
 fn a_rescue_is_only_for_lg_rhp_and_takes_a_long_horizon() {
     let mut long = EpisodeConfig::long(2, 3);
