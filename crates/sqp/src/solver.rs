@@ -76,6 +76,8 @@ pub struct IterationLog {
     pub qp_iterations: u32,
     pub screen_rounds: usize,
     pub elastic: bool,
+    /// The step's QP had the componentwise trust region ([`SqpSettings::trust_region`]).
+    pub trust_region: bool,
     pub penalty: f64,
 }
 
@@ -1142,6 +1144,10 @@ const ACTIVE_SET_STEP_MAX_CHANGES: usize = 150;
 /// Feasibility and multiplier-sign tolerance of a predicted step ([`predicted_step`]).
 const ACTIVE_SET_STEP_TOL: f64 = 1e-7;
 
+/// Violation (in units of `tol_primal`) below which slow full steps do not count as zig-zag
+/// (the trust region's trigger in the main loop).
+const ZIGZAG_PRIMAL: f64 = 10.0;
+
 /// Feasibility polishes tried per solve (see the main loop).
 const MAX_POLISH_ATTEMPTS: usize = 3;
 
@@ -1405,6 +1411,8 @@ pub fn solve<P: Nlp>(
         } else {
             settings.qp_tol
         };
+        // (for the log: the trust region may change before this iteration's step is taken)
+        let step_in_trust = trust.is_some();
         // the QP step solved on the last step's active set, if it is the QP's solution
         let mut predicted_set = None;
         if settings.active_set_steps && trust.is_none() && elastic_run == 0 {
@@ -1810,8 +1818,12 @@ pub fn solve<P: Nlp>(
         }
         if settings.trust_region && accepted && iterations >= settings.safeguards_from {
             // full steps that cut the violation by less than half, three times running: the
-            // steps zig-zag across the constraints' curvature; a box of half the step stops it
-            if alpha >= 1.0 && trust.is_none() && kres.primal > settings.tol_primal {
+            // steps zig-zag across the constraints' curvature; a box of half the step stops it.
+            // Not within ZIGZAG_PRIMAL × the tolerance: there the violation is converging and
+            // what remains is the dual residual, which the box's interior-point QPs (twice the
+            // rows, no active-set steps) only slow down
+            if alpha >= 1.0 && trust.is_none() && kres.primal > ZIGZAG_PRIMAL * settings.tol_primal
+            {
                 p.objective_and_rows(&xt, &mut trial);
                 violations(&st, &trial.rows, &mut viol);
                 let (_, bworst, _) = bound_violation(lo, hi, &xt);
@@ -1870,6 +1882,7 @@ pub fn solve<P: Nlp>(
             qp_iterations: step.iterations,
             screen_rounds: step.rounds,
             elastic: step.elastic,
+            trust_region: step_in_trust,
             penalty,
         });
         if !accepted {
