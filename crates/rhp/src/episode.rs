@@ -50,6 +50,12 @@ pub const SLACK_LARGE_SLOPE: f64 = 0.15;
 /// default slack (moderate patches are tilted at most 0.2 rad about one axis).
 pub const LARGE_SLOPE_THRESHOLD: f64 = 0.2618;
 
+/// LG-RHP's nonmonotone line-search window ([`lgrhp_sqp::SqpSettings::nonmonotone_window`]) on a
+/// large-slope terrain (the rule of [`default_slack`]), unless the episode's settings give one:
+/// chosen on the CS2 training terrains (docs/solver.md, "Zig-zag near feasibility" and "Known
+/// limits"). The long horizons (method long, and LG-RHP's rescues) keep the preset's.
+pub const LG_RHP_WINDOW_LARGE_SLOPE: usize = 8;
+
 /// The paper's slack for a terrain: 0.15 if a patch is steeper than 15°, else 0.6.
 pub fn default_slack(t: &Terrain) -> f64 {
     if t.max_slope() > LARGE_SLOPE_THRESHOLD {
@@ -436,6 +442,8 @@ pub struct Episode {
     terrain: Terrain,
     config: EpisodeConfig,
     opts: SolveOptions,
+    /// The long horizon's options for LG-RHP's rescues (`opts` without LG-RHP's own defaults).
+    rescue_opts: SolveOptions,
     state: RobotState,
     /// CoM at the start of each cycle, and the converged plan of each cycle.
     starts: Vec<[f64; 3]>,
@@ -509,7 +517,18 @@ impl Episode {
         terrain
             .require_patches(start.cycle + config.cycles, config.method.lookahead())
             .map_err(|e| EpisodeError::Terrain(e.to_string()))?;
-        let opts = config.solve_options()?;
+        let rescue_opts = config.solve_options()?;
+        let mut opts = rescue_opts.clone();
+        let window_given = config
+            .settings
+            .as_ref()
+            .is_some_and(|s| s.contains_key("nonmonotone_window"));
+        if matches!(config.method, Method::LgRhp { .. })
+            && terrain.max_slope() > LARGE_SLOPE_THRESHOLD
+            && !window_given
+        {
+            opts.settings.nonmonotone_window = LG_RHP_WINDOW_LARGE_SLOPE;
+        }
         let first_cycle = start.cycle;
         let state = start;
         Ok(Episode {
@@ -517,6 +536,7 @@ impl Episode {
             terrain,
             config,
             opts,
+            rescue_opts,
             state,
             starts: Vec::new(),
             plans: Vec::new(),
@@ -531,6 +551,11 @@ impl Episode {
 
     pub fn config(&self) -> &EpisodeConfig {
         &self.config
+    }
+    /// The solver options of the method's own solves (LG-RHP's defaults on a large slope
+    /// applied, [`LG_RHP_WINDOW_LARGE_SLOPE`]), and those of LG-RHP's rescues.
+    pub fn solve_options(&self) -> (&SolveOptions, &SolveOptions) {
+        (&self.opts, &self.rescue_opts)
     }
     pub fn terrain(&self) -> &Terrain {
         &self.terrain
@@ -941,7 +966,7 @@ impl Episode {
             }
             let mut problem = base.clone();
             problem.warm_start = warm;
-            let opts = with_deadline(&self.opts, deadline);
+            let opts = with_deadline(&self.rescue_opts, deadline);
             let sol = solve_problem(&problem, &opts).map_err(|e| EpisodeError::Problem {
                 cycle: r,
                 message: e.to_string(),

@@ -30,6 +30,6 @@ pub mod svg;
 
 pub use episode::{
     load_default_oracle, BySlope, Ensemble, Episode, EpisodeConfig, EpisodeError, Method,
-    Predictor, WarmStart, LARGE_SLOPE_ORACLE, MODERATE_COMPANION_ORACLE,
+    Predictor, WarmStart, LARGE_SLOPE_ORACLE, LG_RHP_WINDOW_LARGE_SLOPE, MODERATE_COMPANION_ORACLE,
 };
 pub use record::{CycleRecord, EpisodeRecord};

@@ -1,0 +1,109 @@
+//! LG-RHP's nonmonotone line-search window on large slopes (`LG_RHP_WINDOW_LARGE_SLOPE`, chosen
+//! on the CS2 training terrains, docs/solver.md "Known limits"): it applies to LG-RHP's own 1-step
+//! solves on a terrain steeper than 15° unless the settings give a window; the long horizons
+//! (method long, LG-RHP's rescues) keep the preset's. On the CS2 test terrain 1059 it is what lets
+//! cycle 6 converge: with the preset's window that cycle's solve stalls on its dual residual
+//! (`examples/lg-rhp-cs2-1059-cycle6.problem.json`, 100 iterations, near optimal).
+//!
+//! Iterations, not the wall clock, end every solve (the `data` preset and a budget 1000× the
+//! motion): the same on any machine.
+
+use std::path::{Path, PathBuf};
+
+use lgrhp_rhp::{
+    load_default_oracle, Episode, EpisodeConfig, Method, WarmStart, LG_RHP_WINDOW_LARGE_SLOPE,
+};
+use lgrhp_sqp::SqpSettings;
+use lgrhp_terrain::file::TerrainFile;
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn lg_rhp(cycles: usize) -> EpisodeConfig {
+    let method = Method::LgRhp {
+        oracle: "default".into(),
+        slack: None,
+    };
+    EpisodeConfig {
+        warm_start: WarmStart::default_for(&method),
+        method,
+        phase_limits: true,
+        viability: Some(0.28),
+        preset: "data".into(),
+        budget_scale: 1e3,
+        ..EpisodeConfig::long(1, cycles)
+    }
+}
+
+fn episode(terrain: &str, cfg: EpisodeConfig) -> Episode {
+    let file = TerrainFile::read(&repo().join(terrain)).unwrap();
+    let oracle = matches!(cfg.method, Method::LgRhp { .. })
+        .then(|| load_default_oracle(&repo().join("oracles/default")).unwrap());
+    Episode::with_oracle(file, cfg, oracle).expect("valid episode")
+}
+
+const CS2: &str = "terrains/cs2/test/cs2-seed-1059.json";
+const CS1: &str = "terrains/cs1/test/cs1-seed-74.json";
+
+#[test]
+fn the_window_is_lg_rhps_on_large_slopes_only() {
+    let preset = SqpSettings::data().nonmonotone_window;
+    assert_ne!(preset, LG_RHP_WINDOW_LARGE_SLOPE);
+    let windows = |ep: &Episode| {
+        let (own, rescue) = ep.solve_options();
+        (
+            own.settings.nonmonotone_window,
+            rescue.settings.nonmonotone_window,
+        )
+    };
+    assert_eq!(
+        windows(&episode(CS2, lg_rhp(8))),
+        (LG_RHP_WINDOW_LARGE_SLOPE, preset)
+    );
+    assert_eq!(windows(&episode(CS1, lg_rhp(8))), (preset, preset));
+    let mut long = EpisodeConfig::long(3, 8);
+    long.preset = "data".into();
+    assert_eq!(windows(&episode(CS2, long)), (preset, preset));
+    // a window in the settings is the user's choice
+    let mut given = lg_rhp(8);
+    let mut s = serde_json::Map::new();
+    s.insert("nonmonotone_window".into(), 2.into());
+    given.settings = Some(s);
+    assert_eq!(windows(&episode(CS2, given)), (2, 2));
+}
+
+#[test]
+fn on_the_cs2_test_terrain_1059_cycle_6_converges_with_it() {
+    let run = |cfg: EpisodeConfig| {
+        let mut ep = episode(CS2, cfg);
+        ep.run(None, |_| {}).expect("no malformed cycle");
+        ep.record()
+    };
+    let rec = run(lg_rhp(7));
+    assert_eq!(rec.cycles.len(), 7, "{:?}", rec.summary);
+    let c6 = &rec.cycles[6];
+    assert_eq!(c6.result.status, "converged", "{:?}", c6.attempts);
+    assert!(c6.check.as_ref().expect("checked").passes);
+    assert!(
+        c6.result.iterations < 50,
+        "{} iterations",
+        c6.result.iterations
+    );
+    // with the preset's window the same cycle stalls
+    let mut monotone = lg_rhp(7);
+    let mut s = serde_json::Map::new();
+    s.insert(
+        "nonmonotone_window".into(),
+        SqpSettings::data().nonmonotone_window.into(),
+    );
+    monotone.settings = Some(s);
+    let rec1 = run(monotone);
+    let c6 = &rec1.cycles[6];
+    assert!(
+        c6.result.status != "converged" || c6.result.iterations >= 50,
+        "{} in {} iterations",
+        c6.result.status,
+        c6.result.iterations
+    );
+}
