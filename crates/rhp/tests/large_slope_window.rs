@@ -8,32 +8,15 @@
 //! Iterations, not the wall clock, end every solve (the `data` preset and a budget 1000× the
 //! motion): the same on any machine.
 
-use std::path::{Path, PathBuf};
-
-use lgrhp_rhp::{
-    load_default_oracle, Episode, EpisodeConfig, Method, WarmStart, LG_RHP_WINDOW_LARGE_SLOPE,
-};
+use lgrhp_rhp::{load_default_oracle, Episode, EpisodeConfig, Method, LG_RHP_WINDOW_LARGE_SLOPE};
 use lgrhp_sqp::SqpSettings;
 use lgrhp_terrain::file::TerrainFile;
 
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
+mod common;
+use common::repo;
 
 fn lg_rhp(cycles: usize) -> EpisodeConfig {
-    let method = Method::LgRhp {
-        oracle: "default".into(),
-        slack: None,
-    };
-    EpisodeConfig {
-        warm_start: WarmStart::default_for(&method),
-        method,
-        phase_limits: true,
-        viability: Some(0.28),
-        preset: "data".into(),
-        budget_scale: 1e3,
-        ..EpisodeConfig::long(1, cycles)
-    }
+    common::lg_rhp(cycles, None)
 }
 
 fn episode(terrain: &str, cfg: EpisodeConfig) -> Episode {

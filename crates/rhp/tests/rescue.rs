@@ -4,34 +4,11 @@
 //! look-ahead, cycle 2 sees that cycle 3 would fail, is planned again with the long horizon
 //! n = 2, and the episode goes on.
 
-use std::path::{Path, PathBuf};
-
-use lgrhp_rhp::{load_default_oracle, Episode, EpisodeConfig, EpisodeRecord, Method, WarmStart};
+use lgrhp_rhp::{load_default_oracle, Episode, EpisodeConfig, EpisodeRecord};
 use lgrhp_terrain::file::TerrainFile;
 
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-/// LG-RHP with viability, phase limits and the rescue, independent of the machine's speed: the
-/// `data` preset has no practical wall-clock limit and a budget 1000× the motion gives the
-/// look-ahead (a quarter of the budget) none either, so every solve ends by its iterations.
-fn lg_rhp(cycles: usize, rescue: Option<usize>) -> EpisodeConfig {
-    let method = Method::LgRhp {
-        oracle: "default".into(),
-        slack: None,
-    };
-    EpisodeConfig {
-        warm_start: WarmStart::default_for(&method),
-        method,
-        phase_limits: true,
-        viability: Some(0.28),
-        rescue,
-        preset: "data".into(),
-        budget_scale: 1e3,
-        ..EpisodeConfig::long(1, cycles)
-    }
-}
+mod common;
+use common::{lg_rhp, repo};
 
 fn run(cfg: EpisodeConfig) -> EpisodeRecord {
     let file = TerrainFile::read(&repo().join("terrains/cs1/test/cs1-seed-74.json")).unwrap();
