@@ -42,7 +42,8 @@ lgrhp episode --terrain FILE --method long --lookahead N [OPTIONS]
                             solver preset (default realtime)
     --settings FILE         solver settings over the preset: a JSON object of SqpSettings
                             fields (docs/solver.md), e.g. {\"max_iterations\": 50}; kept in the
-                            record's config
+                            record's config. LG-RHP on a patch steeper than 15 deg uses a
+                            nonmonotone line search (nonmonotone_window 8) unless this sets one
     --rescue N              LG-RHP, beyond the authors: solve each next cycle ahead, and where
                             it fails (a dead end), plan the cycle again with the long horizon
                             of N steps and execute its first step (docs/oracle.md)
