@@ -1,8 +1,8 @@
 //! The trust region's zig-zag trigger (three full steps in a row that each cut the violation by
 //! less than half) stays off once the violation is within 10 × `tol_primal`, on
 //! `examples/cs2-1054-cycle5-rescue-n3.problem.json`: the long-horizon (n = 3) rescue of LG-RHP's
-//! cycle 5 on the CS2 test terrain 1054, solved cold. Its active-set steps reach the tolerance on
-//! the violation by iteration 14 and then converge linearly on the dual residual; the box used to
+//! cycle 5 on the CS2 test terrain 1054, solved cold. Its active-set steps bring the violation within
+//! 10 × the tolerance by iteration 14 and then converge linearly on the dual residual; the box used to
 //! start there (iteration 17), and its interior-point QPs (the box's 2n extra rows, each QP at
 //! Clarabel's iteration cap) took five more iterations and 1.5 s of the 4.9 s solve
 //! (docs/solver.md, "Zig-zag near feasibility").

@@ -52,8 +52,7 @@ pub const LARGE_SLOPE_THRESHOLD: f64 = 0.2618;
 
 /// LG-RHP's nonmonotone line-search window ([`lgrhp_sqp::SqpSettings::nonmonotone_window`]) on a
 /// large-slope terrain (the rule of [`default_slack`]), unless the episode's settings give one:
-/// chosen on the CS2 training terrains (docs/solver.md, "Zig-zag near feasibility" and "Known
-/// limits"). The long horizons (method long, and LG-RHP's rescues) keep the preset's.
+/// chosen on the CS2 training terrains (docs/solver.md, "Known limits"). The long horizons (method long, and LG-RHP's rescues) keep the preset's.
 pub const LG_RHP_WINDOW_LARGE_SLOPE: usize = 8;
 
 /// The paper's slack for a terrain: 0.15 if a patch is steeper than 15°, else 0.6.

@@ -1820,7 +1820,7 @@ pub fn solve<P: Nlp>(
             // full steps that cut the violation by less than half, three times running: the
             // steps zig-zag across the constraints' curvature; a box of half the step stops it.
             // Not within ZIGZAG_PRIMAL × the tolerance: there the violation is converging and
-            // what remains is the dual residual, which the box's interior-point QPs (twice the
+            // what remains is the dual residual, which the box's interior-point QPs (2n more
             // rows, no active-set steps) only slow down
             if alpha >= 1.0 && trust.is_none() && kres.primal > ZIGZAG_PRIMAL * settings.tol_primal
             {
