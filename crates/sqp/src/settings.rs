@@ -76,6 +76,14 @@ pub struct SqpSettings {
     pub penalty_factor: f64,
     /// Price of one unit of relaxation in the elastic QP, relative to the penalty parameter.
     pub elastic_price: f64,
+    /// In the elastic QP, relax only the rows the current point violates (equality rows with a
+    /// nonzero residual, inequality rows below zero) and keep the others hard: d = 0 with each
+    /// relaxation at its row's violation is still feasible, and the QP has a relaxation per
+    /// violated row instead of one per row (two per equality row): 1 377 instead of 9 511 in the
+    /// first QP of a cold 3-step solve on a steep slope, which then takes 2.2–2.5 s instead of
+    /// 3.3–4.1 s (docs/solver.md, "A leaner elastic QP"). `false` relaxes every row in the QP
+    /// (the `data` preset, so that the shipped data sets and oracles reproduce).
+    pub elastic_violated_rows_only: bool,
     /// Leave screenable rows far from active out of the QP.
     pub screening: bool,
     /// Rounds of "add violated screened rows and re-solve" per iteration.
@@ -169,6 +177,7 @@ impl SqpSettings {
             min_step: 1e-6,
             penalty_factor: 2.0,
             elastic_price: 10.0,
+            elastic_violated_rows_only: true,
             screening: true,
             max_screen_rounds: 5,
             qp_max_iterations: 100,
@@ -197,10 +206,12 @@ impl SqpSettings {
     }
 
     /// For data generation: the real-time settings with no practical wall-clock limit (an hour),
-    /// so that results are limited by iterations only and do not depend on the machine's load.
+    /// so that results are limited by iterations only and do not depend on the machine's load,
+    /// and the elastic QP relaxing every row, as when the shipped data sets were generated.
     pub fn data() -> Self {
         SqpSettings {
             time_limit_s: 3600.0,
+            elastic_violated_rows_only: false,
             ..Self::realtime()
         }
     }

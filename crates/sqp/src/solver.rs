@@ -73,6 +73,8 @@ pub struct IterationLog {
     pub step: f64,
     pub step_norm: f64,
     pub qp_rows: usize,
+    /// Variables of the step's QP: the n of the step, and in elastic mode its relaxations.
+    pub qp_vars: usize,
     pub qp_iterations: u32,
     pub screen_rounds: usize,
     pub elastic: bool,
@@ -501,6 +503,9 @@ fn solve_qp<P: Nlp>(
     let (lo, hi) = p.bounds();
     let n = st.n;
     let mut total_iters = 0;
+    // the elastic QP relaxes the rows x violates (or every row): with d = 0 and each
+    // relaxation at its row's violation it is feasible either way
+    let relax_all = !settings.elastic_violated_rows_only;
     for round in 0..=settings.max_screen_rounds {
         // variables: Δ (n), then elastic relaxations
         let mut qp = Qp::new(n);
@@ -530,7 +535,7 @@ fn solve_qp<P: Nlp>(
             }
             let entries: Vec<(usize, f64)> = jac_rows[i].iter().map(|&(c, v)| (c, -v)).collect();
             let r = qp.push_row(entries, ev.rows[i]);
-            if elastic_price.is_some() {
+            if elastic_price.is_some() && (relax_all || ev.rows[i] != 0.0) {
                 let tp = new_var(&mut qp, &mut extra);
                 let tm = new_var(&mut qp, &mut extra);
                 qp.a_rows.extend_from_slice(&[r, r]);
@@ -550,7 +555,7 @@ fn solve_qp<P: Nlp>(
             }
             let entries: Vec<(usize, f64)> = jac_rows[i].iter().map(|&(c, v)| (c, -v)).collect();
             let r = qp.push_row(entries, ev.rows[i]);
-            if elastic_price.is_some() {
+            if elastic_price.is_some() && (relax_all || ev.rows[i] < 0.0) {
                 let t = new_var(&mut qp, &mut extra);
                 qp.a_rows.push(r);
                 qp.a_cols.push(t);
@@ -1879,6 +1884,7 @@ pub fn solve<P: Nlp>(
             step: if accepted { alpha } else { 0.0 },
             step_norm,
             qp_rows: step.rows,
+            qp_vars: step.vars,
             qp_iterations: step.iterations,
             screen_rounds: step.rounds,
             elastic: step.elastic,
