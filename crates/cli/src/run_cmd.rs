@@ -46,7 +46,8 @@ lgrhp episode --terrain FILE --method long --lookahead N [OPTIONS]
                             nonmonotone line search (nonmonotone_window 8) unless this sets one
     --rescue N              LG-RHP, beyond the authors: solve each next cycle ahead, and where
                             it fails (a dead end), plan the cycle again with the long horizon
-                            of N steps and execute its first step (docs/oracle.md)
+                            of N steps and execute its first step; with N >= 3 the next
+                            cycle then follows the rescue's second step (docs/oracle.md)
     --deadline              beyond the authors: an anytime stop at the budget; a scored cycle's
                             solver still iterating when its budget runs out returns its best
                             feasible point (near_optimal) instead of a better one late

@@ -34,6 +34,8 @@ OPTIONS:
     --rescue N                with --viability: one more LG-RHP variant, that one with the
                               look-ahead and the long-nN rescue of dead ends (`lgrhp episode
                               --help`), as extra rows (DIR/cs1-rescue, DIR/cs2-rescue)
+    --rescue-cs2 M            the rescue's horizon on CS2 (default: N); with M >= 3 the cycle
+                              after a rescue follows the rescue's second step
     --deadline                with --viability: each of those LG-RHP variants once more with the
                               anytime stop at the budget (`lgrhp episode --help`), as extra rows
                               (DIR/<suite>-viability-deadline, DIR/<suite>-rescue-deadline)
@@ -88,7 +90,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
     let (mut out, mut both, mut inc1, mut inc2) = (None, None, None, None);
     let (mut jobs, mut limit, mut cycles, mut rerun) = (None, None, None, false);
     let (mut viability, mut phase_limits) = (None::<String>, false);
-    let mut rescue = None::<String>;
+    let (mut rescue, mut rescue_cs2) = (None::<String>, None::<String>);
     let mut deadline = false;
     let mut i = 0;
     while i < args.len() {
@@ -117,6 +119,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
             "--viability" => viability = Some(val()?),
             "--phase-limits" => phase_limits = true,
             "--rescue" => rescue = Some(val()?),
+            "--rescue-cs2" => rescue_cs2 = Some(val()?),
             "--deadline" => deadline = true,
             s => {
                 return Err(format!(
@@ -130,7 +133,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
     if phase_limits && viability.is_none() {
         return Err("tables: --phase-limits goes with --viability TAU".into());
     }
-    if rescue.is_some() && viability.is_none() {
+    if (rescue.is_some() || rescue_cs2.is_some()) && viability.is_none() {
         return Err("tables: --rescue goes with --viability TAU".into());
     }
     if deadline && viability.is_none() {
@@ -172,7 +175,11 @@ pub fn run(args: &[String]) -> Result<(), String> {
                     extra: extra.clone(),
                     rows_of: Some((s.name.to_string(), label.clone())),
                 });
-                if let Some(k) = &rescue {
+                let k = match s.name {
+                    "cs2" => rescue_cs2.as_ref().or(rescue.as_ref()),
+                    _ => rescue.as_ref(),
+                };
+                if let Some(k) = k {
                     let mut extra = extra.clone();
                     extra.extend(["--rescue".to_string(), k.clone()]);
                     runs.push(Run {

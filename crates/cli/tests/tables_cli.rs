@@ -47,6 +47,10 @@ fn tables_put_measured_rows_beside_the_papers() {
             "2",
             "--viability",
             "0.1",
+            "--rescue",
+            "2",
+            "--rescue-cs2",
+            "3",
         ])
         .output()
         .expect("run lgrhp");
@@ -112,6 +116,22 @@ fn tables_put_measured_rows_beside_the_papers() {
         0.1
     );
     assert!(Path::new(&out.join("cs2/report.md")).exists());
+    // the rescue variant: n = 2 on CS1, n = 3 on CS2 (`--rescue-cs2`), rows of both
+    for (suite, k) in [("cs1", 2), ("cs2", 3)] {
+        let f = std::fs::read_dir(out.join(format!("{suite}-rescue/records/lg-rhp")))
+            .unwrap()
+            .next()
+            .unwrap()
+            .unwrap()
+            .path();
+        let rec: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(f).unwrap()).unwrap();
+        assert_eq!(rec["config"]["rescue"], k, "{suite}");
+        assert!(
+            report.contains(&format!("lg-rhp + viability 0.1 s + rescue n{k}")),
+            "{suite}: no rescue n{k} row in\n{report}"
+        );
+    }
     // a second run reuses the evaluations (no episode is run again); with a `train incremental`
     // directory (the committed one of docs/eval) Table VI has its rows beside the paper's and
     // its plot

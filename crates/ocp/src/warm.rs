@@ -116,6 +116,21 @@ pub fn first_steps(plan: &PlanJson, k: usize) -> PlanJson {
     }
 }
 
+/// Step `i` of a plan alone (from its knot 24 i to 24 (i + 1)), as a 1-step plan: how a
+/// rescue's second step guides the cycle after it. `None` if the plan has no step `i` or its
+/// knot count does not match its landings.
+pub fn step_of(plan: &PlanJson, i: usize) -> Option<PlanJson> {
+    let n = plan.landings.len();
+    if i >= n || plan.knots.len() != 24 * n + 1 || plan.durations.len() != 3 * n {
+        return None;
+    }
+    Some(PlanJson {
+        durations: plan.durations[3 * i..3 * i + 3].to_vec(),
+        landings: vec![plan.landings[i]],
+        knots: plan.knots[24 * i..=24 * (i + 1)].to_vec(),
+    })
+}
+
 /// The previous plan advanced by one step. `None` for a 1-step plan (nothing would be left)
 /// or a plan whose knot count does not match its landings.
 pub fn shift_plan(plan: &PlanJson) -> Option<PlanJson> {

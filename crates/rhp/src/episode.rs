@@ -5,9 +5,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use lgrhp_ocp::check::check_plan;
-use lgrhp_ocp::io::{CycleProblemJson, CycleResultJson, PlanJson};
+use lgrhp_ocp::io::{CycleProblemJson, CycleResultJson, LocalObjectiveJson, PlanJson};
 use lgrhp_ocp::spec::MAX_HORIZON;
-use lgrhp_ocp::warm::{concat_plans, first_steps, guide_plan, shift_plan, translate_plan};
+use lgrhp_ocp::warm::{concat_plans, first_steps, guide_plan, shift_plan, step_of, translate_plan};
 use lgrhp_ocp::{solve_problem, FrictionModel, SolveOptions};
 use lgrhp_sqp::SqpSettings;
 use lgrhp_terrain::file::{Terrain, TerrainFile};
@@ -43,6 +43,9 @@ pub enum Method {
 pub const SLACK_MODERATE: f64 = 0.6;
 /// With `rescue`: the share of a cycle's budget the look-ahead's solve may take.
 pub const LOOK_AHEAD_SHARE: f64 = 0.25;
+/// With `rescue`: the start (in a cycle's attempts) of the cycle after a rescued one, guided by
+/// and warm-started from the rescue plan's second step.
+pub const RESCUE_STEP: &str = "rescue's step 2";
 
 /// Slack ε on large slopes (the paper's value, and the one the authors' code hard-coded).
 pub const SLACK_LARGE_SLOPE: f64 = 0.15;
@@ -302,6 +305,9 @@ pub struct EpisodeConfig {
     /// fails, the cycle is planned again with the long horizon, whose later steps prove a next
     /// step exists, and its first step executes instead. A next cycle solved ahead is not solved
     /// again (its time counted in the cycle that solved it: `planned_ahead` in its record).
+    /// With 3 or more steps, the cycle after a rescued one is guided by the rescue plan's second
+    /// step instead of the oracle ([`RESCUE_STEP`]: its end state, landing and durations as the
+    /// local objective, no viability rows, warm-started from it, within a quarter of the budget).
     /// Omitted from the JSON when none.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rescue: Option<usize>,
@@ -455,6 +461,9 @@ pub struct Episode {
     first_cycle: usize,
     /// With `rescue`: the next cycle, solved ahead by the last one.
     pending: Option<Planned>,
+    /// With `rescue`, after a rescued cycle: the rescue plan's second step, which guides the
+    /// next cycle (its local objective and warm start) instead of the oracle.
+    follow: Option<PlanJson>,
 }
 
 /// A cycle's problem (without its warm start), solved: the problem as its last attempt solved
@@ -545,6 +554,7 @@ impl Episode {
             oracle,
             first_cycle,
             pending: None,
+            follow: None,
         })
     }
 
@@ -639,6 +649,29 @@ impl Episode {
         else {
             return Ok(CycleProblem::Ready(base, None));
         };
+        // after a rescue: its second step, which exists from this very state, is the local
+        // objective (the oracle led into the dead end the rescue avoided); no viability rows,
+        // the rescue's third step is the proof that a next step exists from where it ends
+        if let Some(step) = &self.follow {
+            if let (Some(end), Some(&landing), Ok(durations)) = (
+                step.knots.last(),
+                step.landings.first(),
+                <[f64; 3]>::try_from(step.durations.as_slice()),
+            ) {
+                let slack = slack.unwrap_or_else(|| default_slack(&self.terrain));
+                base.local_objective = Some(LocalObjectiveJson {
+                    com: end.com,
+                    com_vel: end.com_vel,
+                    ang_mom: end.ang_mom,
+                    landing,
+                    durations,
+                    slack: Some(slack),
+                    phase_limits: self.config.phase_limits.then_some(true),
+                    terminal_viability: None,
+                });
+                return Ok(CycleProblem::Ready(base, None));
+            }
+        }
         // LG-RHP: features, prediction and the local objective (their time counts)
         let tp = Instant::now();
         let x = features(&self.state, &self.terrain).ok_or_else(|| EpisodeError::Problem {
@@ -697,7 +730,9 @@ impl Episode {
         let r = self.state.cycle;
         let mut attempts = Vec::new();
         let mut starts: Vec<(Option<PlanJson>, &str)> = Vec::new();
-        if let Some((p, name)) = self.warm_start() {
+        if let Some(step) = &self.follow {
+            starts.push((Some(step.clone()), RESCUE_STEP));
+        } else if let Some((p, name)) = self.warm_start() {
             let guided = match (&base.local_objective, self.config.warm_start) {
                 (Some(lo), WarmStart::Guided) => guide_plan(&p, &self.state.state, lo),
                 _ => None,
@@ -755,6 +790,8 @@ impl Episode {
             return Ok(None);
         }
         let saved = self.state.clone();
+        // the next cycle is guided by the oracle (a rescue's step guides only the cycle after it)
+        let follow = self.follow.take();
         self.starts.push(self.state.state.com);
         self.plans.push(plan.clone());
         self.state = self.state.advance(&self.terrain, plan);
@@ -780,6 +817,7 @@ impl Episode {
             Err(e) => Err(e),
         };
         self.state = saved;
+        self.follow = follow;
         self.starts.pop();
         self.plans.pop();
         next
@@ -812,16 +850,21 @@ impl Episode {
             .filter(|_| self.config.deadline)
             .and_then(|b| std::time::Duration::try_from_secs_f64(b).ok())
             .and_then(|b| t0.checked_add(b));
+        // the cycle after a rescue starts from the rescue's feasible second step: within a
+        // share of the budget, the best feasible point it reaches (near optimal at the limit)
+        let mut opts = std::borrow::Cow::Borrowed(&self.opts);
+        if let (Some(_), Some(b)) = (&self.follow, self.budget()) {
+            let t = &mut opts.to_mut().settings.time_limit_s;
+            *t = t.min((LOOK_AHEAD_SHARE * b).max(0.05));
+        }
         let mut planned = match ahead {
             Some(p) => p,
-            None => self.solve_cycle(
-                base,
-                predict_s,
-                &self.opts,
-                self.config.cold_fallback,
-                deadline,
-            )?,
+            None => {
+                self.solve_cycle(base, predict_s, &opts, self.config.cold_fallback, deadline)?
+            }
         };
+        // set by a rescue of this cycle: its second step, for the next cycle
+        let mut follow = None;
         if let (Some(k), true) = (self.config.rescue, planned.result.succeeded()) {
             let plan = planned.result.plan.clone();
             // the look-ahead gets a share of the budget: a next cycle that does not converge
@@ -855,6 +898,11 @@ impl Episode {
                     } else {
                         match self.rescue(k, r, &plan, deadline)? {
                             Ok(rescued) => {
+                                // only a middle step: the last one of a horizon ends where
+                                // its goal cost, not a next step, shaped it
+                                if rescued.result.plan.landings.len() >= 3 {
+                                    follow = step_of(&rescued.result.plan, 1);
+                                }
                                 let lg = planned.attempts;
                                 planned = rescued;
                                 planned.attempts = lg.into_iter().chain(planned.attempts).collect();
@@ -914,6 +962,7 @@ impl Episode {
             predict_s,
             planned_ahead,
         };
+        self.follow = if converged { follow } else { None };
         if converged {
             self.starts.push(self.state.state.com);
             // a rescue's plan is longer than the method's horizon: the warm starts of later

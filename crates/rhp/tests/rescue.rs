@@ -4,7 +4,7 @@
 //! look-ahead, cycle 2 sees that cycle 3 would fail, is planned again with the long horizon
 //! n = 2, and the episode goes on.
 
-use lgrhp_rhp::{load_default_oracle, Episode, EpisodeConfig, EpisodeRecord};
+use lgrhp_rhp::{load_default_oracle, Episode, EpisodeConfig, EpisodeRecord, RESCUE_STEP};
 use lgrhp_terrain::file::TerrainFile;
 
 mod common;
@@ -134,6 +134,72 @@ fn a_failed_rescue_keeps_its_attempts_in_the_record() {
         "computation {} s against the attempts' {solved_ms} ms",
         c2.compute_s
     );
+}
+
+/// After a rescue of three or more steps the next cycle is guided by the rescue plan's second
+/// step (its end state, landing and phase durations as the local objective, no viability rows:
+/// the third step proves a next step exists) and starts from it; after a 2-step rescue, whose
+/// second step is the horizon's last, the oracle guides it as usual.
+#[test]
+fn the_cycle_after_a_rescue_follows_the_rescue_plans_second_step() {
+    let rec = run(lg_rhp(5, Some(3)));
+    assert!(rec.summary.completed, "{:?}", rec.summary);
+    for c in &rec.cycles {
+        assert!(c.converged(), "cycle {}: {}", c.index, c.result.status);
+        let k = c.check.as_ref().expect("checked");
+        assert!(k.passes, "cycle {}: {k:?}", c.index);
+    }
+    let rescued: Vec<usize> = rec
+        .cycles
+        .iter()
+        .filter(|c| c.result.plan.landings.len() == 3)
+        .map(|c| c.index)
+        .collect();
+    assert!(!rescued.is_empty(), "no cycle was rescued");
+    for &r in &rescued {
+        let (c, next) = (&rec.cycles[r], &rec.cycles[r + 1]);
+        let starts: Vec<&str> = next.attempts.iter().map(|a| a.start.as_str()).collect();
+        assert_eq!(starts[0], RESCUE_STEP, "cycle {}: {starts:?}", r + 1);
+        let lo = next.problem.local_objective.as_ref().expect("guided");
+        let plan = &c.result.plan;
+        assert_eq!(lo.com, plan.knots[48].com);
+        assert_eq!(lo.com_vel, plan.knots[48].com_vel);
+        assert_eq!(lo.ang_mom, plan.knots[48].ang_mom);
+        assert_eq!(lo.landing, plan.landings[1]);
+        assert_eq!(lo.durations.as_slice(), &plan.durations[3..6]);
+        assert_eq!(lo.terminal_viability, None);
+        // it starts where the rescue's first step ended, on the patch of its second
+        assert_eq!(next.problem.state.com, plan.knots[24].com);
+        // and its plan stays close to the step it follows (the objective's 1e4 pull)
+        let end = &next.result.plan.knots[24].com;
+        let d = (0..3)
+            .map(|i| (end[i] - lo.com[i]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        assert!(
+            d < 0.05,
+            "cycle {}: ends {d:.3} m from the rescue's step",
+            r + 1
+        );
+    }
+    // the oracle guides every other cycle, with the viability rows
+    for c in rec
+        .cycles
+        .iter()
+        .filter(|c| !rescued.iter().any(|&r| c.index == r || c.index == r + 1))
+    {
+        let lo = c.problem.local_objective.as_ref().expect("guided");
+        assert_eq!(lo.terminal_viability, Some(0.28), "cycle {}", c.index);
+    }
+    // a 2-step rescue's second step is not followed
+    let two = run(lg_rhp(5, Some(2)));
+    for c in &two.cycles {
+        assert!(
+            c.attempts.iter().all(|a| a.start != RESCUE_STEP),
+            "cycle {}",
+            c.index
+        );
+    }
 }
 
 #[test]
