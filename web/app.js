@@ -223,7 +223,9 @@ function settings() {
   else {
     s.oracle = $("oracle").value;
     if ($("viability").checked) { s.viability = 0.28; s.phase_limits = true; }
-    if ($("rescue").checked) s.rescue = 2;
+    // the long horizon that rescues a dead end: 3 steps on a large slope (the cycle after a
+    // rescue then follows its second step), 2 elsewhere (docs/oracle.md)
+    if ($("rescue").checked) s.rescue = largeSlope(ui.terrain) ? 3 : 2;
   }
   if ($("deadline").checked) s.deadline = true;
   return s;
@@ -352,6 +354,8 @@ function normal(p) {
   return [n[0] / l, n[1] / l, n[2] / l];
 }
 function slope(p) { return Math.acos(Math.min(1, Math.abs(normal(p)[2]))); }
+// a patch steeper than 15 degrees: the planner's rule for large-slope terrain
+function largeSlope(t) { return !!t && t.patches.some((p) => slope(p) > 15 * Math.PI / 180); }
 function tiltOf(p) {
   const n = normal(p), e = 1e-9, a = slope(p);
   if (Math.abs(n[0]) < e && Math.abs(n[1]) < e) return ["flat", 0];
