@@ -26,6 +26,17 @@ fn rerun(out: &Path, option: &str, dir: &Path) -> String {
     err
 }
 
+/// The first episode record in a records directory, as JSON.
+fn first_record(dir: &Path) -> serde_json::Value {
+    let f = std::fs::read_dir(dir)
+        .unwrap()
+        .next()
+        .expect("a record")
+        .unwrap()
+        .path();
+    serde_json::from_str(&std::fs::read_to_string(f).unwrap()).unwrap()
+}
+
 #[test]
 fn tables_put_measured_rows_beside_the_papers() {
     let out = std::env::temp_dir().join(format!("lgrhp_tables_{}", std::process::id()));
@@ -102,14 +113,7 @@ fn tables_put_measured_rows_beside_the_papers() {
         v["online_pct"].as_f64().unwrap()
     );
     assert!(report.contains(&row), "no row `{row}` in\n{report}");
-    let cfg = std::fs::read_dir(out.join("cs1-viability/records/lg-rhp"))
-        .unwrap()
-        .next()
-        .unwrap()
-        .unwrap()
-        .path();
-    let rec: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(cfg).unwrap()).unwrap();
+    let rec = first_record(&out.join("cs1-viability/records/lg-rhp"));
     assert_eq!(rec["config"]["viability"], 0.1);
     assert_eq!(
         rec["cycles"][0]["problem"]["local_objective"]["terminal_viability"],
@@ -118,14 +122,7 @@ fn tables_put_measured_rows_beside_the_papers() {
     assert!(Path::new(&out.join("cs2/report.md")).exists());
     // the rescue variant: n = 2 on CS1, n = 3 on CS2 (`--rescue-cs2`), rows of both
     for (suite, k) in [("cs1", 2), ("cs2", 3)] {
-        let f = std::fs::read_dir(out.join(format!("{suite}-rescue/records/lg-rhp")))
-            .unwrap()
-            .next()
-            .unwrap()
-            .unwrap()
-            .path();
-        let rec: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(f).unwrap()).unwrap();
+        let rec = first_record(&out.join(format!("{suite}-rescue/records/lg-rhp")));
         assert_eq!(rec["config"]["rescue"], k, "{suite}");
         assert!(
             report.contains(&format!("lg-rhp + viability 0.1 s + rescue n{k}")),
