@@ -604,6 +604,10 @@ impl Episode {
             self.config.method.lookahead(),
         )
         .map_err(|e| EpisodeError::Terrain(e.to_string()))?;
+        // a rescue's second step was planned on the old patches ahead (a no-op edit keeps it)
+        if t.patches.get(r..) != old.patches.get(r..) {
+            self.follow = None;
+        }
         self.file = file;
         self.terrain = t;
         // a next cycle solved ahead was solved on the old terrain

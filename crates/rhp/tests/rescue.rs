@@ -202,6 +202,40 @@ fn the_cycle_after_a_rescue_follows_the_rescue_plans_second_step() {
     }
 }
 
+/// A terrain edit ahead of a rescued cycle drops the rescue's step (planned on the old patches):
+/// the next cycle goes back to the oracle; an edit that changes nothing ahead keeps it.
+#[test]
+fn an_edit_ahead_drops_the_rescues_step() {
+    let path = repo().join("terrains/cs1/test/cs1-seed-74.json");
+    let oracle = load_default_oracle(&repo().join("oracles/default")).unwrap();
+    let first_start = |edit: bool| {
+        let file = TerrainFile::read(&path).unwrap();
+        let mut ep = Episode::with_oracle(file.clone(), lg_rhp(5, Some(3)), Some(oracle.clone()))
+            .expect("valid episode");
+        // up to the first rescued cycle
+        loop {
+            let c = ep.step().expect("no malformed cycle").expect("a cycle");
+            assert!(c.converged(), "cycle {}", c.index);
+            if c.result.plan.landings.len() == 3 {
+                break;
+            }
+        }
+        let r = ep.cycles().len();
+        let mut edited = file;
+        if edit {
+            // the patch after next moves up by a millimetre
+            for v in &mut edited.patches[r + 1] {
+                v[2] += 1e-3;
+            }
+        }
+        ep.update_terrain(edited).expect("a valid edit");
+        let c = ep.step().expect("no malformed cycle").expect("a cycle");
+        c.attempts[0].start.clone()
+    };
+    assert_eq!(first_start(false), RESCUE_STEP);
+    assert_ne!(first_start(true), RESCUE_STEP);
+}
+
 #[test]
 fn a_rescue_is_only_for_lg_rhp_and_takes_a_long_horizon() {
     let mut long = EpisodeConfig::long(2, 3);
