@@ -83,14 +83,17 @@ pub fn guide_plan(plan: &PlanJson, start: &StateJson, lo: &LocalObjectiveJson) -
     })
 }
 
+/// The number of steps of a plan whose knots (24 per step, plus the first) and durations (3 per
+/// step) match its landings; `None` for one whose counts do not.
+fn steps(plan: &PlanJson) -> Option<usize> {
+    let n = plan.landings.len();
+    (plan.knots.len() == 24 * n + 1 && plan.durations.len() == 3 * n).then_some(n)
+}
+
 /// Plan `a` followed by plan `b`, which starts where `a` ends (its first knot replaces `a`'s
 /// last): the warm start of a horizon that spans both. `None` unless both are whole plans.
 pub fn concat_plans(a: &PlanJson, b: &PlanJson) -> Option<PlanJson> {
-    let whole = |p: &PlanJson| {
-        let n = p.landings.len();
-        n >= 1 && p.knots.len() == 24 * n + 1 && p.durations.len() == 3 * n
-    };
-    if !whole(a) || !whole(b) {
+    if !matches!(steps(a), Some(1..)) || !matches!(steps(b), Some(1..)) {
         return None;
     }
     let mut knots = a.knots[..a.knots.len() - 1].to_vec();
@@ -105,8 +108,7 @@ pub fn concat_plans(a: &PlanJson, b: &PlanJson) -> Option<PlanJson> {
 /// The first `k` steps of a plan (all of it if it has no more): how a plan of a longer horizon
 /// (a rescue's) serves as the warm start of a `k`-step problem later.
 pub fn first_steps(plan: &PlanJson, k: usize) -> PlanJson {
-    let n = plan.landings.len();
-    if k >= n || plan.knots.len() != 24 * n + 1 || plan.durations.len() != 3 * n {
+    if steps(plan).is_none_or(|n| k >= n) {
         return plan.clone();
     }
     PlanJson {
@@ -120,8 +122,7 @@ pub fn first_steps(plan: &PlanJson, k: usize) -> PlanJson {
 /// rescue's second step guides the cycle after it. `None` if the plan has no step `i` or its
 /// knot count does not match its landings.
 pub fn step_of(plan: &PlanJson, i: usize) -> Option<PlanJson> {
-    let n = plan.landings.len();
-    if i >= n || plan.knots.len() != 24 * n + 1 || plan.durations.len() != 3 * n {
+    if steps(plan).is_none_or(|n| i >= n) {
         return None;
     }
     Some(PlanJson {
@@ -134,10 +135,7 @@ pub fn step_of(plan: &PlanJson, i: usize) -> Option<PlanJson> {
 /// The previous plan advanced by one step. `None` for a 1-step plan (nothing would be left)
 /// or a plan whose knot count does not match its landings.
 pub fn shift_plan(plan: &PlanJson) -> Option<PlanJson> {
-    let n = plan.landings.len();
-    if n < 2 || plan.knots.len() != 24 * n + 1 || plan.durations.len() != 3 * n {
-        return None;
-    }
+    let n = steps(plan).filter(|&n| n >= 2)?;
     // the new last step repeats old step n−2 (same swing foot), moved by two steps' progress
     let progress = |a: usize, b: usize| -> Vec3 {
         let (ka, kb) = (&plan.knots[24 * a], &plan.knots[24 * b]);

@@ -461,9 +461,10 @@ pub struct Episode {
     first_cycle: usize,
     /// With `rescue`: the next cycle, solved ahead by the last one.
     pending: Option<Planned>,
-    /// With `rescue`, after a rescued cycle: the rescue plan's second step, which guides the
-    /// next cycle (its local objective and warm start) instead of the oracle.
-    follow: Option<PlanJson>,
+    /// With `rescue`, after a rescued cycle: the local objective read off the rescue plan's
+    /// second step and that step, which guide the next cycle (its objective and warm start)
+    /// instead of the oracle ([`Episode::follow_of`]).
+    follow: Option<(LocalObjectiveJson, PlanJson)>,
 }
 
 /// A cycle's problem (without its warm start), solved: the problem as its last attempt solved
@@ -654,27 +655,10 @@ impl Episode {
             return Ok(CycleProblem::Ready(base, None));
         };
         // after a rescue: its second step, which exists from this very state, is the local
-        // objective (the oracle led into the dead end the rescue avoided); no viability rows,
-        // the rescue's third step is the proof that a next step exists from where it ends
-        if let Some(step) = &self.follow {
-            if let (Some(end), Some(&landing), Ok(durations)) = (
-                step.knots.last(),
-                step.landings.first(),
-                <[f64; 3]>::try_from(step.durations.as_slice()),
-            ) {
-                let slack = slack.unwrap_or_else(|| default_slack(&self.terrain));
-                base.local_objective = Some(LocalObjectiveJson {
-                    com: end.com,
-                    com_vel: end.com_vel,
-                    ang_mom: end.ang_mom,
-                    landing,
-                    durations,
-                    slack: Some(slack),
-                    phase_limits: self.config.phase_limits.then_some(true),
-                    terminal_viability: None,
-                });
-                return Ok(CycleProblem::Ready(base, None));
-            }
+        // objective (the oracle led into the dead end the rescue avoided)
+        if let Some((lo, _)) = &self.follow {
+            base.local_objective = Some(lo.clone());
+            return Ok(CycleProblem::Ready(base, None));
         }
         // LG-RHP: features, prediction and the local objective (their time counts)
         let tp = Instant::now();
@@ -734,7 +718,7 @@ impl Episode {
         let r = self.state.cycle;
         let mut attempts = Vec::new();
         let mut starts: Vec<(Option<PlanJson>, &str)> = Vec::new();
-        if let Some(step) = &self.follow {
+        if let Some((_, step)) = &self.follow {
             starts.push((Some(step.clone()), RESCUE_STEP));
         } else if let Some((p, name)) = self.warm_start() {
             let guided = match (&base.local_objective, self.config.warm_start) {
@@ -750,9 +734,24 @@ impl Episode {
             starts.push((None, WarmStart::Cold.as_str()));
         }
         let mut last = None;
+        // the cycle after a rescue starts from the rescue's feasible second step: within a
+        // share of the budget, the best feasible point it reaches (near optimal at the limit);
+        // a cold fallback after it has the usual limit
+        let from_step = self.follow.as_ref().map(|_| {
+            let mut o = opts.clone();
+            if let Some(b) = self.budget() {
+                let t = &mut o.settings.time_limit_s;
+                *t = t.min((LOOK_AHEAD_SHARE * b).max(0.05));
+            }
+            o
+        });
         for (warm, name) in starts {
             let mut problem = base.clone();
             problem.warm_start = warm;
+            let opts = match &from_step {
+                Some(o) if name == RESCUE_STEP => o,
+                _ => opts,
+            };
             let sol = solve_problem(&problem, &with_deadline(opts, deadline)).map_err(|e| {
                 EpisodeError::Problem {
                     cycle: r,
@@ -854,18 +853,15 @@ impl Episode {
             .filter(|_| self.config.deadline)
             .and_then(|b| std::time::Duration::try_from_secs_f64(b).ok())
             .and_then(|b| t0.checked_add(b));
-        // the cycle after a rescue starts from the rescue's feasible second step: within a
-        // share of the budget, the best feasible point it reaches (near optimal at the limit)
-        let mut opts = std::borrow::Cow::Borrowed(&self.opts);
-        if let (Some(_), Some(b)) = (&self.follow, self.budget()) {
-            let t = &mut opts.to_mut().settings.time_limit_s;
-            *t = t.min((LOOK_AHEAD_SHARE * b).max(0.05));
-        }
         let mut planned = match ahead {
             Some(p) => p,
-            None => {
-                self.solve_cycle(base, predict_s, &opts, self.config.cold_fallback, deadline)?
-            }
+            None => self.solve_cycle(
+                base,
+                predict_s,
+                &self.opts,
+                self.config.cold_fallback,
+                deadline,
+            )?,
         };
         // set by a rescue of this cycle: its second step, for the next cycle
         let mut follow = None;
@@ -902,11 +898,7 @@ impl Episode {
                     } else {
                         match self.rescue(k, r, &plan, deadline)? {
                             Ok(rescued) => {
-                                // only a middle step: the last one of a horizon ends where
-                                // its goal cost, not a next step, shaped it
-                                if rescued.result.plan.landings.len() >= 3 {
-                                    follow = step_of(&rescued.result.plan, 1);
-                                }
+                                follow = self.follow_of(&rescued.result.plan);
                                 let lg = planned.attempts;
                                 planned = rescued;
                                 planned.attempts = lg.into_iter().chain(planned.attempts).collect();
@@ -1040,6 +1032,33 @@ impl Episode {
             }
         }
         Ok(Err(attempts))
+    }
+
+    /// What the cycle after a rescue follows: the local objective read off the rescue plan's
+    /// second step (its end state, landing and phase durations; no viability rows, the third
+    /// step is the proof that a next step exists from where it ends) and the step itself as
+    /// the warm start. Only a middle step: after a 2-step rescue `None` (the last step of a
+    /// horizon ends where its goal cost, not a next step, shaped it), and `None` but for LG-RHP.
+    fn follow_of(&self, rescue: &PlanJson) -> Option<(LocalObjectiveJson, PlanJson)> {
+        let Method::LgRhp { slack, .. } = &self.config.method else {
+            return None;
+        };
+        if rescue.landings.len() < 3 {
+            return None;
+        }
+        let step = step_of(rescue, 1)?;
+        let end = step.knots.last()?;
+        let lo = LocalObjectiveJson {
+            com: end.com,
+            com_vel: end.com_vel,
+            ang_mom: end.ang_mom,
+            landing: step.landings[0],
+            durations: [step.durations[0], step.durations[1], step.durations[2]],
+            slack: Some(slack.unwrap_or_else(|| default_slack(&self.terrain))),
+            phase_limits: self.config.phase_limits.then_some(true),
+            terminal_viability: None,
+        };
+        Some((lo, step))
     }
 
     /// The budget of the cycle about to be planned: the previous cycle's motion × the budget
