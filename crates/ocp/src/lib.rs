@@ -25,5 +25,5 @@ pub mod stance;
 pub mod warm;
 
 pub use cycle::{CycleNlp, ObjectiveTerms};
-pub use solve::{solve_problem, CycleSolution, SolveOptions};
+pub use solve::{resume_problem, solve_problem, CycleSolution, SolveOptions};
 pub use spec::{CycleSpec, FrictionModel, ProblemError};

@@ -296,6 +296,48 @@ pub fn solve_problem(
     solve_nlp(&nlp, &x0, warm, opts, t0)
 }
 
+/// Continues a solve of `problem` that stopped at a limit (`stopped`, the `sqp` of the
+/// [`CycleSolution`] [`solve_problem`] returned for the same problem): the SQP again from the
+/// iterate and multipliers where it stopped, on the same NLP (the problem's warm start, if any,
+/// only shapes the NLP as it did then). Its `solve_ms` is that of the continuation alone.
+/// The solver's internal state (penalty, proximal term, trust region, filter of best points)
+/// starts afresh: a continuation is a warm start with multipliers, not the same run.
+pub fn resume_problem(
+    problem: &CycleProblemJson,
+    opts: &SolveOptions,
+    stopped: &SqpResult,
+) -> Result<CycleSolution, ProblemError> {
+    let spec = CycleSpec::from_json(problem)?;
+    opts.settings.validate().map_err(|e| ProblemError {
+        field: "settings".into(),
+        message: e.to_string(),
+    })?;
+    let t0 = Instant::now();
+    let margin = problem.warm_start.as_ref().map(|_| WARM_FRICTION_MARGIN);
+    let nlp = CycleNlp::with_options(spec, opts.friction, opts.exact_hessian, margin);
+    use lgrhp_sqp::Nlp;
+    if stopped.x.len() != nlp.num_vars() || stopped.z.len() != nlp.num_rows() {
+        return Err(ProblemError {
+            field: "resume".into(),
+            message: format!(
+                "the stopped solve has {} variables and {} multipliers, the problem {} and {}",
+                stopped.x.len(),
+                stopped.z.len(),
+                nlp.num_vars(),
+                nlp.num_rows()
+            ),
+        });
+    }
+    run_sqp(
+        &nlp,
+        &stopped.x,
+        Some(&stopped.z),
+        problem.warm_start.is_some(),
+        opts,
+        t0,
+    )
+}
+
 /// Runs the SQP on a built problem from x0.
 pub fn solve_nlp(
     nlp: &CycleNlp,
@@ -304,8 +346,19 @@ pub fn solve_nlp(
     opts: &SolveOptions,
     t0: Instant,
 ) -> Result<CycleSolution, ProblemError> {
+    run_sqp(nlp, x0, None, warm, opts, t0)
+}
+
+fn run_sqp(
+    nlp: &CycleNlp,
+    x0: &[f64],
+    z0: Option<&[f64]>,
+    warm: bool,
+    opts: &SolveOptions,
+    t0: Instant,
+) -> Result<CycleSolution, ProblemError> {
     use lgrhp_sqp::Nlp;
-    let sqp = lgrhp_sqp::solve(nlp, x0, None, &opts.settings).map_err(|e| ProblemError {
+    let sqp = lgrhp_sqp::solve(nlp, x0, z0, &opts.settings).map_err(|e| ProblemError {
         field: "problem".into(),
         message: e.to_string(),
     })?;

@@ -8,7 +8,7 @@ use lgrhp_ocp::check::check_plan;
 use lgrhp_ocp::io::{CycleProblemJson, CycleResultJson, LocalObjectiveJson, PlanJson};
 use lgrhp_ocp::spec::MAX_HORIZON;
 use lgrhp_ocp::warm::{concat_plans, first_steps, guide_plan, shift_plan, step_of, translate_plan};
-use lgrhp_ocp::{solve_problem, FrictionModel, SolveOptions};
+use lgrhp_ocp::{resume_problem, solve_problem, FrictionModel, SolveOptions};
 use lgrhp_sqp::SqpSettings;
 use lgrhp_terrain::file::{Terrain, TerrainFile};
 use serde::{Deserialize, Serialize};
@@ -46,6 +46,12 @@ pub const LOOK_AHEAD_SHARE: f64 = 0.25;
 /// With `rescue`: the start (in a cycle's attempts) of the cycle after a rescued one, guided by
 /// and warm-started from the rescue plan's second step.
 pub const RESCUE_STEP: &str = "rescue's step 2";
+/// With `rescue`: what the look-ahead two cycles ahead and the rescue it starts leave of a
+/// cycle's budget (s): the rescue's solve is paused at its time limit, checked between QPs, so
+/// it may run past it by about one QP.
+pub const RESCUE_AHEAD_MARGIN_S: f64 = 0.2;
+/// With `rescue`: the least time (s) left in a cycle's budget for it to look two cycles ahead.
+pub const RESCUE_AHEAD_MIN_S: f64 = 0.1;
 
 /// Slack ε on large slopes (the paper's value, and the one the authors' code hard-coded).
 pub const SLACK_LARGE_SLOPE: f64 = 0.15;
@@ -308,6 +314,11 @@ pub struct EpisodeConfig {
     /// With 3 or more steps, the cycle after a rescued one is guided by the rescue plan's second
     /// step instead of the oracle ([`RESCUE_STEP`]: its end state, landing and durations as the
     /// local objective, no viability rows, warm-started from it, within a quarter of the budget).
+    /// When the look-ahead succeeds and the cycle's time leaves more than
+    /// [`RESCUE_AHEAD_MIN_S`] (to [`RESCUE_AHEAD_MARGIN_S`] before its end), the cycle after
+    /// the next is solved too, from the next one's plan (the next cycle's look-ahead, not solved
+    /// again), and if it fails the next cycle's rescue begins at once, paused at that margin
+    /// and continued by the next cycle: the long horizon then has two cycles' time.
     /// Omitted from the JSON when none.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rescue: Option<usize>,
@@ -461,6 +472,12 @@ pub struct Episode {
     first_cycle: usize,
     /// With `rescue`: the next cycle, solved ahead by the last one.
     pending: Option<Planned>,
+    /// With `rescue`: the cycle after the next, solved ahead by the last one from the next
+    /// one's plan (the next cycle's look-ahead, whether it succeeded or not).
+    pending2: Option<Planned>,
+    /// With `rescue`: the next cycle's rescue, begun by the last one in what its budget left
+    /// (its look-ahead two cycles ahead had found the dead end): its problem and how it ended.
+    rescue_ahead: Option<(CycleProblemJson, RescueEnd)>,
     /// With `rescue`, after a rescued cycle: the local objective read off the rescue plan's
     /// second step and that step, which guide the next cycle (its objective and warm start)
     /// instead of the oracle ([`Episode::follow_of`]).
@@ -476,6 +493,37 @@ struct Planned {
     result: CycleResultJson,
     attempts: Vec<AttemptJson>,
     predict_s: Option<f64>,
+}
+
+/// A rescue under way: the long horizon's problem, the starts not yet tried, a solve paused at
+/// the end of the budget of the cycle that began it, and the attempts made so far.
+#[derive(Clone)]
+struct RescueRun {
+    k: usize,
+    base: CycleProblemJson,
+    starts: Vec<(Option<PlanJson>, &'static str)>,
+    paused: Option<Paused>,
+    attempts: Vec<AttemptJson>,
+}
+
+/// A rescue's solve stopped at a pause: its problem (with its warm start), the start's name,
+/// the solver's state there and the time it has had.
+#[derive(Clone)]
+struct Paused {
+    problem: CycleProblemJson,
+    name: &'static str,
+    sqp: lgrhp_sqp::SqpResult,
+    used_s: f64,
+}
+
+/// How a (part of a) rescue ended.
+#[derive(Clone)]
+enum RescueEnd {
+    Converged(Planned),
+    /// Every start failed: their attempts.
+    Failed(Vec<AttemptJson>),
+    /// Stopped at the pause, to be continued.
+    Paused(RescueRun),
 }
 
 /// A cycle's problem, or why the cycle fails before any solve.
@@ -555,6 +603,8 @@ impl Episode {
             oracle,
             first_cycle,
             pending: None,
+            pending2: None,
+            rescue_ahead: None,
             follow: None,
         })
     }
@@ -611,8 +661,10 @@ impl Episode {
         }
         self.file = file;
         self.terrain = t;
-        // a next cycle solved ahead was solved on the old terrain
+        // the next cycles solved (and the rescue begun) ahead were on the old terrain
         self.pending = None;
+        self.pending2 = None;
+        self.rescue_ahead = None;
         Ok(())
     }
 
@@ -780,50 +832,216 @@ impl Episode {
         })
     }
 
-    /// Solves the next cycle as if `plan` had executed (the episode is left as it was): the
-    /// next cycle's plan, or `None` when there is no next cycle to solve (the episode's last
-    /// cycle, or no terrain left for it); a next cycle that fails before any solve comes back as
-    /// a failed result.
-    fn solve_ahead(
-        &mut self,
-        plan: &PlanJson,
-        opts: &SolveOptions,
-    ) -> Result<Option<Planned>, EpisodeError> {
-        if self.state.cycle + 1 >= self.first_cycle + self.config.cycles {
-            return Ok(None);
-        }
+    /// Runs `f` on the episode as if `plan` had executed from the current state; the episode is
+    /// left as it was. The next cycle there is guided by the oracle (a rescue's step guides
+    /// only the cycle right after the rescue).
+    fn as_if<T>(&mut self, plan: &PlanJson, f: impl FnOnce(&mut Self) -> T) -> T {
         let saved = self.state.clone();
-        // the next cycle is guided by the oracle (a rescue's step guides only the cycle after it)
         let follow = self.follow.take();
         self.starts.push(self.state.state.com);
         self.plans.push(plan.clone());
         self.state = self.state.advance(&self.terrain, plan);
-        let next = match self.cycle_problem() {
-            // no cold fallback: a next cycle its warm start does not solve counts as a dead end
-            // (the rescue that follows is safe; the cycle itself, if it comes, has its fallback)
-            Ok(CycleProblem::Ready(base, predict_s)) => self
-                .solve_cycle(base, predict_s, opts, false, None)
-                .map(Some),
-            Ok(CycleProblem::Fails(base, status, why, predict_s)) => {
-                let mut result = self.failed_result(status, why);
-                result.solve_ms = 0.0;
-                Ok(Some(Planned {
-                    problem: base.clone(),
-                    base,
-                    result,
-                    attempts: Vec::new(),
-                    predict_s,
-                }))
-            }
-            // no patches (or features) left for it: nothing to look at
-            Err(EpisodeError::Problem { .. }) => Ok(None),
-            Err(e) => Err(e),
-        };
+        let out = f(self);
         self.state = saved;
         self.follow = follow;
         self.starts.pop();
         self.plans.pop();
-        next
+        out
+    }
+
+    /// Solves the next cycle as if `plan` had executed (the episode is left as it was): the
+    /// next cycle's plan, or `None` when there is no next cycle to solve (the episode's last
+    /// cycle, or no terrain left for it); a next cycle that fails before any solve comes back as
+    /// a failed result. `known`: the next cycle as the last cycle solved it, two ahead, taken
+    /// instead of a solve if it is the same problem (the `bool` says so).
+    fn solve_ahead(
+        &mut self,
+        plan: &PlanJson,
+        opts: &SolveOptions,
+        known: Option<Planned>,
+    ) -> Result<Option<(Planned, bool)>, EpisodeError> {
+        if self.state.cycle + 1 >= self.first_cycle + self.config.cycles {
+            return Ok(None);
+        }
+        self.as_if(plan, |ep| match ep.cycle_problem() {
+            Ok(CycleProblem::Ready(base, predict_s)) => {
+                if let Some(p) = known.filter(|p| p.base == base) {
+                    return Ok(Some((p, true)));
+                }
+                // no cold fallback: a next cycle its warm start does not solve counts as a dead
+                // end (the rescue that follows is safe; the cycle itself, if it comes, has its
+                // fallback)
+                ep.solve_cycle(base, predict_s, opts, false, None)
+                    .map(|p| Some((p, false)))
+            }
+            Ok(CycleProblem::Fails(base, status, why, predict_s)) => {
+                let mut result = ep.failed_result(status, why);
+                result.solve_ms = 0.0;
+                Ok(Some((
+                    Planned {
+                        problem: base.clone(),
+                        base,
+                        result,
+                        attempts: Vec::new(),
+                        predict_s,
+                    },
+                    false,
+                )))
+            }
+            // no patches (or features) left for it: nothing to look at
+            Err(EpisodeError::Problem { .. }) => Ok(None),
+            Err(e) => Err(e),
+        })
+    }
+
+    /// With `rescue`, after this cycle's own plan (in `planned`): the look-ahead (the next
+    /// cycle solved as if the plan executed) and, if it fails, the rescue, whose plan then
+    /// replaces `planned`. If the look-ahead succeeds and the budget leaves time (up to
+    /// [`RESCUE_AHEAD_MARGIN_S`] before its end), the look-ahead of the cycle after the next
+    /// and, if that one fails, the next cycle's rescue, begun now and continued by the next
+    /// cycle: the dead ends of a large slope are seen a cycle earlier, and the long horizon's
+    /// solve has two budgets instead of one. Returns what the next cycle follows after a
+    /// rescue ([`Episode::follow_of`]).
+    fn look_ahead_and_rescue(
+        &mut self,
+        k: usize,
+        planned: &mut Planned,
+        t0: Instant,
+        deadline: Option<Instant>,
+    ) -> Result<Option<(LocalObjectiveJson, PlanJson)>, EpisodeError> {
+        let r = self.state.cycle;
+        let plan = planned.result.plan.clone();
+        let budget = self.budget();
+        // the look-ahead gets a share of the budget: a next cycle that does not converge
+        // in it counts as a dead end (its solve would have been late anyway)
+        let mut ahead_opts = self.opts.clone();
+        if let Some(b) = budget {
+            let t = &mut ahead_opts.settings.time_limit_s;
+            *t = t.min((LOOK_AHEAD_SHARE * b).max(0.05));
+        }
+        // what the last cycle did two ahead: this one's look-ahead, and this one's rescue begun
+        let known = self.pending2.take();
+        let begun = self.rescue_ahead.take();
+        let Some((next, was_known)) = self.solve_ahead(&plan, &ahead_opts, known)? else {
+            return Ok(None);
+        };
+        note_look_ahead(&mut planned.attempts, "look-ahead", &next, was_known);
+        if next.result.succeeded() {
+            let next_plan = next.result.plan.clone();
+            self.pending = Some(next);
+            let pause_at = self
+                .time_given()
+                .and_then(|b| {
+                    std::time::Duration::try_from_secs_f64(b - RESCUE_AHEAD_MARGIN_S).ok()
+                })
+                .and_then(|d| t0.checked_add(d))
+                .filter(|p| {
+                    p.saturating_duration_since(Instant::now()).as_secs_f64() > RESCUE_AHEAD_MIN_S
+                });
+            if let Some(pause_at) = pause_at {
+                self.two_ahead(k, &plan, &next_plan, &ahead_opts, pause_at, planned)?;
+            }
+            return Ok(None);
+        }
+        // a dead end ahead: this cycle again with the long horizon (continuing the rescue the
+        // last cycle began, if it is this cycle's)
+        let Some(fresh) = self.rescue_run(k, &plan) else {
+            return Ok(None);
+        };
+        let end = match begun.filter(|(base, _)| *base == fresh.base) {
+            Some((_, RescueEnd::Paused(run))) => {
+                self.run_rescue(run, r, deadline, None, "rescue")?
+            }
+            Some((_, end)) => {
+                // ended within the last cycle (whose computation has its time)
+                let done = match &end {
+                    RescueEnd::Converged(p) => &p.attempts,
+                    RescueEnd::Failed(a) => a,
+                    RescueEnd::Paused(_) => unreachable!("matched above"),
+                };
+                planned.attempts.extend(done.iter().map(|a| AttemptJson {
+                    start: format!(
+                        "{}, by the last cycle",
+                        a.start.replacen("rescue ahead", "rescue", 1)
+                    ),
+                    solve_ms: 0.0,
+                    ..a.clone()
+                }));
+                match end {
+                    RescueEnd::Converged(mut p) => {
+                        p.attempts.clear();
+                        RescueEnd::Converged(p)
+                    }
+                    _ => RescueEnd::Failed(Vec::new()),
+                }
+            }
+            None => self.run_rescue(fresh, r, deadline, None, "rescue")?,
+        };
+        match end {
+            RescueEnd::Converged(rescued) => {
+                let follow = self.follow_of(&rescued.result.plan);
+                let lg = std::mem::take(&mut planned.attempts);
+                *planned = rescued;
+                planned.attempts = lg.into_iter().chain(planned.attempts.drain(..)).collect();
+                Ok(follow)
+            }
+            // the cycle keeps its own plan; the record keeps the rescue's attempts (their
+            // time is in the cycle's computation)
+            RescueEnd::Failed(a) => {
+                planned.attempts.extend(a);
+                Ok(None)
+            }
+            RescueEnd::Paused(_) => unreachable!("a rescue without a pause does not pause"),
+        }
+    }
+
+    /// In what this cycle's budget leaves (until `pause_at`): the cycle after the next, as if
+    /// this cycle's `plan` and the next one's `next_plan` had executed, kept for the next
+    /// cycle's look-ahead; if it fails, the next cycle's rescue, begun and kept for the next
+    /// cycle. Their attempts go to this cycle's (`planned`), whose computation has their time.
+    fn two_ahead(
+        &mut self,
+        k: usize,
+        plan: &PlanJson,
+        next_plan: &PlanJson,
+        opts: &SolveOptions,
+        pause_at: Instant,
+        planned: &mut Planned,
+    ) -> Result<(), EpisodeError> {
+        let mut o = opts.clone();
+        let left = pause_at
+            .saturating_duration_since(Instant::now())
+            .as_secs_f64();
+        o.settings.time_limit_s = o.settings.time_limit_s.min(left.max(0.01));
+        let r = self.state.cycle;
+        let (after, begun) = self.as_if(plan, |ep| -> Result<_, EpisodeError> {
+            let Some((after, _)) = ep.solve_ahead(next_plan, &o, None)? else {
+                return Ok((None, None));
+            };
+            if after.result.succeeded() {
+                return Ok((Some(after), None));
+            }
+            let Some(run) = ep.rescue_run(k, next_plan) else {
+                return Ok((Some(after), None));
+            };
+            let base = run.base.clone();
+            let end = ep.run_rescue(run, r + 1, None, Some(pause_at), "rescue ahead")?;
+            Ok((Some(after), Some((base, end))))
+        })?;
+        if let Some(after) = after {
+            note_look_ahead(&mut planned.attempts, "look-ahead 2", &after, false);
+            self.pending2 = Some(after);
+        }
+        if let Some((base, end)) = begun {
+            let attempts = match &end {
+                RescueEnd::Converged(p) => &p.attempts,
+                RescueEnd::Failed(a) => a,
+                RescueEnd::Paused(run) => &run.attempts,
+            };
+            planned.attempts.extend(attempts.iter().cloned());
+            self.rescue_ahead = Some((base, end));
+        }
+        Ok(())
     }
 
     /// Plans the next cycle and executes its first step if it converged. `Ok(None)` when the
@@ -866,50 +1084,7 @@ impl Episode {
         // set by a rescue of this cycle: its second step, for the next cycle
         let mut follow = None;
         if let (Some(k), true) = (self.config.rescue, planned.result.succeeded()) {
-            let plan = planned.result.plan.clone();
-            // the look-ahead gets a share of the budget: a next cycle that does not converge
-            // in it counts as a dead end (its solve would have been late anyway)
-            let mut ahead_opts = self.opts.clone();
-            if let Some(b) = self.budget() {
-                let t = &mut ahead_opts.settings.time_limit_s;
-                *t = t.min((LOOK_AHEAD_SHARE * b).max(0.05));
-            }
-            match self.solve_ahead(&plan, &ahead_opts)? {
-                None => {}
-                Some(next) => {
-                    let ok = next.result.succeeded();
-                    planned
-                        .attempts
-                        .extend(next.attempts.iter().map(|a| AttemptJson {
-                            start: format!("look-ahead: {}", a.start),
-                            ..a.clone()
-                        }));
-                    if next.attempts.is_empty() {
-                        // failed before any solve (an unusable prediction)
-                        planned.attempts.push(AttemptJson {
-                            start: "look-ahead".to_string(),
-                            status: next.result.status.clone(),
-                            iterations: 0,
-                            solve_ms: 0.0,
-                        });
-                    }
-                    if ok {
-                        self.pending = Some(next);
-                    } else {
-                        match self.rescue(k, r, &plan, deadline)? {
-                            Ok(rescued) => {
-                                follow = self.follow_of(&rescued.result.plan);
-                                let lg = planned.attempts;
-                                planned = rescued;
-                                planned.attempts = lg.into_iter().chain(planned.attempts).collect();
-                            }
-                            // the cycle keeps its own plan; the record keeps the rescue's
-                            // attempts (their time is in the cycle's computation)
-                            Err(failed) => planned.attempts.extend(failed),
-                        }
-                    }
-                }
-            }
+            follow = self.look_ahead_and_rescue(k, &mut planned, t0, deadline)?;
         }
         let compute_s = t0.elapsed().as_secs_f64();
         let Planned {
@@ -976,21 +1151,13 @@ impl Episode {
         Ok(self.cycles.last())
     }
 
-    /// The cycle planned again with the long horizon of `k` steps (its later steps prove that a
-    /// next step exists from where its first ends): warm-started from this cycle's plan followed
-    /// by the previous cycle's, moved to where this one ends (for k = 2), then from the cold
-    /// guess; `Err` with the attempts made (none if the terrain has no patches for it) if it
-    /// does not converge either.
-    fn rescue(
-        &self,
-        k: usize,
-        r: usize,
-        plan: &PlanJson,
-        deadline: Option<Instant>,
-    ) -> Result<Result<Planned, Vec<AttemptJson>>, EpisodeError> {
-        let Some(base) = self.state.problem(&self.terrain, k) else {
-            return Ok(Err(Vec::new()));
-        };
+    /// The rescue of the current cycle, not yet begun: the cycle planned again with the long
+    /// horizon of `k` steps (its later steps prove that a next step exists from where its
+    /// first ends), warm-started from this cycle's `plan` followed by the previous cycle's,
+    /// moved to where this one ends (for k = 2), then from the cold guess. `None` if the
+    /// terrain has no patches for it.
+    fn rescue_run(&self, k: usize, plan: &PlanJson) -> Option<RescueRun> {
+        let base = self.state.problem(&self.terrain, k)?;
         // this cycle's plan followed by the last one's (the other foot's step), moved to where
         // this one ends; the failed look-ahead's own iterate is a worse guess (measured: the
         // solve from it failed where the cold guess converged, docs/oracle.md)
@@ -1003,35 +1170,88 @@ impl Episode {
                 concat_plans(plan, &moved)
             })
             .flatten();
-        let mut attempts = Vec::new();
-        for (warm, name) in [(warm, "warm"), (None, "cold")] {
-            if name == "warm" && warm.is_none() {
-                continue;
+        let mut starts = Vec::new();
+        if let Some(w) = warm {
+            starts.push((Some(w), "warm"));
+        }
+        starts.push((None, "cold"));
+        Some(RescueRun {
+            k,
+            base,
+            starts,
+            paused: None,
+            attempts: Vec::new(),
+        })
+    }
+
+    /// Runs a rescue of cycle `r` on (its paused solve, then its starts in turn) until a start
+    /// converges or none is left; with `pause_at`, a solve still running then stops and the
+    /// rescue comes back `Paused`, to be continued by [`Episode::run_rescue`] again (each start
+    /// has the long horizon's time limit in all). Attempts are named `{label}: long-n{k}, ...`.
+    fn run_rescue(
+        &self,
+        mut run: RescueRun,
+        r: usize,
+        deadline: Option<Instant>,
+        pause_at: Option<Instant>,
+        label: &str,
+    ) -> Result<RescueEnd, EpisodeError> {
+        let k = run.k;
+        let limit = self.rescue_opts.settings.time_limit_s;
+        loop {
+            let left = pause_at.map(|p| p.saturating_duration_since(Instant::now()).as_secs_f64());
+            if left.is_some_and(|l| l < 0.01) {
+                return Ok(RescueEnd::Paused(run));
             }
-            let mut problem = base.clone();
-            problem.warm_start = warm;
-            let opts = with_deadline(&self.rescue_opts, deadline);
-            let sol = solve_problem(&problem, &opts).map_err(|e| EpisodeError::Problem {
+            let (problem, name, used) = match run.paused.take() {
+                Some(p) => (p.problem, p.name, Some((p.sqp, p.used_s))),
+                None if !run.starts.is_empty() => {
+                    let (warm, name) = run.starts.remove(0);
+                    let mut problem = run.base.clone();
+                    problem.warm_start = warm;
+                    (problem, name, None)
+                }
+                None => return Ok(RescueEnd::Failed(run.attempts)),
+            };
+            let used_s = used.as_ref().map_or(0.0, |(_, u)| *u);
+            let mut opts = with_deadline(&self.rescue_opts, deadline).into_owned();
+            let remaining = (limit - used_s).max(0.01);
+            let paused_by = left.filter(|&l| l < remaining);
+            opts.settings.time_limit_s = paused_by.unwrap_or(remaining);
+            let sol = match &used {
+                Some((sqp, _)) => resume_problem(&problem, &opts, sqp),
+                None => solve_problem(&problem, &opts),
+            }
+            .map_err(|e| EpisodeError::Problem {
                 cycle: r,
                 message: e.to_string(),
             })?;
-            attempts.push(AttemptJson {
-                start: format!("rescue: long-n{k}, {name}"),
+            let resumed = if used.is_some() { ", resumed" } else { "" };
+            run.attempts.push(AttemptJson {
+                start: format!("{label}: long-n{k}, {name}{resumed}"),
                 status: sol.result.status.clone(),
                 iterations: sol.result.iterations,
                 solve_ms: sol.result.solve_ms,
             });
             if sol.result.succeeded() {
-                return Ok(Ok(Planned {
-                    base: base.clone(),
+                return Ok(RescueEnd::Converged(Planned {
+                    base: run.base,
                     problem,
                     result: sol.result,
-                    attempts,
+                    attempts: run.attempts,
                     predict_s: None,
                 }));
             }
+            if paused_by.is_some() && sol.sqp.status == lgrhp_sqp::SqpStatus::TimeLimit {
+                run.paused = Some(Paused {
+                    problem,
+                    name,
+                    used_s: used_s + sol.result.solve_ms / 1e3,
+                    sqp: sol.sqp,
+                });
+                return Ok(RescueEnd::Paused(run));
+            }
         }
-        Ok(Err(attempts))
     }
 
     /// What the cycle after a rescue follows: the local objective read off the rescue plan's
@@ -1064,10 +1284,16 @@ impl Episode {
     /// The budget of the cycle about to be planned: the previous cycle's motion × the budget
     /// scale, none for cycles 0 and 1 (not scored) or the first cycle of the episode.
     fn budget(&self) -> Option<f64> {
-        match self.cycles.last() {
-            Some(prev) if self.state.cycle >= 2 => Some(prev.motion_s * self.config.budget_scale),
-            _ => None,
-        }
+        self.time_given().filter(|_| self.state.cycle >= 2)
+    }
+
+    /// The time the cycle about to be planned has, scored or not: the previous cycle's motion
+    /// × the budget scale (none for the episode's first cycle). What LG-RHP's look-ahead two
+    /// cycles ahead may use in cycle 1, which is not scored, as in every later cycle.
+    fn time_given(&self) -> Option<f64> {
+        self.cycles
+            .last()
+            .map(|prev| prev.motion_s * self.config.budget_scale)
     }
 
     /// Ends the episode with a cycle that failed before any solve (`status`, `why`).
@@ -1181,5 +1407,105 @@ impl Episode {
             cycles,
             summary,
         }
+    }
+}
+
+/// Adds a look-ahead's attempts to a cycle's, named `{label}: ...`; one that the last cycle
+/// solved (`known`) or that failed before any solve (an unusable prediction) gets one line
+/// with its status (no time: a known one's is in the last cycle's computation).
+fn note_look_ahead(attempts: &mut Vec<AttemptJson>, label: &str, next: &Planned, known: bool) {
+    if known || next.attempts.is_empty() {
+        let by = if known { ", by the last cycle" } else { "" };
+        attempts.push(AttemptJson {
+            start: format!("{label}{by}"),
+            status: next.result.status.clone(),
+            iterations: 0,
+            solve_ms: 0.0,
+        });
+        return;
+    }
+    attempts.extend(next.attempts.iter().map(|a| AttemptJson {
+        start: format!("{label}: {}", a.start),
+        ..a.clone()
+    }));
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A rescue paused part-way (as the cycle that begins it ahead pauses it at its budget's
+    /// end) and continued converges, and its record shows both parts; a pause already past
+    /// begins nothing.
+    #[test]
+    fn a_paused_rescue_goes_on_where_it_stopped() {
+        let repo = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+        let file = TerrainFile::read(&repo.join("terrains/cs1/test/cs1-seed-74.json")).unwrap();
+        let oracle = load_default_oracle(&repo.join("oracles/default")).unwrap();
+        let method = Method::LgRhp {
+            oracle: "default".into(),
+            slack: None,
+        };
+        let cfg = EpisodeConfig {
+            warm_start: WarmStart::default_for(&method),
+            method,
+            phase_limits: true,
+            viability: Some(0.28),
+            rescue: Some(2),
+            preset: "data".into(),
+            budget_scale: 1e3,
+            ..EpisodeConfig::long(1, 5)
+        };
+        let mut ep = Episode::with_oracle(file, cfg, Some(oracle)).unwrap();
+        // cycles 0 and 1: cycle 2 is the one rescued (cycle 3 is a dead end), solved ahead
+        ep.step().unwrap();
+        ep.step().unwrap();
+        let plan = ep
+            .pending
+            .as_ref()
+            .expect("cycle 2 solved ahead")
+            .result
+            .plan
+            .clone();
+        let run = ep.rescue_run(2, &plan).expect("patches for n = 2");
+        let past = Instant::now();
+        let Ok(RescueEnd::Paused(idle)) = ep.run_rescue(run.clone(), 2, None, Some(past), "x")
+        else {
+            panic!("a pause already past begins nothing")
+        };
+        assert!(idle.attempts.is_empty() && idle.paused.is_none());
+        assert_eq!(idle.starts.len(), run.starts.len());
+        // paused 20 ms in: within the first start's solve (the whole takes ~0.7 s)
+        let soon = Instant::now() + std::time::Duration::from_millis(20);
+        let paused = match ep
+            .run_rescue(run.clone(), 2, None, Some(soon), "x")
+            .unwrap()
+        {
+            RescueEnd::Paused(p) => p,
+            _ => panic!("not paused"),
+        };
+        let stopped = paused.paused.as_ref().expect("a solve under way");
+        assert!(stopped.sqp.iterations >= 1);
+        assert_eq!(paused.attempts.len(), 1);
+        assert_eq!(paused.attempts[0].status, "time_limit");
+        let RescueEnd::Converged(done) = ep.run_rescue(paused, 2, None, None, "x").unwrap() else {
+            panic!("the continued rescue did not converge")
+        };
+        let starts: Vec<&str> = done.attempts.iter().map(|a| a.start.as_str()).collect();
+        assert_eq!(starts, ["x: long-n2, warm", "x: long-n2, warm, resumed"]);
+        assert_eq!(done.result.plan.landings.len(), 2);
+        let rep = check_plan(&done.problem, &done.result.plan).unwrap();
+        assert!(rep.passes(CHECK_TOL), "{:?}", rep.worst());
+        // the same local plan as the rescue never paused
+        let RescueEnd::Converged(whole) = ep.run_rescue(run, 2, None, None, "x").unwrap() else {
+            panic!("the rescue did not converge")
+        };
+        let rel = (done.result.objective - whole.result.objective).abs() / whole.result.objective;
+        assert!(
+            rel < 1e-3,
+            "{} and {}",
+            done.result.objective,
+            whole.result.objective
+        );
     }
 }

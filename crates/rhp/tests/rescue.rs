@@ -93,10 +93,73 @@ fn the_look_ahead_sees_a_dead_end_and_the_long_horizon_rescues_the_cycle_before_
         .contains("rescue"));
 }
 
+/// The time of a cycle's attempts solved in that cycle (a plan solved ahead, its first
+/// attempt, was solved by the cycle before).
+fn solved_here_ms(c: &lgrhp_rhp::CycleRecord) -> f64 {
+    let skip = usize::from(c.planned_ahead);
+    c.attempts.iter().skip(skip).map(|a| a.solve_ms).sum()
+}
+
+/// With the time the cycle before leaves, the dead end is seen two cycles ahead: cycle 1 (not
+/// scored, but held to the time cycle 0's motion gives it like any other) solves cycle 2 ahead,
+/// then cycle 3 from cycle 2's plan, finds it fails and begins cycle 2's rescue at once (here it
+/// ends within cycle 1: the test's budget has no practical limit). Cycle 2 then takes both from
+/// cycle 1 without solving anything: its record names them, with no time of their own.
+#[test]
+fn the_dead_end_is_seen_two_cycles_ahead_and_its_rescue_begun_a_cycle_early() {
+    let rec = run(lg_rhp(5, Some(2)));
+    let (c1, c2) = (&rec.cycles[1], &rec.cycles[2]);
+    let find = |c: &lgrhp_rhp::CycleRecord, p: &str| {
+        c.attempts
+            .iter()
+            .find(|a| a.start.starts_with(p))
+            .cloned()
+            .unwrap_or_else(|| panic!("cycle {}: no `{p}` in {:?}", c.index, c.attempts))
+    };
+    let two = find(c1, "look-ahead 2: ");
+    assert!(
+        !matches!(two.status.as_str(), "converged" | "near_optimal"),
+        "{two:?}"
+    );
+    assert!(two.iterations > 0 && two.solve_ms > 0.0, "{two:?}");
+    let begun = find(c1, "rescue ahead: long-n2, ");
+    assert_eq!(begun.status, "converged", "{:?}", c1.attempts);
+    assert!(begun.solve_ms > 0.0);
+    let solved_ms = solved_here_ms(c1);
+    assert!(
+        c1.compute_s * 1e3 >= solved_ms,
+        "{} s against {solved_ms} ms",
+        c1.compute_s
+    );
+    // cycle 2: its own plan, its look-ahead and its rescue were all cycle 1's
+    assert!(c2.planned_ahead);
+    let known = find(c2, "look-ahead, by the last cycle");
+    assert_eq!(known.status, two.status);
+    let taken = c2.attempts.last().unwrap();
+    assert_eq!(
+        taken.start,
+        format!(
+            "{}, by the last cycle",
+            begun.start.replacen("rescue ahead", "rescue", 1)
+        )
+    );
+    assert_eq!((taken.iterations, taken.solve_ms), (begun.iterations, 0.0));
+    assert_eq!(c2.result.plan.landings.len(), 2);
+    assert_eq!(c2.result.iterations, begun.iterations);
+    assert!(c2.check.as_ref().expect("checked").passes);
+    // nothing was solved in cycle 2
+    assert!(
+        c2.attempts.iter().skip(1).all(|a| a.solve_ms == 0.0),
+        "{:?}",
+        c2.attempts
+    );
+}
+
 /// A rescue that fails (here: every solve capped at 8 SQP iterations, too few for the long
-/// horizon's; deterministic with the `data` preset) leaves the cycle its own plan, and the record
-/// keeps the rescue's attempts, whose time is in the cycle's computation (before, a failed
-/// rescue's attempts were dropped: a cycle of 20 s showed 0.6 s of solves).
+/// horizon's; deterministic with the `data` preset) leaves the cycle its own plan, and the
+/// records keep the rescue's attempts: cycle 1, which began it (two cycles ahead, see above),
+/// with their time, and cycle 2, whose rescue it was, naming them without time (before, a
+/// failed rescue's attempts were dropped: a cycle of 20 s showed 0.6 s of solves).
 #[test]
 fn a_failed_rescue_keeps_its_attempts_in_the_record() {
     let mut cfg = lg_rhp(4, Some(2));
@@ -104,36 +167,47 @@ fn a_failed_rescue_keeps_its_attempts_in_the_record() {
     settings.insert("max_iterations".into(), 8.into());
     cfg.settings = Some(settings);
     let rec = run(cfg);
-    let c2 = &rec.cycles[2];
+    let (c1, c2) = (&rec.cycles[1], &rec.cycles[2]);
     let starts: Vec<&str> = c2.attempts.iter().map(|a| a.start.as_str()).collect();
     assert!(c2.converged(), "{starts:?}");
     // its own 1-step plan, not a rescue's 2-step one
     assert_eq!(c2.result.plan.landings.len(), 1, "{starts:?}");
-    let rescues: Vec<_> = c2
+    let begun: Vec<_> = c1
+        .attempts
+        .iter()
+        .filter(|a| a.start.starts_with("rescue ahead: long-n2"))
+        .collect();
+    assert!(!begun.is_empty(), "{:?}", c1.attempts);
+    for a in &begun {
+        assert!(
+            !matches!(a.status.as_str(), "converged" | "near_optimal"),
+            "{a:?}"
+        );
+        assert!(a.iterations > 0 && a.solve_ms > 0.0, "{a:?}");
+    }
+    let named: Vec<_> = c2
         .attempts
         .iter()
         .filter(|a| a.start.starts_with("rescue: long-n2"))
         .collect();
-    assert!(!rescues.is_empty(), "{starts:?}");
-    for a in &rescues {
-        assert!(
-            !matches!(a.status.as_str(), "converged" | "near_optimal"),
-            "{starts:?}"
+    assert_eq!(named.len(), begun.len(), "{starts:?}");
+    for (a, b) in named.iter().zip(&begun) {
+        assert!(a.start.ends_with(", by the last cycle"), "{a:?}");
+        assert_eq!(
+            (&a.status, a.iterations, a.solve_ms),
+            (&b.status, b.iterations, 0.0)
         );
-        assert!(a.iterations > 0 && a.solve_ms > 0.0, "{a:?}");
     }
-    // (its own solve was the look-ahead of cycle 1, counted there)
-    let solved_ms: f64 = c2
-        .attempts
-        .iter()
-        .filter(|a| a.start.starts_with("rescue") || a.start.starts_with("look-ahead"))
-        .map(|a| a.solve_ms)
-        .sum();
-    assert!(
-        c2.compute_s * 1e3 >= solved_ms,
-        "computation {} s against the attempts' {solved_ms} ms",
-        c2.compute_s
-    );
+    // every cycle's computation holds its attempts' solves
+    for c in &rec.cycles {
+        let solved_ms = solved_here_ms(c);
+        assert!(
+            c.compute_s * 1e3 >= solved_ms,
+            "cycle {}: computation {} s against the attempts' {solved_ms} ms",
+            c.index,
+            c.compute_s
+        );
+    }
 }
 
 /// After a rescue of three or more steps the next cycle is guided by the rescue plan's second
