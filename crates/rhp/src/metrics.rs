@@ -136,10 +136,12 @@ pub struct MethodMetrics {
     /// more than 5 % fail to converge).
     #[serde(default)]
     pub min_budget_scale_95: Option<f64>,
-    /// The episodes ran with the anytime stop at the budget (`EpisodeConfig::deadline`): a
-    /// smaller budget would stop their solves earlier and change the plans, so the sweep above
-    /// is only the reading of the recorded times at each scale, not what that budget gives
-    /// (`lgrhp eval --deadline --budget-scale s` measures one scale). Exact at s = 1.
+    /// The episodes ran with the anytime stop at the budget (`EpisodeConfig::deadline`) or with
+    /// LG-RHP's look-ahead and rescue (`EpisodeConfig::rescue`, whose look-aheads and rescues
+    /// begun ahead take shares of the budget): a smaller budget would stop their solves earlier
+    /// and change the plans, so the sweep above is only the reading of the recorded times at
+    /// each scale, not what that budget gives (`lgrhp eval [--deadline] [--rescue N]
+    /// --budget-scale s` measures one scale). Exact at s = 1.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub budget_sweep_post_hoc: bool,
     /// The same statistics over the paper's population: the episodes on terrains the ground
@@ -289,7 +291,9 @@ pub fn method_metrics(method: &str, records: &[&EpisodeRecord]) -> MethodMetrics
     m.compute_max_s = scored_t.iter().copied().fold(f64::NAN, f64::max);
     (m.budget_sweep, m.min_budget_scale_95) =
         budget_sweep(&ratios, m.attempted, &SWEEP_SCALES, 95.0);
-    m.budget_sweep_post_hoc = records.iter().any(|r| r.config.deadline);
+    m.budget_sweep_post_hoc = records
+        .iter()
+        .any(|r| r.config.deadline || r.config.rescue.is_some());
     m
 }
 

@@ -289,9 +289,11 @@ pub fn post_hoc_mark(m: &MethodMetrics) -> &'static str {
 }
 
 /// What a row marked by [`post_hoc_mark`] is.
-pub const POST_HOC_NOTE: &str = "† With the anytime stop at the budget (`--deadline`): a smaller \
-budget stops these solves earlier and changes the plans, so the row reads the recorded times at \
-each scale and is exact only at s = 1; `lgrhp eval --deadline --budget-scale s` measures a scale.";
+pub const POST_HOC_NOTE: &str = "† With the anytime stop at the budget (`--deadline`) or the \
+rescue (`--rescue`, whose look-aheads and rescues begun ahead take shares of the budget): a \
+smaller budget stops these solves earlier and changes the plans, so the row reads the recorded \
+times at each scale and is exact only at s = 1; `lgrhp eval --budget-scale s` with the same \
+options measures a scale.";
 
 /// Points of a line chart.
 type Series = Vec<(f64, f64)>;

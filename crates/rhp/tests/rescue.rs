@@ -85,6 +85,10 @@ fn the_look_ahead_sees_a_dead_end_and_the_long_horizon_rescues_the_cycle_before_
         .attempts
         .iter()
         .all(|a| !a.start.starts_with("look-ahead")));
+    // the look-aheads and rescues begun ahead take shares of the budget, so a smaller one
+    // would change the walk: the budget sweep is marked as a reading of the recorded times
+    assert!(lgrhp_rhp::metrics::method_metrics("rescue", &[&rec]).budget_sweep_post_hoc);
+    assert!(!lgrhp_rhp::metrics::method_metrics("plain", &[&plain]).budget_sweep_post_hoc);
     // the configuration is in the record (and hashed): absent without the option
     assert_eq!(rec.config.rescue, Some(2));
     assert_ne!(rec.config_hash, plain.config_hash);
