@@ -296,17 +296,27 @@ pub fn solve_problem(
     solve_nlp(&nlp, &x0, warm, opts, t0)
 }
 
-/// Continues a solve of `problem` that stopped at a limit (`stopped`, the `sqp` of the
-/// [`CycleSolution`] [`solve_problem`] returned for the same problem): the SQP again from the
-/// iterate and multipliers where it stopped, on the same NLP (the problem's warm start, if any,
-/// only shapes the NLP as it did then). Its `solve_ms` is that of the continuation alone.
-/// The solver's internal state (penalty, proximal term, trust region, filter of best points)
-/// starts afresh: a continuation is a warm start with multipliers, not the same run.
+/// Goes on with a solve of `problem` that stopped at a limit (`stopped`, the `sqp` of the
+/// [`CycleSolution`] [`solve_problem`] or this function returned for the same problem, with its
+/// [`SqpResult::state`]), on the same NLP (the problem's warm start, if any, only shapes the
+/// NLP as it did then), as the solve would have gone on without the limit
+/// ([`lgrhp_sqp::resume`]). Its `solve_ms` is that of the continuation alone; `iterations`
+/// counts the whole solve.
 pub fn resume_problem(
     problem: &CycleProblemJson,
     opts: &SolveOptions,
     stopped: &SqpResult,
 ) -> Result<CycleSolution, ProblemError> {
+    let bad = |message: String| ProblemError {
+        field: "resume".into(),
+        message,
+    };
+    let state = stopped.state.as_deref().ok_or_else(|| {
+        bad(format!(
+            "a solve that ended `{}` cannot be resumed (only one stopped by its iteration or time limit)",
+            stopped.status.as_str()
+        ))
+    })?;
     let spec = CycleSpec::from_json(problem)?;
     opts.settings.validate().map_err(|e| ProblemError {
         field: "settings".into(),
@@ -316,26 +326,15 @@ pub fn resume_problem(
     let margin = problem.warm_start.as_ref().map(|_| WARM_FRICTION_MARGIN);
     let nlp = CycleNlp::with_options(spec, opts.friction, opts.exact_hessian, margin);
     use lgrhp_sqp::Nlp;
-    if stopped.x.len() != nlp.num_vars() || stopped.z.len() != nlp.num_rows() {
-        return Err(ProblemError {
-            field: "resume".into(),
-            message: format!(
-                "the stopped solve has {} variables and {} multipliers, the problem {} and {}",
-                stopped.x.len(),
-                stopped.z.len(),
-                nlp.num_vars(),
-                nlp.num_rows()
-            ),
-        });
+    if state.x().len() != nlp.num_vars() {
+        return Err(bad(format!(
+            "the stopped solve has {} variables, the problem {}",
+            state.x().len(),
+            nlp.num_vars()
+        )));
     }
-    run_sqp(
-        &nlp,
-        &stopped.x,
-        Some(&stopped.z),
-        problem.warm_start.is_some(),
-        opts,
-        t0,
-    )
+    let sqp = lgrhp_sqp::resume(&nlp, state, &opts.settings).map_err(|e| bad(e.to_string()))?;
+    finish(&nlp, sqp, problem.warm_start.is_some(), opts, t0)
 }
 
 /// Runs the SQP on a built problem from x0.
@@ -346,22 +345,22 @@ pub fn solve_nlp(
     opts: &SolveOptions,
     t0: Instant,
 ) -> Result<CycleSolution, ProblemError> {
-    run_sqp(nlp, x0, None, warm, opts, t0)
+    let sqp = lgrhp_sqp::solve(nlp, x0, None, &opts.settings).map_err(|e| ProblemError {
+        field: "problem".into(),
+        message: e.to_string(),
+    })?;
+    finish(nlp, sqp, warm, opts, t0)
 }
 
-fn run_sqp(
+/// The cycle's result read off the SQP's.
+fn finish(
     nlp: &CycleNlp,
-    x0: &[f64],
-    z0: Option<&[f64]>,
+    sqp: SqpResult,
     warm: bool,
     opts: &SolveOptions,
     t0: Instant,
 ) -> Result<CycleSolution, ProblemError> {
     use lgrhp_sqp::Nlp;
-    let sqp = lgrhp_sqp::solve(nlp, x0, z0, &opts.settings).map_err(|e| ProblemError {
-        field: "problem".into(),
-        message: e.to_string(),
-    })?;
     let solve_ms = t0.elapsed().as_secs_f64() * 1e3;
     let terms = nlp.objective(&sqp.x, None);
     let plan = plan_from_x(&nlp.layout, &sqp.x);

@@ -9,7 +9,7 @@ use lgrhp_ocp::io::{CycleProblemJson, CycleResultJson, LocalObjectiveJson, PlanJ
 use lgrhp_ocp::spec::MAX_HORIZON;
 use lgrhp_ocp::warm::{concat_plans, first_steps, guide_plan, shift_plan, step_of, translate_plan};
 use lgrhp_ocp::{resume_problem, solve_problem, FrictionModel, SolveOptions};
-use lgrhp_sqp::SqpSettings;
+use lgrhp_sqp::{SqpSettings, SqpStatus};
 use lgrhp_terrain::file::{Terrain, TerrainFile};
 use serde::{Deserialize, Serialize};
 
@@ -46,9 +46,9 @@ pub const LOOK_AHEAD_SHARE: f64 = 0.25;
 /// With `rescue`: the start (in a cycle's attempts) of the cycle after a rescued one, guided by
 /// and warm-started from the rescue plan's second step.
 pub const RESCUE_STEP: &str = "rescue's step 2";
-/// With `rescue`: what the look-ahead two cycles ahead and the rescue it starts leave of a
-/// cycle's budget (s): the rescue's solve is paused at its time limit, checked between QPs, so
-/// it may run past it by about one QP.
+/// With `rescue`: what the look-ahead two cycles ahead and the rescue it begins leave of a
+/// cycle's time (s): the rescue's solve pauses there (`SqpSettings::pause_s`: between two
+/// iterations, one it cuts short undone), and may run past it by about one QP.
 pub const RESCUE_AHEAD_MARGIN_S: f64 = 0.2;
 /// With `rescue`: the least time (s) left in a cycle's budget for it to look two cycles ahead.
 pub const RESCUE_AHEAD_MIN_S: f64 = 0.1;
@@ -1012,25 +1012,33 @@ impl Episode {
         let left = pause_at
             .saturating_duration_since(Instant::now())
             .as_secs_f64();
+        // cut short by what this cycle leaves, a look-ahead that runs out of time says nothing
+        // about the cycle after the next: the next cycle looks at it again with its own share
+        let cut_short = left < o.settings.time_limit_s;
         o.settings.time_limit_s = o.settings.time_limit_s.min(left.max(0.01));
         let r = self.state.cycle;
-        let (after, begun) = self.as_if(plan, |ep| -> Result<_, EpisodeError> {
+        let (after, usable, begun) = self.as_if(plan, |ep| -> Result<_, EpisodeError> {
             let Some((after, _)) = ep.solve_ahead(next_plan, &o, None)? else {
-                return Ok((None, None));
+                return Ok((None, false, None));
             };
             if after.result.succeeded() {
-                return Ok((Some(after), None));
+                return Ok((Some(after), true, None));
+            }
+            if cut_short && after.result.status == SqpStatus::TimeLimit.as_str() {
+                return Ok((Some(after), false, None));
             }
             let Some(run) = ep.rescue_run(k, next_plan) else {
-                return Ok((Some(after), None));
+                return Ok((Some(after), true, None));
             };
             let base = run.base.clone();
             let end = ep.run_rescue(run, r + 1, None, Some(pause_at), "rescue ahead")?;
-            Ok((Some(after), Some((base, end))))
+            Ok((Some(after), true, Some((base, end))))
         })?;
         if let Some(after) = after {
             note_look_ahead(&mut planned.attempts, "look-ahead 2", &after, false);
-            self.pending2 = Some(after);
+            if usable {
+                self.pending2 = Some(after);
+            }
         }
         if let Some((base, end)) = begun {
             let attempts = match &end {
@@ -1217,7 +1225,9 @@ impl Episode {
             let mut opts = with_deadline(&self.rescue_opts, deadline).into_owned();
             let remaining = (limit - used_s).max(0.01);
             let paused_by = left.filter(|&l| l < remaining);
-            opts.settings.time_limit_s = paused_by.unwrap_or(remaining);
+            opts.settings.time_limit_s = remaining;
+            // between two iterations, so that the next cycle goes on as if it had not stopped
+            opts.settings.pause_s = paused_by;
             let sol = match &used {
                 Some((sqp, _)) => resume_problem(&problem, &opts, sqp),
                 None => solve_problem(&problem, &opts),
@@ -1242,7 +1252,7 @@ impl Episode {
                     predict_s: None,
                 }));
             }
-            if paused_by.is_some() && sol.sqp.status == lgrhp_sqp::SqpStatus::TimeLimit {
+            if paused_by.is_some() && sol.sqp.status == SqpStatus::TimeLimit {
                 run.paused = Some(Paused {
                     problem,
                     name,
@@ -1434,9 +1444,9 @@ fn note_look_ahead(attempts: &mut Vec<AttemptJson>, label: &str, next: &Planned,
 mod tests {
     use super::*;
 
-    /// A rescue paused part-way (as the cycle that begins it ahead pauses it at its budget's
-    /// end) and continued converges, and its record shows both parts; a pause already past
-    /// begins nothing.
+    /// A rescue paused part-way (as the cycle that begins it ahead pauses it at its time's end)
+    /// and continued ends as the rescue never paused does, and its record shows both parts; a
+    /// pause already past begins nothing.
     #[test]
     fn a_paused_rescue_goes_on_where_it_stopped() {
         let repo = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
@@ -1475,17 +1485,19 @@ mod tests {
         };
         assert!(idle.attempts.is_empty() && idle.paused.is_none());
         assert_eq!(idle.starts.len(), run.starts.len());
-        // paused 20 ms in: within the first start's solve (the whole takes ~0.7 s)
-        let soon = Instant::now() + std::time::Duration::from_millis(20);
-        let paused = match ep
-            .run_rescue(run.clone(), 2, None, Some(soon), "x")
-            .unwrap()
-        {
-            RescueEnd::Paused(p) => p,
+        // the rescue never paused, then paused halfway through its first start's solve
+        let RescueEnd::Converged(whole) = ep.run_rescue(run.clone(), 2, None, None, "x").unwrap()
+        else {
+            panic!("the rescue did not converge")
+        };
+        assert_eq!(whole.attempts.len(), 1, "the warm start converges");
+        let half = std::time::Duration::from_secs_f64(whole.result.solve_ms / 2e3);
+        let paused = match ep.run_rescue(run, 2, None, Some(Instant::now() + half), "x") {
+            Ok(RescueEnd::Paused(p)) => p,
             _ => panic!("not paused"),
         };
         let stopped = paused.paused.as_ref().expect("a solve under way");
-        assert!(stopped.sqp.iterations >= 1);
+        assert!(stopped.sqp.iterations < whole.result.iterations);
         assert_eq!(paused.attempts.len(), 1);
         assert_eq!(paused.attempts[0].status, "time_limit");
         let RescueEnd::Converged(done) = ep.run_rescue(paused, 2, None, None, "x").unwrap() else {
@@ -1496,16 +1508,8 @@ mod tests {
         assert_eq!(done.result.plan.landings.len(), 2);
         let rep = check_plan(&done.problem, &done.result.plan).unwrap();
         assert!(rep.passes(CHECK_TOL), "{:?}", rep.worst());
-        // the same local plan as the rescue never paused
-        let RescueEnd::Converged(whole) = ep.run_rescue(run, 2, None, None, "x").unwrap() else {
-            panic!("the rescue did not converge")
-        };
-        let rel = (done.result.objective - whole.result.objective).abs() / whole.result.objective;
-        assert!(
-            rel < 1e-3,
-            "{} and {}",
-            done.result.objective,
-            whole.result.objective
-        );
+        // as if it had not paused: the same iterations in all, the same plan
+        assert_eq!(done.result.iterations, whole.result.iterations);
+        assert_eq!(done.result.objective, whole.result.objective);
     }
 }

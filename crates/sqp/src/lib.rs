@@ -75,7 +75,9 @@ mod solver;
 
 pub use lp::{Lp, LpError, LpSolution, LpStatus};
 pub use settings::{QpLinearSolver, SqpSettings, SqpSettingsError};
-pub use solver::{solve, IterationLog, KktResiduals, SqpError, SqpResult, SqpStatus, WorstRow};
+pub use solver::{
+    resume, solve, IterationLog, KktResiduals, SqpError, SqpResult, SqpState, SqpStatus, WorstRow,
+};
 
 use nalgebra::DMatrix;
 

@@ -197,7 +197,7 @@ const ORDERING_NEW_NODES: f64 = 0.05;
 /// solve differ in a few rows, and the AMD ordering is about half the cost of a factorisation
 /// at n = 4. Nodes new to the set go last; a reused order that causes more than
 /// [`ORDERING_FILL_LIMIT`] times the fill of the last fresh one is replaced by a fresh one.
-#[derive(Default)]
+#[derive(Clone, Debug, Default)]
 pub(crate) struct EqualityOrdering {
     /// labels in elimination order
     order: Vec<usize>,

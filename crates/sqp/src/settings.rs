@@ -112,6 +112,14 @@ pub struct SqpSettings {
     /// cycle with a budget: a feasible plan on time rather than a better one late.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub deadline_s: Option<f64>,
+    /// Pause in seconds from the start of the call (none by default): a time limit (for the
+    /// inner loops too, if sooner than `time_limit_s`) at which the solve stops between two
+    /// iterations with `TimeLimit` (or `NearOptimal`, as at any limit) and its state, which
+    /// [`crate::resume`] goes on from as if it had not stopped: an iteration the pause cuts
+    /// short (a screening round or an active-set step left out, which would make it and what
+    /// follows differ from the solve's without the pause) is undone, its time lost.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub pause_s: Option<f64>,
 }
 
 /// Clarabel's direct solver for its KKT systems.
@@ -187,6 +195,7 @@ impl SqpSettings {
             qp_linear_solver: QpLinearSolver::Faer,
             verbose: false,
             deadline_s: None,
+            pause_s: None,
         }
     }
 
@@ -257,6 +266,9 @@ impl SqpSettings {
             });
         }
         positive("time_limit_s", self.time_limit_s)?;
+        if let Some(d) = self.pause_s {
+            positive("pause_s", d)?;
+        }
         if let Some(d) = self.deadline_s {
             positive("deadline_s", d)?;
         }
@@ -335,6 +347,11 @@ mod tests {
                 ..SqpSettings::realtime()
             };
             assert_eq!(s.validate().unwrap_err().field, "deadline_s", "{bad}");
+            let s = SqpSettings {
+                pause_s: Some(bad),
+                ..SqpSettings::realtime()
+            };
+            assert_eq!(s.validate().unwrap_err().field, "pause_s", "{bad}");
         }
         let s = SqpSettings {
             deadline_s: Some(0.5),

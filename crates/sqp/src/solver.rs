@@ -102,7 +102,53 @@ pub struct SqpResult {
     pub solve_time_s: f64,
     /// Clarabel's account of a failed QP (with `QpFailure`).
     pub qp_message: Option<String>,
+    /// This call's iterations (numbered from the solve's first, across [`resume`]s).
     pub log: Vec<IterationLog>,
+    /// With `IterationLimit` or `TimeLimit` (also when returned as `NearOptimal` after one):
+    /// where the solve stopped, for [`resume`].
+    #[serde(skip)]
+    pub state: Option<Box<SqpState>>,
+}
+
+/// A solve stopped at a limit, between two iterations, with everything its next iteration
+/// depends on (iterate, multipliers, penalty, proximal term, trust region, working and active
+/// sets, merit history, best feasible point, the equality QPs' ordering): [`resume`] goes on
+/// from it as the solve would have without the limit. `iterations` and the other counts go on
+/// from where it stopped.
+#[derive(Clone, Debug)]
+pub struct SqpState {
+    x: Vec<f64>,
+    z: Vec<f64>,
+    zb: Vec<f64>,
+    penalty: f64,
+    prox: f64,
+    trust: Option<Vec<f64>>,
+    full_steps_in_trust: usize,
+    slow_full_steps: usize,
+    elastic_run: usize,
+    elastic_thetas: Vec<f64>,
+    polish_attempts: usize,
+    last_active: Option<ActiveSet>,
+    history: Vec<(f64, f64)>,
+    iterations: usize,
+    qp_iterations: u64,
+    have_multipliers: bool,
+    ws: WorkingSet,
+    best: Option<BestPoint>,
+    best_history: Vec<f64>,
+    dual_history: Vec<f64>,
+    ordering: EqualityOrdering,
+}
+
+impl SqpState {
+    /// The iterate where the solve stopped.
+    pub fn x(&self) -> &[f64] {
+        &self.x
+    }
+    /// SQP iterations made so far.
+    pub fn iterations(&self) -> usize {
+        self.iterations
+    }
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -114,6 +160,7 @@ pub enum SqpError {
 }
 
 /// A feasible iterate kept for a near-optimal return.
+#[derive(Clone, Debug)]
 struct BestPoint {
     objective: f64,
     x: Vec<f64>,
@@ -136,11 +183,21 @@ struct Structure {
     /// the solve's wall-clock limit: inner loops (screening rounds, active-set step rounds)
     /// stop at it, so that one iteration cannot run far past `time_limit_s`
     deadline: Option<Instant>,
+    /// set when an inner loop stopped at the deadline: the iteration was cut short
+    cut: std::cell::Cell<bool>,
 }
 
 impl Structure {
     fn past_deadline(&self) -> bool {
         self.deadline.is_some_and(|d| Instant::now() > d)
+    }
+    /// [`Structure::past_deadline`] for an inner loop, which then cuts its iteration short.
+    fn cut_at_deadline(&self) -> bool {
+        let past = self.past_deadline();
+        if past {
+            self.cut.set(true);
+        }
+        past
     }
 }
 
@@ -228,6 +285,7 @@ fn structure<P: Nlp>(p: &P) -> Result<Structure, SqpError> {
         soc_blocks,
         ordering: Default::default(),
         deadline: None,
+        cut: std::cell::Cell::new(false),
     })
 }
 
@@ -457,6 +515,7 @@ pub(crate) fn clip_psd(b: &DMatrix<f64>) -> DMatrix<f64> {
 const SCREEN_RESOLVE_TOL: f64 = 1e-4;
 
 /// Which rows go into the QP.
+#[derive(Clone, Debug)]
 struct WorkingSet {
     include: Vec<bool>,
     bound_lo: Vec<bool>,
@@ -758,7 +817,7 @@ fn solve_qp<P: Nlp>(
         };
         // past the time limit the step goes as it is (the line search judges it on every
         // row; the main loop then stops with the time-limit status)
-        if added && round < settings.max_screen_rounds && !st.past_deadline() {
+        if added && round < settings.max_screen_rounds && !st.cut_at_deadline() {
             // before solving the larger QP again: its solution is likely this one's active set
             // and the rows this step violates, as equalities (a linear solve, checked against
             // every row; see predicted_step)
@@ -805,7 +864,7 @@ fn solve_qp<P: Nlp>(
 
 /// The constraints a QP step held active: inequality rows and bounds whose multiplier exceeds
 /// their linearised slack at the step (an interior-point solution's own classification).
-#[derive(Clone)]
+#[derive(Clone, Debug)]
 struct ActiveSet {
     rows: Vec<bool>,
     lo: Vec<bool>,
@@ -1026,7 +1085,7 @@ fn predicted_step<P: Nlp>(
     let n = st.n;
     let tol = ACTIVE_SET_STEP_TOL.min(10.0 * settings.qp_tol);
     for round in 0..ACTIVE_SET_STEP_ROUNDS {
-        if st.past_deadline() {
+        if st.cut_at_deadline() {
             return None;
         }
         let sol = equality_qp(p, st, &ev.rows, x, hm, active, jac_rows, Some(&ev.gradient))?;
@@ -1163,10 +1222,44 @@ pub fn solve<P: Nlp>(
     z0: Option<&[f64]>,
     settings: &SqpSettings,
 ) -> Result<SqpResult, SqpError> {
+    run(p, x0, z0, None, settings)
+}
+
+/// Goes on with a solve of `p` that stopped at a limit ([`SqpResult::state`]), under
+/// `settings` (whose limits count this call: its time from now, its iterations in all). With
+/// the same settings and no limit in between, it takes the iterations and reaches the point the
+/// solve would have reached without stopping.
+pub fn resume<P: Nlp>(
+    p: &P,
+    state: &SqpState,
+    settings: &SqpSettings,
+) -> Result<SqpResult, SqpError> {
+    let m = p.num_rows();
+    if state.z.len() != m || state.zb.len() != state.x.len() {
+        return Err(SqpError::Problem(format!(
+            "the stopped solve has {} multipliers, the problem {} rows",
+            state.z.len(),
+            m
+        )));
+    }
+    run(p, &state.x, Some(&state.z), Some(state), settings)
+}
+
+fn run<P: Nlp>(
+    p: &P,
+    x0: &[f64],
+    z0: Option<&[f64]>,
+    from: Option<&SqpState>,
+    settings: &SqpSettings,
+) -> Result<SqpResult, SqpError> {
     settings.validate()?;
     let t0 = Instant::now();
     let mut st = structure(p)?;
-    st.deadline = std::time::Duration::try_from_secs_f64(settings.time_limit_s)
+    // the pause, if sooner, is the deadline of the inner loops too
+    let limit = settings
+        .pause_s
+        .map_or(settings.time_limit_s, |p| p.min(settings.time_limit_s));
+    st.deadline = std::time::Duration::try_from_secs_f64(limit)
         .ok()
         .and_then(|d| t0.checked_add(d));
     let st = st;
@@ -1238,8 +1331,63 @@ pub fn solve<P: Nlp>(
     let mut best: Option<BestPoint> = None;
     let mut best_history: Vec<f64> = Vec::new();
     let mut dual_history: Vec<f64> = Vec::new();
+    if let Some(s) = from {
+        zb.copy_from_slice(&s.zb);
+        penalty = s.penalty;
+        prox = s.prox;
+        trust = s.trust.clone();
+        full_steps_in_trust = s.full_steps_in_trust;
+        slow_full_steps = s.slow_full_steps;
+        elastic_run = s.elastic_run;
+        elastic_thetas = s.elastic_thetas.clone();
+        polish_attempts = s.polish_attempts;
+        last_active = s.last_active.clone();
+        history = s.history.clone();
+        iterations = s.iterations;
+        qp_iterations = s.qp_iterations;
+        have_multipliers = s.have_multipliers;
+        ws = s.ws.clone();
+        best = s.best.clone();
+        // (the last entries are this point's, pushed again at the loop's top)
+        best_history = s.best_history.clone();
+        dual_history = s.dual_history.clone();
+        *st.ordering.borrow_mut() = s.ordering.clone();
+    }
     // the soft deadline's test: the start of the iteration that just ended
     let mut iteration_start = t0;
+    // between two iterations, at the loop's top (after this point's entries of the histories,
+    // which a resumed loop pushes again): everything the next iteration depends on
+    macro_rules! capture {
+        () => {{
+            let drop_last = |h: &[f64]| h[..h.len().saturating_sub(1)].to_vec();
+            Box::new(SqpState {
+                x: x.clone(),
+                z: z.clone(),
+                zb: zb.clone(),
+                penalty,
+                prox,
+                trust: trust.clone(),
+                full_steps_in_trust,
+                slow_full_steps,
+                elastic_run,
+                elastic_thetas: elastic_thetas.clone(),
+                polish_attempts,
+                last_active: last_active.clone(),
+                history: history.clone(),
+                iterations,
+                qp_iterations,
+                have_multipliers,
+                ws: ws.clone(),
+                best: best.clone(),
+                best_history: drop_last(&best_history),
+                dual_history: drop_last(&dual_history),
+                ordering: st.ordering.borrow().clone(),
+            })
+        }};
+    }
+    // with a pause: the state before the current iteration, and the one a cut iteration undid
+    let mut snapshot: Option<Box<SqpState>> = None;
+    let mut undone: Option<Box<SqpState>> = None;
     loop {
         let k = kkt(p, &st, &ev, &x, &z, &zb, &mut viol, &mut scratch);
         kres = k.res;
@@ -1289,6 +1437,20 @@ pub fn solve<P: Nlp>(
         }
         if st.past_deadline() {
             status = SqpStatus::TimeLimit;
+            // pausing, an iteration the deadline cut short is undone: the solve stops where
+            // it began, so that a resume takes it again in full
+            if let Some(s) = snapshot.take().filter(|_| st.cut.get()) {
+                x.clone_from(&s.x);
+                z.clone_from(&s.z);
+                zb.clone_from(&s.zb);
+                iterations = s.iterations;
+                qp_iterations = s.qp_iterations;
+                best.clone_from(&s.best);
+                log.pop();
+                p.evaluate(&x, true, &mut ev);
+                kres = kkt(p, &st, &ev, &x, &z, &zb, &mut viol, &mut scratch).res;
+                undone = Some(s);
+            }
             break;
         }
         if let (Some(d), Some(_)) = (settings.deadline_s, &best) {
@@ -1300,6 +1462,10 @@ pub fn solve<P: Nlp>(
                 status = SqpStatus::NearOptimal;
                 break;
             }
+        }
+        if settings.pause_s.is_some() {
+            snapshot = Some(capture!());
+            st.cut.set(false);
         }
         iteration_start = Instant::now();
 
@@ -1936,6 +2102,10 @@ pub fn solve<P: Nlp>(
             eprintln!("  QP failure: {m}");
         }
     }
+    // stopped at a limit, between two iterations (the checks at the loop's top)
+    let state = undone.or_else(|| {
+        matches!(status, SqpStatus::IterationLimit | SqpStatus::TimeLimit).then(|| capture!())
+    });
     // a solve that ran out of iterations, time or line search after passing through feasible
     // points returns the best of them; a near-optimal stop always returns that point (the
     // current iterate may be infeasible)
@@ -1986,5 +2156,6 @@ pub fn solve<P: Nlp>(
         solve_time_s: t0.elapsed().as_secs_f64(),
         qp_message,
         log,
+        state,
     })
 }
