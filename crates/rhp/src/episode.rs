@@ -48,8 +48,9 @@ pub const LOOK_AHEAD_SHARE: f64 = 0.25;
 pub const RESCUE_STEP: &str = "rescue's step 2";
 /// With `rescue`: what the look-ahead two cycles ahead and the rescue it begins leave of a
 /// cycle's time (s): the rescue's solve pauses there (`SqpSettings::pause_s`: between two
-/// iterations, one it cuts short undone), and may run past it by about one QP.
-pub const RESCUE_AHEAD_MARGIN_S: f64 = 0.2;
+/// iterations, one it cuts short undone), and may run past it by about one QP (up to 0.21 s
+/// measured on the CS2 terrains, where a cold n = 3 QP takes 0.2–0.3 s; docs/oracle.md).
+pub const RESCUE_AHEAD_MARGIN_S: f64 = 0.3;
 /// With `rescue`: the least time (s) left in a cycle's budget for it to look two cycles ahead.
 pub const RESCUE_AHEAD_MIN_S: f64 = 0.1;
 
