@@ -276,19 +276,30 @@ pub fn plan_from_x(layout: &Layout, x: &[f64]) -> PlanJson {
     }
 }
 
-/// Solves one cycle problem. `Err` only for bad input; every solver outcome is a result.
-pub fn solve_problem(
-    problem: &CycleProblemJson,
-    opts: &SolveOptions,
-) -> Result<CycleSolution, ProblemError> {
+/// The NLP of a cycle problem under `opts` (the friction rows' screening margin if it has a
+/// warm start), after checking both.
+fn build_nlp(problem: &CycleProblemJson, opts: &SolveOptions) -> Result<CycleNlp, ProblemError> {
     let spec = CycleSpec::from_json(problem)?;
     opts.settings.validate().map_err(|e| ProblemError {
         field: "settings".into(),
         message: e.to_string(),
     })?;
-    let t0 = Instant::now();
     let margin = problem.warm_start.as_ref().map(|_| WARM_FRICTION_MARGIN);
-    let nlp = CycleNlp::with_options(spec, opts.friction, opts.exact_hessian, margin);
+    Ok(CycleNlp::with_options(
+        spec,
+        opts.friction,
+        opts.exact_hessian,
+        margin,
+    ))
+}
+
+/// Solves one cycle problem. `Err` only for bad input; every solver outcome is a result.
+pub fn solve_problem(
+    problem: &CycleProblemJson,
+    opts: &SolveOptions,
+) -> Result<CycleSolution, ProblemError> {
+    let t0 = Instant::now();
+    let nlp = build_nlp(problem, opts)?;
     let (x0, warm) = match &problem.warm_start {
         Some(plan) => (guess_from_plan(&nlp, plan)?, true),
         None => (cold_guess(&nlp), false),
@@ -317,14 +328,8 @@ pub fn resume_problem(
             stopped.status.as_str()
         ))
     })?;
-    let spec = CycleSpec::from_json(problem)?;
-    opts.settings.validate().map_err(|e| ProblemError {
-        field: "settings".into(),
-        message: e.to_string(),
-    })?;
     let t0 = Instant::now();
-    let margin = problem.warm_start.as_ref().map(|_| WARM_FRICTION_MARGIN);
-    let nlp = CycleNlp::with_options(spec, opts.friction, opts.exact_hessian, margin);
+    let nlp = build_nlp(problem, opts)?;
     use lgrhp_sqp::Nlp;
     if state.x().len() != nlp.num_vars() {
         return Err(bad(format!(
