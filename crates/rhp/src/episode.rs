@@ -950,7 +950,11 @@ impl Episode {
             return Ok(None);
         };
         let end = match begun.filter(|(base, _)| *base == fresh.base) {
-            Some((_, RescueEnd::Paused(run))) => {
+            Some((_, RescueEnd::Paused(mut run))) => {
+                // its attempts so far were the last cycle's (and their time)
+                for a in &mut run.attempts {
+                    *a = by_the_last_cycle(a);
+                }
                 self.run_rescue(run, r, deadline, None, "rescue")?
             }
             Some((_, end)) => {
@@ -960,14 +964,7 @@ impl Episode {
                     RescueEnd::Failed(a) => a,
                     RescueEnd::Paused(_) => unreachable!("matched above"),
                 };
-                planned.attempts.extend(done.iter().map(|a| AttemptJson {
-                    start: format!(
-                        "{}, by the last cycle",
-                        a.start.replacen("rescue ahead", "rescue", 1)
-                    ),
-                    solve_ms: 0.0,
-                    ..a.clone()
-                }));
+                planned.attempts.extend(done.iter().map(by_the_last_cycle));
                 match end {
                     RescueEnd::Converged(mut p) => {
                         p.attempts.clear();
@@ -1421,6 +1418,19 @@ impl Episode {
     }
 }
 
+/// A rescue's attempt made ahead by the last cycle, as the cycle it was for lists it: named
+/// `rescue: ..., by the last cycle`, with no time (it is in the last cycle's computation).
+fn by_the_last_cycle(a: &AttemptJson) -> AttemptJson {
+    AttemptJson {
+        start: format!(
+            "{}, by the last cycle",
+            a.start.replacen("rescue ahead", "rescue", 1)
+        ),
+        solve_ms: 0.0,
+        ..a.clone()
+    }
+}
+
 /// Adds a look-ahead's attempts to a cycle's, named `{label}: ...`; one that the last cycle
 /// solved (`known`) or that failed before any solve (an unusable prediction) gets one line
 /// with its status (no time: a known one's is in the last cycle's computation).
@@ -1512,5 +1522,38 @@ mod tests {
         // as if it had not paused: the same iterations in all, the same plan
         assert_eq!(done.result.iterations, whole.result.iterations);
         assert_eq!(done.result.objective, whole.result.objective);
+
+        // the cycle it was for, given it as begun ahead and paused: it resumes it, and lists
+        // the part made ahead without its time
+        let half = std::time::Duration::from_secs_f64(whole.result.solve_ms / 2e3);
+        let run = ep.rescue_run(2, &plan).unwrap();
+        let base = run.base.clone();
+        let Ok(RescueEnd::Paused(p)) =
+            ep.run_rescue(run, 2, None, Some(Instant::now() + half), "rescue ahead")
+        else {
+            panic!("not paused")
+        };
+        ep.rescue_ahead = Some((base, RescueEnd::Paused(p)));
+        let c2 = ep.step().unwrap().expect("cycle 2").clone();
+        let starts: Vec<&str> = c2.attempts.iter().map(|a| a.start.as_str()).collect();
+        let n = starts.len();
+        assert_eq!(
+            starts[n - 2..],
+            [
+                "rescue: long-n2, warm, by the last cycle",
+                "rescue: long-n2, warm, resumed"
+            ],
+            "{starts:?}"
+        );
+        assert_eq!(c2.attempts[n - 2].solve_ms, 0.0);
+        assert_eq!(c2.result.iterations, whole.result.iterations);
+        assert_eq!(c2.result.objective, whole.result.objective);
+        // (its own plan was solved by cycle 1)
+        let solved_here: f64 = c2.attempts.iter().skip(1).map(|a| a.solve_ms).sum();
+        assert!(
+            c2.compute_s * 1e3 >= solved_here,
+            "{} s against {solved_here} ms",
+            c2.compute_s
+        );
     }
 }
