@@ -1393,10 +1393,7 @@ impl Episode {
             failure_status: failed.map(|c| c.result.status.clone()),
             online_cycles: cycles.iter().filter(|c| c.online == Some(true)).count(),
             over_budget_cycles: cycles.iter().filter(|c| c.online == Some(false)).count(),
-            cold_fallbacks: cycles
-                .iter()
-                .filter(|c| c.attempts.len() > 1 && c.converged())
-                .count(),
+            cold_fallbacks: cycles.iter().filter(|c| c.fell_back()).count(),
             check_failures: cycles
                 .iter()
                 .filter(|c| c.check.as_ref().is_some_and(|k| !k.passes))

@@ -251,7 +251,7 @@ pub fn method_metrics(method: &str, records: &[&EpisodeRecord]) -> MethodMetrics
             m.episodes_completed += 1;
         }
         for c in &rec.cycles {
-            if c.converged() && c.attempts.len() > 1 {
+            if c.fell_back() {
                 m.cold_fallbacks += 1;
             }
             if c.result.status == "near_optimal" {

@@ -64,6 +64,22 @@ impl CycleRecord {
     pub fn converged(&self) -> bool {
         self.result.succeeded()
     }
+
+    /// The cycle converged after its first start failed (a cold fallback): more than one of its
+    /// own attempts, not counting LG-RHP's look-aheads and rescues (`look-ahead...`, `rescue:`,
+    /// `rescue ahead:`), which are other problems.
+    pub fn fell_back(&self) -> bool {
+        let own = self
+            .attempts
+            .iter()
+            .filter(|a| {
+                !(a.start.starts_with("look-ahead")
+                    || a.start.starts_with("rescue:")
+                    || a.start.starts_with("rescue ahead:"))
+            })
+            .count();
+        self.converged() && own > 1
+    }
 }
 
 /// Summary of an episode.
@@ -85,7 +101,7 @@ pub struct EpisodeSummary {
     /// Scored cycles within / over their budget.
     pub online_cycles: usize,
     pub over_budget_cycles: usize,
-    /// Cycles whose warm start failed and that a cold start rescued.
+    /// Cycles whose warm start failed and that a cold start rescued ([`CycleRecord::fell_back`]).
     pub cold_fallbacks: usize,
     /// Converged plans the independent checker rejected.
     pub check_failures: usize,

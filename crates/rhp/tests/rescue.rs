@@ -85,6 +85,15 @@ fn the_look_ahead_sees_a_dead_end_and_the_long_horizon_rescues_the_cycle_before_
         .attempts
         .iter()
         .all(|a| !a.start.starts_with("look-ahead")));
+    // a cold fallback is a cycle's own second start, not a look-ahead's or a rescue's: here
+    // no cycle has a warm start that failed (cycle 0 starts cold, the others are solved ahead)
+    let fallbacks = rec
+        .cycles
+        .iter()
+        .filter(|c| c.converged() && c.attempts.iter().skip(1).any(|a| a.start == "cold"))
+        .count();
+    assert_eq!(rec.summary.cold_fallbacks, fallbacks, "{:?}", rec.summary);
+    assert!(rec.cycles.iter().any(|c| c.attempts.len() > 1));
     // the look-aheads and rescues begun ahead take shares of the budget, so a smaller one
     // would change the walk: the budget sweep is marked as a reading of the recorded times
     assert!(lgrhp_rhp::metrics::method_metrics("rescue", &[&rec]).budget_sweep_post_hoc);
