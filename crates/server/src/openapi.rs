@@ -73,7 +73,7 @@ pub fn document() -> Value {
                     "warm_start": {"type": "string", "enum": ["two-back", "shift", "guided", "cold"]},
                     "friction": {"type": "string", "enum": ["pyramid", "cone"]},
                     "preset": {"type": "string", "enum": ["realtime", "offline", "data"]},
-                    "rescue": {"type": "integer", "minimum": 2, "maximum": 4},
+                    "rescue": {"type": "integer", "minimum": 2, "maximum": 4, "description": "LG-RHP: solve each next cycle (and, in the time a cycle leaves, the one after) ahead, and plan a cycle whose next one would fail with the long horizon of this many steps (default none)"},
                     "deadline": {"type": "boolean", "description": "stop a scored cycle's solver at the end of its budget with its best feasible plan (default false)"},
                     "settings": {"description": "solver settings over the preset (fields of SqpSettings, e.g. {\"max_iterations\": 50})", "type": "object"}}},
                 "Episode": {"type": "object", "properties": {
