@@ -208,7 +208,7 @@ function methodName(cfg) {
   if (!cfg) return "";
   const m = cfg.method;
   if (m.kind === "long") return `long, n = ${m.lookahead}`;
-  return `lg-rhp (${m.oracle}${cfg.viability != null ? `, viability ${cfg.viability} s` : ""}${cfg.rescue != null ? `, rescue n = ${cfg.rescue}` : ""})`;
+  return `lg-rhp (${m.oracle}${cfg.viability != null ? `, viability ${cfg.viability} s` : ""}${cfg.rescue != null ? `, rescue n = ${cfg.rescue}` : cfg.rescue_auto ? ", rescue" : ""})`;
 }
 
 // ---------- settings and actions ----------
@@ -222,10 +222,11 @@ function settings() {
   if (s.method === "long") s.lookahead = Number($("lookahead").value);
   else {
     s.oracle = $("oracle").value;
-    if ($("viability").checked) { s.viability = 0.28; s.phase_limits = true; }
-    // the long horizon that rescues a dead end: 3 steps on a large slope (the cycle after a
-    // rescue then follows its second step), 2 elsewhere (docs/oracle.md)
-    if ($("rescue").checked) s.rescue = largeSlope(ui.terrain) ? 3 : 2;
+    // lgrhp's LG-RHP has both on (the server's defaults); unchecked sends them off. The
+    // rescue's horizon is the server's choice by terrain: 3 steps on a large slope (the cycle
+    // after a rescue then follows its second step), 2 elsewhere (docs/oracle.md)
+    if (!$("viability").checked) { s.viability = 0; s.phase_limits = false; }
+    if (!$("rescue").checked) s.rescue = 0;
   }
   if ($("deadline").checked) s.deadline = true;
   return s;
@@ -238,7 +239,7 @@ function showSettings(cfg) {
   if (m.kind === "long") $("lookahead").value = m.lookahead;
   else if ([...$("oracle").options].some((o) => o.value === m.oracle)) $("oracle").value = m.oracle;
   $("viability").checked = cfg.viability != null;
-  $("rescue").checked = cfg.rescue != null;
+  $("rescue").checked = cfg.rescue != null || !!cfg.rescue_auto;
   $("deadline").checked = !!cfg.deadline;
   $("method").onchange();
   $("cycles").value = cfg.cycles;
@@ -355,7 +356,6 @@ function normal(p) {
 }
 function slope(p) { return Math.acos(Math.min(1, Math.abs(normal(p)[2]))); }
 // a patch steeper than 15 degrees: the planner's rule for large-slope terrain
-function largeSlope(t) { return !!t && t.patches.some((p) => slope(p) > 15 * Math.PI / 180); }
 function tiltOf(p) {
   const n = normal(p), e = 1e-9, a = slope(p);
   if (Math.abs(n[0]) < e && Math.abs(n[1]) < e) return ["flat", 0];

@@ -6,7 +6,7 @@ use std::sync::Arc;
 use lgrhp_ocp::robot::{terminal_viability_ok, MAX_TERMINAL_VIABILITY_S};
 use lgrhp_rhp::eval::{run_eval, write_json_compact, EvalJob};
 use lgrhp_rhp::report::{write_report, ReportContext};
-use lgrhp_rhp::{Episode, EpisodeConfig, Method, Predictor, WarmStart};
+use lgrhp_rhp::{Episode, EpisodeConfig, LgRhpVariant, Method, Predictor, WarmStart};
 use lgrhp_terrain::file::{load_terrains, Manifest, TerrainFile};
 
 pub const EPISODE_USAGE: &str = "\
@@ -20,12 +20,18 @@ lgrhp episode --terrain FILE --method long --lookahead N [OPTIONS]
                             averages the predictions of several oracles (an ensemble)
     --slack E               LG-RHP timing slack: durations within (1 +- E) x predicted
                             (default 0.6 on moderate terrain, 0.15 with a patch steeper than 15 deg)
-    --phase-limits          LG-RHP: also keep every phase within the long horizon's limits (double
-                            support 0.05-0.5 s, swing 0.7-1.2 s); the authors dropped them
-    --viability TAU         LG-RHP, beyond the authors: the last knot's CoM moved on by TAU s at
-                            its velocity must also satisfy the CoM kinematic and height limits,
-                            so that the next cycle can start from it (0.28 ~ 1/omega, the
-                            capture-point time constant, measured best; see docs/oracle.md)
+    --authors               LG-RHP as the authors published it: none of the three options below
+                            unless given. Without it, `--method lg-rhp` is lgrhp's LG-RHP: terminal
+                            viability 0.28 s, the phase limits and the rescue (n = 3 on a terrain
+                            with a patch steeper than 15 deg, else 2), each of them beyond the
+                            authors and each measured to help (docs/oracle.md)
+    --phase-limits, --no-phase-limits
+                            LG-RHP: keep every phase within the long horizon's limits (double
+                            support 0.05-0.5 s, swing 0.7-1.2 s), or not (the authors dropped them)
+    --viability TAU         LG-RHP: the last knot's CoM moved on by TAU s at its velocity must also
+                            satisfy the CoM kinematic and height limits, so that the next cycle
+                            can start from it (0.28 ~ 1/omega, the capture-point time constant,
+                            measured best; 0: none)
     --lookahead N           steps per cycle, 1..8 (default 2)
     --cycles C              cycles to plan (default 30; 8 on large-slope terrains)
     --out FILE              write the episode record there
@@ -44,10 +50,10 @@ lgrhp episode --terrain FILE --method long --lookahead N [OPTIONS]
                             fields (docs/solver.md), e.g. {\"max_iterations\": 50}; kept in the
                             record's config. LG-RHP on a patch steeper than 15 deg uses a
                             nonmonotone line search (nonmonotone_window 8) unless this sets one
-    --rescue N              LG-RHP, beyond the authors: solve each next cycle ahead, and where
-                            it fails (a dead end), plan the cycle again with the long horizon
-                            of N steps and execute its first step; with N >= 3 the next
-                            cycle then follows the rescue's second step (docs/oracle.md)
+    --rescue N              LG-RHP: solve each next cycle ahead, and where it fails (a dead end),
+                            plan the cycle again with the long horizon of N steps and execute its
+                            first step; with N >= 3 the next cycle then follows the rescue's second
+                            step (docs/oracle.md); 0: none
     --deadline              beyond the authors: an anytime stop at the budget; a scored cycle's
                             solver still iterating when its budget runs out returns its best
                             feasible point (near_optimal) instead of a better one late
@@ -70,8 +76,8 @@ lgrhp eval --terrains DIR|GLOB|MANIFEST[#split] --method M[,M...] [OPTIONS]
     --out DIR               output directory (default eval-out)
     --title T               report title
     --budget-scale S, --warm W, --no-fallback, --friction F, --preset P, --settings FILE,
-    --phase-limits, --viability TAU, --rescue N, --deadline: as for `episode` (--rescue
-                            applies to lg-rhp)
+    --authors, --phase-limits, --no-phase-limits, --viability TAU, --rescue N, --deadline:
+                            as for `episode` (all but --deadline apply to lg-rhp only)
     --quiet                 no progress bar
 ";
 
@@ -85,12 +91,10 @@ struct Common {
     quiet: bool,
     oracle: Option<String>,
     slack: Option<f64>,
-    phase_limits: bool,
-    viability: Option<f64>,
+    /// `--authors`, `--phase-limits`, `--no-phase-limits`, `--viability`, `--rescue`: which LG-RHP
+    variant: LgRhpVariant,
     /// `--settings FILE`: solver settings over the preset
     settings: Option<serde_json::Map<String, serde_json::Value>>,
-    /// `--rescue N`: LG-RHP looks one cycle ahead and rescues dead ends with long-nN
-    rescue: Option<usize>,
     /// `--deadline`: the anytime stop at the budget
     deadline: bool,
 }
@@ -106,10 +110,8 @@ impl Default for Common {
             quiet: false,
             oracle: None,
             slack: None,
-            phase_limits: false,
-            viability: None,
+            variant: LgRhpVariant::default(),
             settings: None,
-            rescue: None,
             deadline: false,
         }
     }
@@ -150,24 +152,26 @@ fn common_option(args: &[String], i: &mut usize, c: &mut Common) -> Result<bool,
         }
         "--quiet" => c.quiet = true,
         "--oracle" => c.oracle = Some(val(i)?),
-        "--phase-limits" => c.phase_limits = true,
+        "--authors" => c.variant.authors = true,
+        "--phase-limits" => c.variant.phase_limits = Some(true),
+        "--no-phase-limits" => c.variant.phase_limits = Some(false),
         "--deadline" => c.deadline = true,
         "--rescue" => {
             let v = val(i)?;
-            c.rescue = Some(
+            c.variant.rescue = Some(
                 v.parse::<usize>()
-                    .map_err(|_| format!("--rescue: `{v}` is not a number of steps"))?,
+                    .map_err(|_| format!("--rescue: `{v}` is not a number of steps (0: none)"))?,
             );
         }
         "--viability" => {
             let v = val(i)?;
-            c.viability = Some(
+            c.variant.viability = Some(
                 v.parse::<f64>()
                     .ok()
-                    .filter(|&s| terminal_viability_ok(s))
+                    .filter(|&s| s == 0.0 || terminal_viability_ok(s))
                     .ok_or_else(|| {
                         format!(
-                            "--viability: `{v}` is not a time in (0, {MAX_TERMINAL_VIABILITY_S}] s"
+                            "--viability: `{v}` is not a time in (0, {MAX_TERMINAL_VIABILITY_S}] s (0: none)"
                         )
                     })?,
             );
@@ -187,9 +191,7 @@ fn common_option(args: &[String], i: &mut usize, c: &mut Common) -> Result<bool,
 }
 
 fn config(method: Method, cycles: usize, c: &Common) -> EpisodeConfig {
-    // the long horizons plan their own lookahead
-    let rescue = c.rescue.filter(|_| matches!(method, Method::LgRhp { .. }));
-    EpisodeConfig {
+    let mut cfg = EpisodeConfig {
         warm_start: c.warm.unwrap_or_else(|| WarmStart::default_for(&method)),
         method,
         cycles,
@@ -197,12 +199,16 @@ fn config(method: Method, cycles: usize, c: &Common) -> EpisodeConfig {
         cold_fallback: c.fallback,
         friction: c.friction.clone(),
         preset: c.preset.clone(),
-        phase_limits: c.phase_limits,
-        viability: c.viability,
+        phase_limits: false,
+        viability: None,
         settings: c.settings.clone(),
-        rescue,
+        rescue: None,
+        rescue_auto: false,
         deadline: c.deadline,
-    }
+    };
+    // LG-RHP's options (the long horizons plan their own lookahead: theirs stay unset)
+    c.variant.apply(&mut cfg);
+    cfg
 }
 
 /// The shipped default oracle: `$LGRHP_ORACLE_DIR`, else `oracles/default` of this source tree.
@@ -308,7 +314,7 @@ pub fn episode(args: &[String]) -> Result<(), String> {
         }
         Some(m) => return Err(format!("--method: unknown method `{m}` (long or lg-rhp)")),
     };
-    if c.rescue.is_some() && !matches!(method, Method::LgRhp { .. }) {
+    if c.variant.rescue.is_some_and(|k| k > 0) && !matches!(method, Method::LgRhp { .. }) {
         // (eval drops it for its long-horizon methods; one episode says so instead)
         return Err(
             "--rescue: only LG-RHP looks ahead and rescues (method long plans its own horizon)"

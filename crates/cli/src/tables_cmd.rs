@@ -260,6 +260,9 @@ pub fn run(args: &[String]) -> Result<(), String> {
             if let Some(c) = &cycles {
                 a.extend(["--cycles".into(), c.clone()]);
             }
+            // every LG-RHP row starts from the authors' LG-RHP, as published, and names what it
+            // adds (`lgrhp eval`'s default LG-RHP is the viability + phase limits + rescue row)
+            a.push("--authors".into());
             a.extend(extra.iter().cloned());
             eprintln!("tables: {name}: lgrhp eval {}", a.join(" "));
             crate::run_cmd::eval(&a)?;
@@ -376,6 +379,11 @@ fn report(
         s,
         "Held-out test terrains, the paper's budget (motion duration of the previous cycle), cycles 0 and 1 not scored. \
          Each suite's full report (plots, Fig. 5 time bars, per-status failures) is in its directory: [cs1](cs1/report.md), [cs2](cs2/report.md).\n"
+    );
+    let _ = writeln!(
+        s,
+        "The row `lg-rhp` is the authors' LG-RHP as published (`lgrhp eval --method lg-rhp --authors`); the rows `lg-rhp + ...` add lgrhp's options to it. \
+         lgrhp's default LG-RHP (`--method lg-rhp` without `--authors`) is terminal viability 0.28 s + phase limits + rescue, n = 2 on CS1 and n = 3 on CS2.\n"
     );
     if let Some(ms) = get("cs1") {
         let _ = writeln!(s, "## Table I: cycle-wise success, CS1 (moderate slopes)\n");

@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-use serde_json::Value;
+use serde_json::{json, Value};
 
 const BIN: &str = env!("CARGO_BIN_EXE_lgrhp");
 
@@ -304,5 +304,62 @@ fn the_deadline_reaches_the_record_and_a_rescue_of_a_long_horizon_is_refused() {
         err.contains("--rescue") && err.contains("only LG-RHP"),
         "{err}"
     );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// `--method lg-rhp` is lgrhp's LG-RHP (viability 0.28 s, phase limits, the rescue with the
+/// horizon the terrain gives: 2 on the moderate demo); `--authors` the LG-RHP as published,
+/// with what is given on top of it; 0 turns an option off; a bad value is one line.
+#[test]
+fn lg_rhp_is_lgrhps_variant_unless_authors_is_given() {
+    let dir = scratch("variant");
+    let rec = dir.join("rec.json");
+    let moderate = demo("moderate.json");
+    let base = [
+        "episode",
+        "--terrain",
+        &moderate,
+        "--method",
+        "lg-rhp",
+        "--cycles",
+        "1",
+        "--preset",
+        "data",
+        "--quiet",
+        "--out",
+        rec.to_str().unwrap(),
+    ];
+    let cases: [(&[&str], Value); 4] = [
+        (&[], json!([0.28, true, 2])),
+        (&["--authors"], json!([null, null, null])),
+        (
+            &["--authors", "--viability", "0.1", "--phase-limits"],
+            json!([0.1, true, null]),
+        ),
+        (
+            &["--viability", "0", "--no-phase-limits", "--rescue", "0"],
+            json!([null, null, null]),
+        ),
+    ];
+    for (extra, want) in cases {
+        let mut args = base.to_vec();
+        args.extend(extra);
+        let out = run(&args);
+        assert!(out.status.success(), "{extra:?}: {}", text(&out.stderr));
+        let r: Value = serde_json::from_str(&std::fs::read_to_string(&rec).unwrap()).unwrap();
+        let c = &r["config"];
+        assert_eq!(
+            json!([c["viability"], c["phase_limits"], c["rescue"]]),
+            want,
+            "{extra:?}: {c}"
+        );
+    }
+    let mut args = base.to_vec();
+    args.extend(["--viability", "-1"]);
+    let out = run(&args);
+    let err = text(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert_eq!(err.lines().count(), 1, "not one line: {err}");
+    assert!(err.contains("--viability: `-1`"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -65,6 +65,60 @@ pub const LARGE_SLOPE_THRESHOLD: f64 = 0.2618;
 /// chosen on the CS2 training terrains (docs/solver.md, "Known limits"). The long horizons (method long, and LG-RHP's rescues) keep the preset's.
 pub const LG_RHP_WINDOW_LARGE_SLOPE: usize = 8;
 
+/// lgrhp's LG-RHP (the default of `lgrhp episode`/`eval`, the server and the web UI; beyond the
+/// authors): the terminal viability time τ (s), ≈ 1/ω, the capture point's time constant, and
+/// measured best on the CS1/CS2 training terrains (docs/oracle.md).
+pub const DEFAULT_VIABILITY_S: f64 = 0.28;
+
+/// lgrhp's LG-RHP: the rescue's horizon on a terrain ([`EpisodeConfig::rescue_auto`]): 3 steps
+/// if a patch is steeper than 15° (the cycle after a rescue then follows its second step), else 2
+/// (on the CS1 test terrains 3 steps made 5 of 560 scored cycles late, 2 none; docs/oracle.md).
+pub fn default_rescue(t: &Terrain) -> usize {
+    if t.max_slope() > LARGE_SLOPE_THRESHOLD {
+        3
+    } else {
+        2
+    }
+}
+
+/// Which LG-RHP: lgrhp's (the default: terminal viability [`DEFAULT_VIABILITY_S`], the phase
+/// limits, and the look-ahead rescue with the horizon [`default_rescue`] chooses), or the authors'
+/// as published (`authors`: none of the three), with each of the three overridable. Parsed by the
+/// CLI (`--authors`, `--viability TAU|0`, `--phase-limits`/`--no-phase-limits`, `--rescue N|0`)
+/// and the server's episode requests alike; 0 turns that option off.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct LgRhpVariant {
+    /// The authors' LG-RHP: no viability rows, no phase limits, no rescue, unless given below.
+    pub authors: bool,
+    pub phase_limits: Option<bool>,
+    /// τ (s); `Some(0.0)`: none.
+    pub viability: Option<f64>,
+    /// The rescue's horizon; `Some(0)`: none.
+    pub rescue: Option<usize>,
+}
+
+impl LgRhpVariant {
+    /// Sets `config`'s LG-RHP options (an LG-RHP method only: a long horizon's configuration is
+    /// left as it is, so its hash is unchanged).
+    pub fn apply(&self, config: &mut EpisodeConfig) {
+        if !matches!(config.method, Method::LgRhp { .. }) {
+            return;
+        }
+        let ours = !self.authors;
+        config.phase_limits = self.phase_limits.unwrap_or(ours);
+        config.viability = match self.viability {
+            Some(0.0) => None,
+            Some(t) => Some(t),
+            None => ours.then_some(DEFAULT_VIABILITY_S),
+        };
+        (config.rescue, config.rescue_auto) = match self.rescue {
+            Some(0) => (None, false),
+            Some(k) => (Some(k), false),
+            None => (None, ours),
+        };
+    }
+}
+
 /// The paper's slack for a terrain: 0.15 if a patch is steeper than 15°, else 0.6.
 pub fn default_slack(t: &Terrain) -> f64 {
     if t.max_slope() > LARGE_SLOPE_THRESHOLD {
@@ -323,6 +377,11 @@ pub struct EpisodeConfig {
     /// Omitted from the JSON when none.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rescue: Option<usize>,
+    /// LG-RHP with no `rescue` given: the rescue with the horizon [`default_rescue`] chooses for
+    /// the episode's terrain (the episode's own configuration, in its record, then names it in
+    /// `rescue`). Omitted from the JSON when false.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub rescue_auto: bool,
     /// Beyond the authors: an anytime stop at the budget. A scored cycle's solves get the
     /// solver's soft deadline (`SqpSettings::deadline_s`) at the end of the cycle's budget,
     /// counted from the cycle's start (the prediction and earlier attempts included): a solve
@@ -348,6 +407,7 @@ impl EpisodeConfig {
             viability: None,
             settings: None,
             rescue: None,
+            rescue_auto: false,
             deadline: false,
         }
     }
@@ -403,6 +463,9 @@ impl EpisodeConfig {
             if !(slack.is_finite() && *slack > 0.0 && *slack < 1.0) {
                 return bad(format!("slack: {slack} is outside (0, 1)"));
             }
+        }
+        if self.rescue_auto && !matches!(self.method, Method::LgRhp { .. }) {
+            return bad("rescue_auto: only LG-RHP looks ahead and rescues (method long plans its own horizon)".into());
         }
         if let Some(k) = self.rescue {
             if !matches!(self.method, Method::LgRhp { .. }) {
@@ -568,10 +631,14 @@ impl Episode {
                 "method lg-rhp needs an oracle (--oracle MODEL_DIR)".into(),
             ));
         }
-        config.validate()?;
         let terrain = file
             .validate()
             .map_err(|e| EpisodeError::Terrain(e.to_string()))?;
+        let mut config = config;
+        if config.rescue_auto && config.rescue.is_none() {
+            config.rescue = Some(default_rescue(&terrain));
+        }
+        config.validate()?;
         terrain
             .require_patches(start.cycle + config.cycles, config.method.lookahead())
             .map_err(|e| EpisodeError::Terrain(e.to_string()))?;

@@ -29,8 +29,8 @@ pub mod state;
 pub mod svg;
 
 pub use episode::{
-    load_default_oracle, BySlope, Ensemble, Episode, EpisodeConfig, EpisodeError, Method,
-    Predictor, WarmStart, LARGE_SLOPE_ORACLE, LG_RHP_WINDOW_LARGE_SLOPE, MODERATE_COMPANION_ORACLE,
-    RESCUE_STEP,
+    default_rescue, load_default_oracle, BySlope, Ensemble, Episode, EpisodeConfig, EpisodeError,
+    LgRhpVariant, Method, Predictor, WarmStart, DEFAULT_VIABILITY_S, LARGE_SLOPE_ORACLE,
+    LG_RHP_WINDOW_LARGE_SLOPE, MODERATE_COMPANION_ORACLE, RESCUE_STEP,
 };
 pub use record::{CycleRecord, EpisodeRecord};

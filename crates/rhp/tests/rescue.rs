@@ -335,3 +335,87 @@ fn a_rescue_is_only_for_lg_rhp_and_takes_a_long_horizon() {
     }
     assert!(lg_rhp(3, Some(3)).validate().is_ok());
 }
+
+/// lgrhp's LG-RHP is the default variant (`LgRhpVariant::default()`, what `--method lg-rhp`
+/// and the server's requests get): terminal viability 0.28 s, the phase limits and the rescue
+/// whose horizon the episode chooses by terrain (2 steps on moderate terrain, 3 on a slope
+/// steeper than 15°); `authors` is the LG-RHP as published; 0 turns one option off; a long
+/// horizon's configuration is never touched.
+#[test]
+fn lgrhps_lg_rhp_is_the_default_variant_and_its_rescue_horizon_follows_the_terrain() {
+    use lgrhp_rhp::{default_rescue, LgRhpVariant, DEFAULT_VIABILITY_S};
+    let bare = || EpisodeConfig {
+        phase_limits: false,
+        viability: None,
+        rescue: None,
+        ..lg_rhp(3, None)
+    };
+    let with = |v: LgRhpVariant| {
+        let mut c = bare();
+        v.apply(&mut c);
+        (c.viability, c.phase_limits, c.rescue, c.rescue_auto)
+    };
+    assert_eq!(
+        with(LgRhpVariant::default()),
+        (Some(DEFAULT_VIABILITY_S), true, None, true)
+    );
+    let authors = LgRhpVariant {
+        authors: true,
+        ..Default::default()
+    };
+    assert_eq!(with(authors), (None, false, None, false));
+    assert_eq!(
+        with(LgRhpVariant {
+            viability: Some(0.1),
+            rescue: Some(4),
+            ..authors
+        }),
+        (Some(0.1), false, Some(4), false)
+    );
+    assert_eq!(
+        with(LgRhpVariant {
+            viability: Some(0.0),
+            phase_limits: Some(false),
+            rescue: Some(0),
+            ..Default::default()
+        }),
+        (None, false, None, false)
+    );
+    let mut long = EpisodeConfig::long(2, 3);
+    let before = serde_json::to_string(&long).unwrap();
+    LgRhpVariant::default().apply(&mut long);
+    assert_eq!(serde_json::to_string(&long).unwrap(), before);
+
+    // the episode names the horizon it chose in its own configuration (and so in its record)
+    let oracle = load_default_oracle(&repo().join("oracles/default")).unwrap();
+    let mut auto = bare();
+    LgRhpVariant::default().apply(&mut auto);
+    for (path, steps) in [
+        ("terrains/cs1/test/cs1-seed-74.json", 2),
+        ("terrains/cs2/test/cs2-seed-1004.json", 3),
+    ] {
+        let file = TerrainFile::read(&repo().join(path)).unwrap();
+        let terrain = file.validate().unwrap();
+        assert_eq!(default_rescue(&terrain), steps, "{path}");
+        let ep = Episode::with_oracle(file, auto.clone(), Some(oracle.clone())).unwrap();
+        assert_eq!(ep.config().rescue, Some(steps), "{path}");
+        assert!(ep.config().rescue_auto);
+    }
+    // an explicit horizon wins over the choice
+    let mut three = bare();
+    LgRhpVariant {
+        rescue: Some(3),
+        ..Default::default()
+    }
+    .apply(&mut three);
+    let file = TerrainFile::read(&repo().join("terrains/cs1/test/cs1-seed-74.json")).unwrap();
+    let ep = Episode::with_oracle(file, three, Some(oracle)).unwrap();
+    assert_eq!(ep.config().rescue, Some(3));
+    // the automatic rescue is LG-RHP's alone
+    let long_auto = EpisodeConfig {
+        rescue_auto: true,
+        ..EpisodeConfig::long(2, 3)
+    };
+    let e = long_auto.validate().unwrap_err().to_string();
+    assert!(e.contains("only LG-RHP"), "{e}");
+}

@@ -12,7 +12,7 @@ use axum::http::{header, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::Json;
 use lgrhp_ocp::robot::{terminal_viability_ok, MAX_TERMINAL_VIABILITY_S};
-use lgrhp_rhp::{Episode, EpisodeConfig, Method, Predictor, WarmStart};
+use lgrhp_rhp::{Episode, EpisodeConfig, LgRhpVariant, Method, Predictor, WarmStart};
 use lgrhp_terrain::file::TerrainFile;
 use serde::Deserialize;
 use serde_json::{json, Value};
@@ -49,9 +49,13 @@ pub struct EpisodeSpec {
     pub oracle: Option<String>,
     /// LG-RHP's timing slack in (0, 1) (default: the paper's for the terrain).
     pub slack: Option<f64>,
-    /// LG-RHP's terminal viability τ in (0, 0.5] s (beyond the authors; default none).
+    /// LG-RHP as the authors published it: no terminal viability, phase limits or rescue
+    /// unless given below (default false: lgrhp's LG-RHP, with all three).
+    pub authors: Option<bool>,
+    /// LG-RHP's terminal viability τ in (0, 0.5] s, 0 for none (beyond the authors; default
+    /// 0.28, none with `authors`).
     pub viability: Option<f64>,
-    /// LG-RHP: keep the long horizon's phase limits too (default false).
+    /// LG-RHP: keep the long horizon's phase limits too (default true, false with `authors`).
     pub phase_limits: Option<bool>,
     /// Cycles to plan (default 10).
     pub cycles: Option<usize>,
@@ -67,7 +71,8 @@ pub struct EpisodeSpec {
     /// `{"max_iterations": 50}`), checked before the first cycle and kept in the record.
     pub settings: Option<Value>,
     /// LG-RHP: look one cycle ahead and rescue dead ends with the long horizon of this many
-    /// steps (beyond the authors; default none).
+    /// steps, 0 for none (beyond the authors; default 3 on a terrain with a patch steeper than
+    /// 15°, else 2; none with `authors`).
     pub rescue: Option<usize>,
     /// Stop a scored cycle's solver at the end of its budget with its best feasible point
     /// (beyond the authors; default false).
@@ -182,17 +187,10 @@ impl EpisodeSpec {
             cold_fallback: true,
             friction: self.friction.clone().unwrap_or_else(|| "pyramid".into()),
             preset: self.preset.clone().unwrap_or_else(|| "realtime".into()),
-            phase_limits: self.phase_limits.unwrap_or(false),
-            viability: match self.viability {
-                None => None,
-                Some(t) if terminal_viability_ok(t) => Some(t),
-                Some(t) => {
-                    return Err(ApiError::bad_request(format!(
-                        "viability: {t} is not a time in (0, {MAX_TERMINAL_VIABILITY_S}] s"
-                    )))
-                }
-            },
-            rescue: self.rescue,
+            phase_limits: false,
+            viability: None,
+            rescue: None,
+            rescue_auto: false,
             deadline: self.deadline.unwrap_or(false),
             settings: match &self.settings {
                 None => None,
@@ -205,6 +203,26 @@ impl EpisodeSpec {
                 }
             },
         };
+        let mut config = config;
+        if self.rescue.is_some_and(|k| k > 0) && !matches!(config.method, Method::LgRhp { .. }) {
+            return Err(ApiError::bad_request(
+                "rescue: only LG-RHP looks ahead and rescues (method long plans its own horizon)",
+            ));
+        }
+        LgRhpVariant {
+            authors: self.authors.unwrap_or(false),
+            phase_limits: self.phase_limits,
+            viability: match self.viability {
+                Some(t) if !(t == 0.0 || terminal_viability_ok(t)) => {
+                    return Err(ApiError::bad_request(format!(
+                        "viability: {t} is not a time in (0, {MAX_TERMINAL_VIABILITY_S}] s (0: none)"
+                    )))
+                }
+                v => v,
+            },
+            rescue: self.rescue,
+        }
+        .apply(&mut config);
         let episode = Episode::with_oracle(file.clone(), config.clone(), oracle.clone())
             .map_err(|e| ApiError::bad_request(e.to_string()))?;
         Ok(Prepared {

@@ -270,6 +270,16 @@ async fn the_ui_edits_a_patch_and_steps_three_cycles() {
     // open a session on the flat demo terrain with LG-RHP (quick cycles even in debug builds)
     b.eval("(() => { const m = document.getElementById('method'); m.value = 'lg-rhp'; m.onchange(); document.getElementById('preset').value = 'data'; document.getElementById('terrainSel').value = '1'; return true; })()").await;
     b.open_session().await;
+    // lgrhp's LG-RHP by default: both check boxes on, and the session has the server's defaults
+    let cfg = b
+        .eval("(() => ({ boxes: [document.getElementById('viability').checked, document.getElementById('rescue').checked], \
+                 viability: ui.config.viability, phase_limits: ui.config.phase_limits, rescue_auto: ui.config.rescue_auto }))()")
+        .await;
+    assert_eq!(
+        cfg,
+        serde_json::json!({"boxes": [true, true], "viability": 0.28, "phase_limits": true, "rescue_auto": true}),
+        "{cfg}"
+    );
 
     // click patch 4 in the top view, then tilt it by 8 degrees about x
     let at = b

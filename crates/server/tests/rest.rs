@@ -560,6 +560,37 @@ async fn lg_rhp_with_terminal_viability() {
     }
 }
 
+/// `"method": "lg-rhp"` is lgrhp's LG-RHP (terminal viability 0.28 s, the phase limits, the
+/// rescue with the horizon chosen by terrain: 2 on the moderate demo terrain); `"authors": true`
+/// the LG-RHP as published; 0 turns an option off. (Requests that give a long horizon a rescue,
+/// or a bad τ, are 400s: `limits_answer_4xx`.)
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn lg_rhp_defaults_to_lgrhps_variant_and_authors_gives_the_published_one() {
+    let s = memory_state();
+    let cases = [
+        (json!({}), Some(0.28), Some(true), Some(2)),
+        (json!({"authors": true}), None, None, None),
+        (json!({"authors": true, "rescue": 3}), None, None, Some(3)),
+        (json!({"viability": 0, "rescue": 0}), None, Some(true), None),
+    ];
+    for (extra, viability, phase_limits, rescue) in cases {
+        let mut body = json!({"terrain_id": 1, "method": "lg-rhp", "cycles": 1});
+        for (k, v) in extra.as_object().unwrap() {
+            body[k] = v.clone();
+        }
+        let (st, v) = call(&s, "POST", "/api/episodes", Some(body.to_string())).await;
+        assert_eq!(st, StatusCode::ACCEPTED, "{body}: {v}");
+        let v = wait_for(&s, v["id"].as_i64().unwrap(), Duration::from_secs(600)).await;
+        assert_eq!(v["status"], "done", "{body}: {}", v["error"]);
+        let cfg = &v["record"]["config"];
+        assert_eq!(cfg["viability"].as_f64(), viability, "{body}: {cfg}");
+        assert_eq!(cfg["phase_limits"].as_bool(), phase_limits, "{body}: {cfg}");
+        assert_eq!(cfg["rescue"].as_u64(), rescue, "{body}: {cfg}");
+        let lo = &v["record"]["cycles"][0]["problem"]["local_objective"];
+        assert_eq!(lo["terminal_viability"].as_f64(), viability, "{body}: {lo}");
+    }
+}
+
 /// Solver settings over the preset reach the solver and the record: a cap of 2 SQP iterations
 /// stops the cold first cycle (8 iterations unconstrained) at the cap.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
