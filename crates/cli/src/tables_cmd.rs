@@ -11,7 +11,9 @@ lgrhp tables --out DIR [OPTIONS]
     Regenerates the paper's Tables I-VI as DIR/report.md (with plots): `lgrhp eval` of the CS1
     and CS2 test terrains (DIR/cs1, DIR/cs2, each a full evaluation report), the budget sweep,
     Table VI from `lgrhp train incremental` directories, and optionally one oracle for both
-    terrain kinds against the two separate ones (DIR/cs1-both, DIR/cs2-both). A suite whose
+    terrain kinds against the two separate ones (DIR/cs1-both, DIR/cs2-both). The `lg-rhp` rows
+    are lgrhp's LG-RHP (`lgrhp eval --method lg-rhp`); the authors' LG-RHP as published
+    (`--authors`) is evaluated beside it (DIR/cs1-authors, DIR/cs2-authors). A suite whose
     DIR/<suite>/metrics.json exists is reused (delete it, or pass --rerun, to run it again).
 
 OPTIONS:
@@ -27,9 +29,9 @@ OPTIONS:
     --jobs J                  worker threads (default: the machine's cores)
     --limit K                 only the first K terrains of each suite (a quick look)
     --cycles C                cycles per episode (default: each suite's)
-    --viability TAU           also LG-RHP with terminal viability rows (beyond the authors, see
-                              `lgrhp episode --help`), as extra rows of every table
-                              (DIR/cs1-viability, DIR/cs2-viability)
+    --viability TAU           also the authors' LG-RHP with terminal viability rows (beyond the
+                              authors, see `lgrhp episode --help`), as extra rows of every table
+                              (DIR/cs1-viability, DIR/cs2-viability): lgrhp's options one by one
     --phase-limits            with --viability: that LG-RHP keeps the phase limits too
     --rescue N                with --viability: one more LG-RHP variant, that one with the
                               look-ahead and the long-nN rescue of dead ends (`lgrhp episode
@@ -55,6 +57,9 @@ const PAPER_V: [(&str, [f64; 3]); 2] = [
     ("LG-RHP", [76.1, 3.8, 20.1]),
     ("Baseline (2-step PH)", [0.0, 98.4, 1.6]),
 ];
+
+/// The label of the authors' LG-RHP's rows (`--authors`).
+const AUTHORS_ROW: &str = "lg-rhp, as published";
 
 struct Suite {
     name: &'static str,
@@ -159,9 +164,21 @@ pub fn run(args: &[String]) -> Result<(), String> {
                 extra: Vec::new(),
                 rows_of: None,
             });
+            if s.methods.split(',').any(|m| m == "lg-rhp") {
+                // the authors' LG-RHP, as published, beside lgrhp's
+                runs.push(Run {
+                    name: format!("{}-authors", s.name),
+                    manifest: s.manifest.clone(),
+                    methods: "lg-rhp".into(),
+                    oracle: s.oracle.clone(),
+                    extra: vec!["--authors".into()],
+                    rows_of: Some((s.name.to_string(), AUTHORS_ROW.into())),
+                });
+            }
             if let Some(tau) = &viability {
-                let mut extra = vec!["--viability".to_string(), tau.clone()];
-                let mut label = format!("lg-rhp + viability {tau} s");
+                // variants of the authors' LG-RHP, each naming what it adds
+                let mut extra = vec!["--authors".to_string(), "--viability".into(), tau.clone()];
+                let mut label = format!("{AUTHORS_ROW} + viability {tau} s");
                 if phase_limits {
                     extra.push("--phase-limits".into());
                     label.push_str(" + phase limits");
@@ -260,9 +277,6 @@ pub fn run(args: &[String]) -> Result<(), String> {
             if let Some(c) = &cycles {
                 a.extend(["--cycles".into(), c.clone()]);
             }
-            // every LG-RHP row starts from the authors' LG-RHP, as published, and names what it
-            // adds (`lgrhp eval`'s default LG-RHP is the viability + phase limits + rescue row)
-            a.push("--authors".into());
             a.extend(extra.iter().cloned());
             eprintln!("tables: {name}: lgrhp eval {}", a.join(" "));
             crate::run_cmd::eval(&a)?;
@@ -382,8 +396,8 @@ fn report(
     );
     let _ = writeln!(
         s,
-        "The row `lg-rhp` is the authors' LG-RHP as published (`lgrhp eval --method lg-rhp --authors`); the rows `lg-rhp + ...` add lgrhp's options to it. \
-         lgrhp's default LG-RHP (`--method lg-rhp` without `--authors`) is terminal viability 0.28 s + phase limits + rescue, n = 2 on CS1 and n = 3 on CS2.\n"
+        "The rows `lg-rhp` are lgrhp's LG-RHP (`lgrhp eval --method lg-rhp`: the authors' with terminal viability 0.28 s, the phase limits and the look-ahead rescue, n = 2 on CS1 and n = 3 on CS2; docs/oracle.md). \
+         The rows `{AUTHORS_ROW}` are the authors' LG-RHP as the paper describes it (`--method lg-rhp --authors`), and `{AUTHORS_ROW} + ...` add lgrhp's options to it one by one.\n"
     );
     if let Some(ms) = get("cs1") {
         let _ = writeln!(s, "## Table I: cycle-wise success, CS1 (moderate slopes)\n");
@@ -599,7 +613,7 @@ fn report(
     if let Some(b) = both {
         let _ = writeln!(
             s,
-            "\n## One oracle for both terrain kinds ({b}) against the separate ones\n"
+            "\n## One oracle for both terrain kinds ({b}) against the separate ones (lgrhp's LG-RHP)\n"
         );
         let _ = writeln!(
             s,

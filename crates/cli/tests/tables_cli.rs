@@ -100,6 +100,26 @@ fn tables_put_measured_rows_beside_the_papers() {
         lg["online_pct"].as_f64().unwrap()
     );
     assert!(report.contains(&row), "no row `{row}` in\n{report}");
+    // that is lgrhp's LG-RHP; the authors' is beside it, from its own evaluation
+    let rec = first_record(&out.join("cs1/records/lg-rhp"));
+    assert_eq!(rec["config"]["viability"], 0.28);
+    assert_eq!(rec["config"]["rescue"], 2);
+    let a: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("cs1-authors/metrics.json")).unwrap(),
+    )
+    .unwrap();
+    let a = &a.as_array().unwrap()[0];
+    let row = format!(
+        "| lg-rhp, as published | {} | {:.2} | {:.2} |",
+        a["attempted"],
+        a["offline_pct"].as_f64().unwrap(),
+        a["online_pct"].as_f64().unwrap()
+    );
+    assert!(report.contains(&row), "no row `{row}` in\n{report}");
+    let rec = first_record(&out.join("cs1-authors/records/lg-rhp"));
+    for k in ["viability", "phase_limits", "rescue"] {
+        assert!(rec["config"].get(k).is_none(), "{k} in {}", rec["config"]);
+    }
     // the viability variant is extra rows of the same tables, from its own evaluation
     let v: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(out.join("cs1-viability/metrics.json")).unwrap(),
@@ -107,7 +127,7 @@ fn tables_put_measured_rows_beside_the_papers() {
     .unwrap();
     let v = &v.as_array().unwrap()[0];
     let row = format!(
-        "| lg-rhp + viability 0.1 s | {} | {:.2} | {:.2} |",
+        "| lg-rhp, as published + viability 0.1 s | {} | {:.2} | {:.2} |",
         v["attempted"],
         v["offline_pct"].as_f64().unwrap(),
         v["online_pct"].as_f64().unwrap()
@@ -115,6 +135,7 @@ fn tables_put_measured_rows_beside_the_papers() {
     assert!(report.contains(&row), "no row `{row}` in\n{report}");
     let rec = first_record(&out.join("cs1-viability/records/lg-rhp"));
     assert_eq!(rec["config"]["viability"], 0.1);
+    assert!(rec["config"].get("rescue").is_none(), "{}", rec["config"]);
     assert_eq!(
         rec["cycles"][0]["problem"]["local_objective"]["terminal_viability"],
         0.1
@@ -125,7 +146,9 @@ fn tables_put_measured_rows_beside_the_papers() {
         let rec = first_record(&out.join(format!("{suite}-rescue/records/lg-rhp")));
         assert_eq!(rec["config"]["rescue"], k, "{suite}");
         assert!(
-            report.contains(&format!("lg-rhp + viability 0.1 s + rescue n{k}")),
+            report.contains(&format!(
+                "lg-rhp, as published + viability 0.1 s + rescue n{k}"
+            )),
             "{suite}: no rescue n{k} row in\n{report}"
         );
     }
