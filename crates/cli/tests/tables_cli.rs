@@ -37,6 +37,20 @@ fn first_record(dir: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(f).unwrap()).unwrap()
 }
 
+/// The start of the Table I row, under `label`, of the one method evaluated in `out/dir`.
+fn variant_row(out: &Path, dir: &str, label: &str) -> String {
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join(dir).join("metrics.json")).unwrap())
+            .unwrap();
+    let m = &m.as_array().unwrap()[0];
+    format!(
+        "| {label} | {} | {:.2} | {:.2} |",
+        m["attempted"],
+        m["offline_pct"].as_f64().unwrap(),
+        m["online_pct"].as_f64().unwrap()
+    )
+}
+
 #[test]
 fn tables_put_measured_rows_beside_the_papers() {
     let out = std::env::temp_dir().join(format!("lgrhp_tables_{}", std::process::id()));
@@ -104,33 +118,17 @@ fn tables_put_measured_rows_beside_the_papers() {
     let rec = first_record(&out.join("cs1/records/lg-rhp"));
     assert_eq!(rec["config"]["viability"], 0.28);
     assert_eq!(rec["config"]["rescue"], 2);
-    let a: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(out.join("cs1-authors/metrics.json")).unwrap(),
-    )
-    .unwrap();
-    let a = &a.as_array().unwrap()[0];
-    let row = format!(
-        "| lg-rhp, as published | {} | {:.2} | {:.2} |",
-        a["attempted"],
-        a["offline_pct"].as_f64().unwrap(),
-        a["online_pct"].as_f64().unwrap()
-    );
+    let row = variant_row(&out, "cs1-authors", "lg-rhp, as published");
     assert!(report.contains(&row), "no row `{row}` in\n{report}");
     let rec = first_record(&out.join("cs1-authors/records/lg-rhp"));
     for k in ["viability", "phase_limits", "rescue"] {
         assert!(rec["config"].get(k).is_none(), "{k} in {}", rec["config"]);
     }
     // the viability variant is extra rows of the same tables, from its own evaluation
-    let v: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(out.join("cs1-viability/metrics.json")).unwrap(),
-    )
-    .unwrap();
-    let v = &v.as_array().unwrap()[0];
-    let row = format!(
-        "| lg-rhp, as published + viability 0.1 s | {} | {:.2} | {:.2} |",
-        v["attempted"],
-        v["offline_pct"].as_f64().unwrap(),
-        v["online_pct"].as_f64().unwrap()
+    let row = variant_row(
+        &out,
+        "cs1-viability",
+        "lg-rhp, as published + viability 0.1 s",
     );
     assert!(report.contains(&row), "no row `{row}` in\n{report}");
     let rec = first_record(&out.join("cs1-viability/records/lg-rhp"));
