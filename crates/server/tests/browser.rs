@@ -350,8 +350,9 @@ async fn the_ui_edits_a_patch_and_steps_three_cycles() {
     let _ = std::fs::remove_dir_all(&profile);
 }
 
-/// The picture of the README and docs/server.md: the large-slope demo walked by LG-RHP with the
-/// shipped oracle, viability and phase limits, all 8 cycles in one Run, in a release build.
+/// The picture of the README and docs/server.md: the large-slope demo walked by lgrhp's LG-RHP
+/// (the default: shipped oracle, viability and phase limits, look-ahead rescue), all 8 cycles in
+/// one Run, in a release build.
 /// Not part of the test run (it takes a minute and only makes the picture); checks that the walk
 /// got over the slope before writing it.
 ///
