@@ -663,6 +663,7 @@ function refreshAll() {
 
 // ---------- start ----------
 bind();
+$("method").onchange(); // LG-RHP's fields for the default method
 refreshAll();
 loadHealth().catch(() => {});
 loadTerrains().catch(() => {});

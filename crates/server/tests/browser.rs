@@ -267,8 +267,19 @@ async fn the_ui_edits_a_patch_and_steps_three_cycles() {
         return;
     };
 
-    // open a session on the flat demo terrain with LG-RHP (quick cycles even in debug builds)
-    b.eval("(() => { const m = document.getElementById('method'); m.value = 'lg-rhp'; m.onchange(); document.getElementById('preset').value = 'data'; document.getElementById('terrainSel').value = '1'; return true; })()").await;
+    // LG-RHP is the UI's default method, with its fields shown and the long horizon's hidden
+    let shown = b
+        .eval("(() => [document.getElementById('method').value, !document.getElementById('orWrap').hidden, \
+                 !document.getElementById('viaWrap').hidden, !document.getElementById('rescueWrap').hidden, \
+                 document.getElementById('laWrap').hidden])()")
+        .await;
+    assert_eq!(
+        shown,
+        serde_json::json!(["lg-rhp", true, true, true, true]),
+        "{shown}"
+    );
+    // open a session on the flat demo terrain with it (quick cycles even in debug builds)
+    b.eval("(() => { document.getElementById('preset').value = 'data'; document.getElementById('terrainSel').value = '1'; return true; })()").await;
     b.open_session().await;
     // lgrhp's LG-RHP by default: both check boxes on, and the session has the server's defaults
     let cfg = b
