@@ -20,11 +20,12 @@ lgrhp episode --terrain FILE --method long --lookahead N [OPTIONS]
                             averages the predictions of several oracles (an ensemble)
     --slack E               LG-RHP timing slack: durations within (1 +- E) x predicted
                             (default 0.6 on moderate terrain, 0.15 with a patch steeper than 15 deg)
-    --authors               LG-RHP as the authors published it: none of the three options below
-                            unless given. Without it, `--method lg-rhp` is lgrhp's LG-RHP: terminal
-                            viability 0.28 s, the phase limits and the rescue (n = 3 on a terrain
-                            with a patch steeper than 15 deg, else 2), each of them beyond the
-                            authors and each measured to help (docs/oracle.md)
+    --authors               LG-RHP as the authors published it: none of --phase-limits,
+                            --viability and --rescue unless given. Without it, `--method
+                            lg-rhp` is lgrhp's LG-RHP: terminal viability 0.28 s, the phase
+                            limits and the rescue (n = 3 on a terrain with a patch steeper than
+                            15 deg, else 2), each beyond the authors and each measured to help
+                            (docs/oracle.md)
     --phase-limits, --no-phase-limits
                             LG-RHP: keep every phase within the long horizon's limits (double
                             support 0.05-0.5 s, swing 0.7-1.2 s), or not (the authors dropped them)
