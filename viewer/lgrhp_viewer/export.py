@@ -2,9 +2,13 @@
 file (:func:`lgrhp_viewer.terrain_mesh.export_terrain_mesh`) and PNG snapshots taken with headless
 Chromium over the DevTools protocol.
 
-Chromium is started as the notes of this machine say works for viser (software WebGL):
-``--headless --disable-gpu --no-sandbox`` and friends, a fresh profile, ``--remote-debugging-port=0``
-(the DevTools URL is read from its stderr). ``LGRHP_CHROMIUM`` names another binary.
+Chromium is started headless with software WebGL (SwiftShader through ANGLE): since Chromium 137
+WebGL no longer falls back to SwiftShader by itself, and with ``--disable-gpu`` alone some builds
+(Debian's 148) give no WebGL context at all, so the flags ask for it explicitly
+(``--use-angle=swiftshader --enable-unsafe-swiftshader``). A fresh profile, no background
+networking, ``--remote-debugging-port=0`` (the DevTools URL is read from its stderr).
+``LGRHP_CHROMIUM`` names another binary. :meth:`Chromium.webgl` probes the page's WebGL before a
+render is awaited, so a browser without it fails at once with a message saying so.
 """
 
 from __future__ import annotations
@@ -25,6 +29,10 @@ from typing import Callable
 
 CHROMIUM_FLAGS = [
     "--headless",
+    # software WebGL: SwiftShader through ANGLE, asked for explicitly (no automatic fallback since
+    # Chromium 137); no GPU process of its own
+    "--use-angle=swiftshader",
+    "--enable-unsafe-swiftshader",
     "--disable-gpu",
     "--no-sandbox",
     "--disable-quic",
@@ -40,6 +48,21 @@ CHROMIUM_FLAGS = [
 
 class ExportError(RuntimeError):
     """An export that could not be made (no Chromium, a page that never rendered, ...)."""
+
+
+class NoWebGLError(ExportError):
+    """The browser gives the page no WebGL context: viser cannot draw anything."""
+
+
+# what the page's WebGL is: null without one, else the version and the renderer's name
+WEBGL_PROBE = """(() => {
+  const c = document.createElement('canvas');
+  const gl = c.getContext('webgl2') || c.getContext('webgl');
+  if (!gl) return null;
+  const dbg = gl.getExtension('WEBGL_debug_renderer_info');
+  const renderer = dbg ? gl.getParameter(dbg.UNMASKED_RENDERER_WEBGL) : gl.getParameter(gl.RENDERER);
+  return {version: gl.getParameter(gl.VERSION), renderer: String(renderer)};
+})()"""
 
 
 def export_html(viewer, path: str | Path) -> Path:
@@ -67,14 +90,17 @@ def find_chromium() -> str | None:
 class Chromium:
     """A headless Chromium driven over the DevTools protocol (one page)."""
 
-    def __init__(self, binary: str | None = None, width: int = 1400, height: int = 900):
+    def __init__(
+        self, binary: str | None = None, width: int = 1400, height: int = 900, extra_flags: tuple[str, ...] = ()
+    ):
         self.binary = binary or find_chromium()
         if self.binary is None:
             raise ExportError("no Chromium found (apt-get install chromium, or set LGRHP_CHROMIUM)")
         self.width, self.height = width, height
+        self.flags = [*CHROMIUM_FLAGS, *extra_flags]
         self._profile = tempfile.TemporaryDirectory(prefix="lgrhp-chromium-", ignore_cleanup_errors=True)
         self.proc = subprocess.Popen(
-            [self.binary, *CHROMIUM_FLAGS, f"--window-size={width},{height}", f"--user-data-dir={self._profile.name}", "about:blank"],
+            [self.binary, *self.flags, f"--window-size={width},{height}", f"--user-data-dir={self._profile.name}", "about:blank"],
             stdout=subprocess.DEVNULL,
             stderr=subprocess.PIPE,
             text=True,
@@ -145,6 +171,19 @@ class Chromium:
     def evaluate(self, expression: str):
         r = self._call_sync(self._cmd("Runtime.evaluate", {"expression": expression, "returnByValue": True}))
         return r.get("result", {}).get("value")
+
+    def webgl(self) -> dict:
+        """The WebGL context a page gets (``version``, ``renderer``), probed on ``about:blank``
+        before anything is loaded; :class:`NoWebGLError`, naming the binary, its version and its
+        flags, when there is none (viser would show "WebGL unavailable" and draw nothing)."""
+        info = self.evaluate(WEBGL_PROBE)
+        if not info:
+            version = self.evaluate("navigator.userAgent") or "?"
+            raise NoWebGLError(
+                f"{self.binary} gives pages no WebGL context ({version}; flags: {' '.join(self.flags)}); "
+                "viser cannot draw. Set LGRHP_CHROMIUM to a Chromium with software WebGL (SwiftShader)."
+            )
+        return info
 
     def dismiss_notifications(self) -> None:
         """Close viser's toasts (e.g. "Software WebGL rendering detected") so they do not cover the view."""
@@ -233,6 +272,7 @@ def capture_png(
     own = chromium is None
     br = chromium or Chromium(width=width, height=height)
     try:
+        br.webgl()  # no WebGL: say so now rather than wait out the timeout
         br.navigate(url)
         deadline = time.monotonic() + timeout
         prev: bytes | None = None

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from lgrhp_viewer.__main__ import free_port
-from lgrhp_viewer.export import Chromium, capture_png, drawn_fraction, find_chromium
+from lgrhp_viewer.export import Chromium, NoWebGLError, capture_png, drawn_fraction, find_chromium
 from lgrhp_viewer.record import load_record
 
 
@@ -42,6 +42,26 @@ def stable_shot(br: Chromium, tries: int = 60) -> bytes:
     raise AssertionError("the page never settled")
 
 
+def test_chromium_gives_webgl():
+    """The flags the viewer starts Chromium with give pages a WebGL context (SwiftShader): without
+    one viser draws nothing and every render below would only time out."""
+    need_chromium()
+    with Chromium(width=320, height=240) as br:
+        info = br.webgl()
+        version = br.evaluate("navigator.userAgent")
+    assert "WebGL" in info["version"], info
+    assert info["renderer"].strip(), info
+    print(f"{version}: {info['version']}, {info['renderer']}")
+
+
+def test_no_webgl_is_a_clear_error():
+    """A browser that gives no WebGL fails the probe at once, naming the binary and its flags."""
+    need_chromium()
+    with Chromium(width=320, height=240, extra_flags=("--disable-3d-apis",)) as br:
+        with pytest.raises(NoWebGLError, match="no WebGL context.*--disable-3d-apis"):
+            br.webgl()
+
+
 @pytest.fixture(scope="module")
 def live_viewer(talos, record_lg):
     import viser
@@ -65,6 +85,7 @@ def test_robot_and_terrain_drawn(live_viewer, out_dir, tmp_path):
     need_chromium()
     v, url = live_viewer
     with Chromium(width=1400, height=900) as br:
+        br.webgl()
         br.navigate(url)
         full = stable_shot(br)
         (out_dir / "viewer-replay.png").write_bytes(full)

@@ -51,7 +51,15 @@ impl Browser {
             .args([
                 "--headless=new",
                 "--no-sandbox",
+                // the viewer's flags (viewer/lgrhp_viewer/export.py): software WebGL asked for
+                // explicitly, no GPU process, no background networking on a closed network
+                "--use-angle=swiftshader",
+                "--enable-unsafe-swiftshader",
                 "--disable-gpu",
+                "--disable-quic",
+                "--disable-background-networking",
+                "--disable-component-update",
+                "--disable-sync",
                 "--no-first-run",
                 "--hide-scrollbars",
                 "--remote-debugging-port=0",
