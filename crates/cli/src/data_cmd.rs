@@ -3,9 +3,9 @@
 use std::path::{Path, PathBuf};
 
 use lgrhp_oracle::Dataset;
+use lgrhp_rhp::dataset::ground_truth_config;
 use lgrhp_rhp::dataset::{collect_parts, run_dataset, DatasetJob, Part};
 use lgrhp_rhp::eval::write_json;
-use lgrhp_rhp::{EpisodeConfig, Method};
 use lgrhp_terrain::file::TerrainFile;
 use lgrhp_terrain::suite::{generate_file_with_draw, GeneratorKind, Manifest, Split};
 
@@ -182,9 +182,7 @@ fn generate(args: &[String]) -> Result<(), String> {
             )
         }
     };
-    let mut config = EpisodeConfig::long(lookahead, cycles.unwrap_or(default_cycles));
-    config.method = Method::Long { lookahead };
-    config.preset = "data".into();
+    let config = ground_truth_config(lookahead, cycles.unwrap_or(default_cycles));
     let job = DatasetJob {
         terrains,
         config: config.clone(),

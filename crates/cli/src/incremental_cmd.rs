@@ -259,8 +259,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
     let seed_of: BTreeMap<String, u64> =
         terrains.iter().map(|(s, t)| (t.name.clone(), *s)).collect();
     let (initial, mut sources) = load_datasets(&o.data)?;
-    let mut recovery_config = EpisodeConfig::long(4, recovery_cycles);
-    recovery_config.preset = "data".into();
+    let recovery_config = lgrhp_rhp::dataset::ground_truth_config(4, recovery_cycles);
     std::fs::create_dir_all(&o.out).map_err(|e| format!("{}: {e}", o.out.display()))?;
     eprintln!(
         "train incremental: {} training terrains of {source} with ground truth, {} initial points, {} iterations",

@@ -8,6 +8,7 @@ use lgrhp_ocp::io::CycleProblemJson;
 use lgrhp_ocp::{solve_problem, FrictionModel, SolveOptions};
 use lgrhp_sqp::SqpSettings;
 
+mod bench_cmd;
 mod data_cmd;
 mod incremental_cmd;
 mod run_cmd;
@@ -35,6 +36,8 @@ USAGE:
     lgrhp train incremental --data DIR... --terrains MANIFEST --out DIR
                                             incremental training, Table VI (lgrhp train incremental --help)
     lgrhp tables --out DIR                  the paper's Tables I-VI in one report (lgrhp tables --help)
+    lgrhp bench ground-truth [--cs1 N] [--cs2 N] [--out DIR]
+                                            what the data generator's n = 4 cycles cost (lgrhp bench --help)
     lgrhp serve [--addr 127.0.0.1:8080] [--db FILE]
                                             the interactive planner: web UI, REST, WebSocket (lgrhp serve --help)
 
@@ -293,6 +296,11 @@ fn main() -> ExitCode {
         },
         Some("tables") => match tables_cmd::run(&args[1..]) {
             Ok(()) => ExitCode::SUCCESS,
+            Err(e) => fail(e),
+        },
+        Some("bench") => match bench_cmd::run(&args[1..]) {
+            Ok(true) => ExitCode::SUCCESS,
+            Ok(false) => ExitCode::from(1),
             Err(e) => fail(e),
         },
         Some("serve") => match serve_cmd::run(&args[1..]) {

@@ -10,8 +10,9 @@
 //! in the seed-sorted list is ≡ i mod N) writes exactly the parts a single run would: merging
 //! the parts of N shards in seed order gives the single run's data set, value for value.
 //!
-//! The solver runs with the `data` preset: the real-time settings without a wall-clock limit,
-//! so that the rollouts (and hence the data) do not depend on the machine's speed or load.
+//! The solver runs with the `data` preset (the real-time settings without a wall-clock limit,
+//! so that the rollouts, and hence the data, do not depend on the machine's speed or load) and
+//! a nonmonotone line search ([`ground_truth_config`]).
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -26,6 +27,28 @@ use crate::features::{features, targets, INPUT_DIM, OUTPUT_DIM};
 use crate::progress::Progress;
 use crate::record::EpisodeRecord;
 use crate::state::RobotState;
+
+/// The nonmonotone line-search window of the ground truth (the `data` preset has 1): with a
+/// monotone merit the n = 4 rollouts' solves stalled near feasibility, 11 % of the ground-truth
+/// bench's cycles ending `near_optimal` after up to 100 iterations; with 8 none did, the same
+/// episodes completed and the bench ran twice as fast (chosen on the bench's training
+/// terrains; docs/solver.md, "Ground-truth bench").
+pub const GROUND_TRUTH_WINDOW: usize = 8;
+
+/// The episode configuration `lgrhp dataset generate` rolls out: long n-step, warm-started from
+/// two cycles back, cold fallback, the `data` preset (no practical wall-clock limit) with the
+/// nonmonotone line search of [`GROUND_TRUTH_WINDOW`].
+pub fn ground_truth_config(lookahead: usize, cycles: usize) -> EpisodeConfig {
+    let mut config = EpisodeConfig::long(lookahead, cycles);
+    config.preset = "data".into();
+    let mut settings = serde_json::Map::new();
+    settings.insert(
+        "nonmonotone_window".into(),
+        serde_json::json!(GROUND_TRUTH_WINDOW),
+    );
+    config.settings = Some(settings);
+    config
+}
 
 /// One terrain's contribution.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -79,7 +102,7 @@ pub fn record_states(rec: &EpisodeRecord) -> Result<Vec<RobotState>, String> {
 pub struct DatasetJob {
     /// (seed, terrain), training terrains only.
     pub terrains: Vec<(u64, TerrainFile)>,
-    /// The ground-truth episode configuration (`EpisodeConfig::long(4, 30)` with the `data` preset).
+    /// The ground-truth episode configuration ([`ground_truth_config`]`(4, 30)`).
     pub config: EpisodeConfig,
     pub jobs: usize,
     /// `DIR/parts/` receives one file per terrain.

@@ -412,7 +412,7 @@ impl EpisodeConfig {
         }
     }
 
-    fn solve_options(&self) -> Result<SolveOptions, EpisodeError> {
+    pub(crate) fn solve_options(&self) -> Result<SolveOptions, EpisodeError> {
         let friction = FrictionModel::from_str(&self.friction)
             .map_err(|e| EpisodeError::Config(format!("friction: {e}")))?;
         let settings = SqpSettings::preset(&self.preset).ok_or_else(|| {

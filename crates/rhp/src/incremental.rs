@@ -214,7 +214,7 @@ pub struct RecoveryJob<'a> {
     pub states: &'a [UnseenState],
     /// The ground-truth part of each terrain seed.
     pub gt: &'a std::collections::BTreeMap<u64, Part>,
-    /// The recovery planner (`EpisodeConfig::long(4, 10)` with the `data` preset).
+    /// The recovery planner (`dataset::ground_truth_config(4, 10)`).
     pub config: EpisodeConfig,
     pub threshold: f64,
     /// Stop each recovery where it rejoins the ground truth (see [`recover`]).

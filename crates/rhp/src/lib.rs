@@ -16,6 +16,7 @@
 //! - [`metrics`]: the paper's cycle-wise and episodic statistics (Tables I–V) from records;
 //! - [`eval`]: many episodes in parallel, several methods on the same terrains;
 //! - [`report`]: the Markdown report and the SVG plots.
+pub mod bench;
 pub mod dataset;
 pub mod episode;
 pub mod eval;
