@@ -22,8 +22,9 @@ lgrhp: online multi-contact receding-horizon planning for Talos
 
 USAGE:
     lgrhp solve PROBLEM.json [OPTIONS]      solve one planning cycle ('-' reads stdin)
-    lgrhp check PROBLEM.json RESULT.json [--tol 1e-6]
-                                            check a plan against its problem (exit 1 if violated)
+    lgrhp check PROBLEM.json RESULT.json [--tol 1e-6] [--friction M]
+                                            check a plan against its problem (exit 1 if violated), with
+                                            the friction model of the result's solver.friction unless given
     lgrhp episode --terrain FILE --lookahead N [--out FILE] ...
                                             one receding-horizon walk (lgrhp episode --help)
     lgrhp eval --terrains DIR|GLOB|MANIFEST --method long:N,... [--out DIR] ...
@@ -42,7 +43,10 @@ USAGE:
                                             the interactive planner: web UI, REST, WebSocket (lgrhp serve --help)
 
 SOLVE OPTIONS:
-    --friction pyramid|cone   friction model (default pyramid, the authors'; cone is exact)
+    --friction pyramid|inscribed|cone
+                              friction model (default pyramid: the authors' outer pyramid;
+                              inscribed: the pyramid inside the cone, mu/sqrt(2) per axis;
+                              cone: the exact cone)
     --preset realtime|offline|data
                               solver preset (default realtime; data: no wall-clock limit)
     --settings FILE           solver settings JSON (fields of SqpSettings; missing ones default)
@@ -86,6 +90,7 @@ fn parse_json<T: serde::de::DeserializeOwned>(path: &str, text: &str) -> Result<
 fn cmd_check(args: &[String]) -> ExitCode {
     let mut files = Vec::new();
     let mut tol = 1e-6;
+    let mut friction: Option<FrictionModel> = None;
     let mut i = 0;
     while i < args.len() {
         match args[i].as_str() {
@@ -95,6 +100,14 @@ fn cmd_check(args: &[String]) -> ExitCode {
                     i += 1;
                 }
                 _ => return fail("--tol needs a finite non-negative number"),
+            },
+            "--friction" => match args.get(i + 1).map(|v| v.parse::<FrictionModel>()) {
+                Some(Ok(f)) => {
+                    friction = Some(f);
+                    i += 1;
+                }
+                Some(Err(e)) => return fail(format!("--friction: {e}")),
+                None => return fail("--friction needs a value"),
             },
             s if s.starts_with("--") => return fail(format!("unknown option {s}")),
             s => files.push(s.to_string()),
@@ -120,7 +133,20 @@ fn cmd_check(args: &[String]) -> ExitCode {
             Some(Err(e)) => return fail(format!("{}: plan: {e}", files[1])),
             None => return fail(format!("{}: no \"plan\" field", files[1])),
         };
-    match lgrhp_ocp::check::check_plan(&problem, &plan) {
+    // the friction model the plan was made with (the result's `solver.friction`), unless given
+    let friction = match friction {
+        Some(f) => f,
+        None => match result
+            .pointer("/solver/friction")
+            .and_then(|v| v.as_str())
+            .map(str::parse::<FrictionModel>)
+        {
+            Some(Ok(f)) => f,
+            Some(Err(e)) => return fail(format!("{}: solver.friction: {e}", files[1])),
+            None => FrictionModel::Pyramid,
+        },
+    };
+    match lgrhp_ocp::check::check_plan_with(&problem, &plan, friction) {
         Ok(report) => {
             print!("{}", lgrhp_ocp::check::format_report(&report));
             if report.passes(tol) {

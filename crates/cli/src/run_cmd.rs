@@ -44,7 +44,8 @@ lgrhp episode --terrain FILE --method long --lookahead N [OPTIONS]
                             predicted landing and durations; shift (n >= 2) advances cycle
                             r-1's plan; cold starts from the deterministic guess
     --no-fallback           no cold re-solve when a warm-started cycle fails
-    --friction pyramid|cone friction model (default pyramid)
+    --friction pyramid|inscribed|cone
+                            friction model (default pyramid, the authors' outer one)
     --preset realtime|offline|data
                             solver preset (default realtime)
     --settings FILE         solver settings over the preset: a JSON object of SqpSettings

@@ -43,6 +43,7 @@ use crate::robot::{
     DS_DURATION, FORCE_MAX, GOAL_WEIGHT, GRAVITY, KNOTS_PER_PHASE, LDOT_MAX,
     LOCAL_OBJECTIVE_WEIGHT, L_MAX, MASS, MU, SS_DURATION, TS_MAX_LEVEL1,
 };
+use crate::spec::FrictionModel;
 
 /// The constraint families, named as in `check_plan.py` (alphabetical order, as it prints them).
 pub const FAMILIES: [&str; 13] = [
@@ -306,12 +307,33 @@ fn check_finite(problem: &CycleProblemJson, plan: &PlanJson) -> Result<(), Check
     Ok(())
 }
 
+/// How far a corner force (tangential components `ft`, `fb`, normal `fnorm`) is outside the
+/// friction model (≤ 0 inside; in N).
+fn friction_violation(friction: FrictionModel, ft: f64, fb: f64, fnorm: f64) -> f64 {
+    let tangential = match friction.pyramid_mu(MU) {
+        Some(mu) => (ft.abs() - mu * fnorm).max(fb.abs() - mu * fnorm),
+        None => ft.hypot(fb) - MU * fnorm,
+    };
+    tangential.max(-fnorm)
+}
+
 /// Where a foot bears force: contact point and index of its patch.
 type Contact = (Vector3<f64>, usize);
 
-/// Checks `plan` against `problem`: the worst violation of every constraint family and the objective
-/// recomputed with the formulation's weights. Errors only for a malformed plan or problem.
+/// Checks `plan` against `problem` with the authors' friction pyramid (which the plans of every
+/// friction model satisfy): [`check_plan_with`] for the plan's own model.
 pub fn check_plan(problem: &CycleProblemJson, plan: &PlanJson) -> Result<CheckReport, CheckError> {
+    check_plan_with(problem, plan, FrictionModel::Pyramid)
+}
+
+/// Checks `plan` against `problem` with the friction model it was planned with: the worst
+/// violation of every constraint family and the objective recomputed with the formulation's
+/// weights. Errors only for a malformed plan or problem.
+pub fn check_plan_with(
+    problem: &CycleProblemJson,
+    plan: &PlanJson,
+    friction: FrictionModel,
+) -> Result<CheckReport, CheckError> {
     let n = problem.horizon.len();
     if n == 0 {
         return Err(CheckError::EmptyHorizon);
@@ -505,11 +527,7 @@ pub fn check_plan(problem: &CycleProblemJson, plan: &PlanJson) -> Result<CheckRe
                         let fnorm = f.dot(&nn);
                         t.note(
                             "friction_cone",
-                            max_of([
-                                -fnorm,
-                                f.dot(&tx).abs() - MU * fnorm,
-                                f.dot(&ty).abs() - MU * fnorm,
-                            ]),
+                            friction_violation(friction, f.dot(&tx), f.dot(&ty), fnorm),
                             || format!("k{k} {foot} {name}"),
                         );
                         t.note("force_bounds", max_abs(&f) - FORCE_MAX, || {

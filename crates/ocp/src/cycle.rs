@@ -543,8 +543,8 @@ impl CycleNlp {
                 // friction and force bounds per contact
                 for (ct, (f, rot, _, fw)) in kn.contacts.iter().zip(forces.iter()) {
                     let foot = ct.foot.name();
-                    match self.friction {
-                        FrictionModel::Pyramid => {
+                    match self.friction.pyramid_mu(MU) {
+                        Some(mu) => {
                             let r = rows.block(
                                 &format!("friction_{foot}"),
                                 &tag,
@@ -556,7 +556,7 @@ impl CycleNlp {
                                 let o = f + 3 * i;
                                 let (ft, fb, fn_) = (x[o], x[o + 1], x[o + 2]);
                                 let vals =
-                                    [MU * fn_ - ft, MU * fn_ + ft, MU * fn_ - fb, MU * fn_ + fb];
+                                    [mu * fn_ - ft, mu * fn_ + ft, mu * fn_ - fb, mu * fn_ + fb];
                                 let coef = [(-1.0, 0.0), (1.0, 0.0), (0.0, -1.0), (0.0, 1.0)];
                                 for q in 0..4 {
                                     let row = r + 4 * i + q;
@@ -567,11 +567,11 @@ impl CycleNlp {
                                     if coef[q].1 != 0.0 {
                                         jac.put(row, o + 1, coef[q].1 * FORCE_SCALE);
                                     }
-                                    jac.put(row, o + 2, MU * FORCE_SCALE);
+                                    jac.put(row, o + 2, mu * FORCE_SCALE);
                                 }
                             }
                         }
-                        FrictionModel::Cone => {
+                        None => {
                             for i in 0..4 {
                                 let o = f + 3 * i;
                                 let r = rows.block(

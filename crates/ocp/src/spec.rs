@@ -19,11 +19,15 @@ pub const DEFAULT_SLACK: f64 = 0.15;
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum FrictionModel {
-    /// The authors' linearised 4-sided pyramid |f·t_x|, |f·t_y| ≤ μ f·n (an outer approximation).
+    /// The authors' linearised 4-sided pyramid |f·t_x|, |f·t_y| ≤ μ f·n: an *outer*
+    /// approximation of the cone, which lets a corner use up to μ√2 of friction along a diagonal.
     #[default]
     Pyramid,
-    /// The exact Coulomb cone ‖(f·t_x, f·t_y)‖ ≤ μ f·n, as a second-order cone (tighter: its
-    /// plans also satisfy the pyramid).
+    /// The 4-sided pyramid inscribed in the cone, |f·t_x|, |f·t_y| ≤ (μ/√2) f·n: as linear and
+    /// as cheap as the authors', and every plan of it satisfies the exact cone.
+    Inscribed,
+    /// The exact Coulomb cone ‖(f·t_x, f·t_y)‖ ≤ μ f·n, as a second-order cone (tighter than the
+    /// authors' pyramid: its plans also satisfy that one).
     Cone,
 }
 
@@ -31,7 +35,18 @@ impl FrictionModel {
     pub fn name(self) -> &'static str {
         match self {
             FrictionModel::Pyramid => "pyramid",
+            FrictionModel::Inscribed => "inscribed",
             FrictionModel::Cone => "cone",
+        }
+    }
+
+    /// The bound on each tangential component per unit of normal force for the pyramids
+    /// (μ for the authors', μ/√2 for the inscribed one); `None` for the cone.
+    pub fn pyramid_mu(self, mu: f64) -> Option<f64> {
+        match self {
+            FrictionModel::Pyramid => Some(mu),
+            FrictionModel::Inscribed => Some(mu / std::f64::consts::SQRT_2),
+            FrictionModel::Cone => None,
         }
     }
 }
@@ -41,9 +56,10 @@ impl std::str::FromStr for FrictionModel {
     fn from_str(s: &str) -> Result<Self, String> {
         match s {
             "pyramid" => Ok(FrictionModel::Pyramid),
+            "inscribed" => Ok(FrictionModel::Inscribed),
             "cone" => Ok(FrictionModel::Cone),
             _ => Err(format!(
-                "unknown friction model '{s}': expected \"pyramid\" or \"cone\""
+                "unknown friction model '{s}': expected \"pyramid\" (the authors' outer pyramid), \"inscribed\" (the pyramid inside the cone) or \"cone\""
             )),
         }
     }

@@ -4,7 +4,7 @@ use std::str::FromStr;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
-use lgrhp_ocp::check::check_plan;
+use lgrhp_ocp::check::check_plan_with;
 use lgrhp_ocp::io::{CycleProblemJson, CycleResultJson, LocalObjectiveJson, PlanJson};
 use lgrhp_ocp::spec::MAX_HORIZON;
 use lgrhp_ocp::warm::{concat_plans, first_steps, guide_plan, shift_plan, step_of, translate_plan};
@@ -340,7 +340,7 @@ pub struct EpisodeConfig {
     /// solves counts against the budget).
     #[serde(default = "default_true")]
     pub cold_fallback: bool,
-    /// `pyramid` (the authors') or `cone`.
+    /// `pyramid` (the authors' outer pyramid), `inscribed` (the pyramid inside the cone) or `cone`.
     #[serde(default = "default_friction")]
     pub friction: String,
     /// Solver preset: `realtime` or `offline`.
@@ -1171,7 +1171,7 @@ impl Episode {
         let check = converged.then(|| {
             let mut p = problem.clone();
             p.warm_start = None;
-            match check_plan(&p, &result.plan) {
+            match check_plan_with(&p, &result.plan, self.opts.friction) {
                 Ok(rep) => CheckJson {
                     passes: rep.passes(CHECK_TOL),
                     tolerance: CHECK_TOL,
@@ -1581,7 +1581,7 @@ mod tests {
         let starts: Vec<&str> = done.attempts.iter().map(|a| a.start.as_str()).collect();
         assert_eq!(starts, ["x: long-n2, warm", "x: long-n2, warm, resumed"]);
         assert_eq!(done.result.plan.landings.len(), 2);
-        let rep = check_plan(&done.problem, &done.result.plan).unwrap();
+        let rep = lgrhp_ocp::check::check_plan(&done.problem, &done.result.plan).unwrap();
         assert!(rep.passes(CHECK_TOL), "{:?}", rep.worst());
         // as if it had not paused: the same iterations in all, the same plan
         assert_eq!(done.result.iterations, whole.result.iterations);

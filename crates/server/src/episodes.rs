@@ -63,7 +63,7 @@ pub struct EpisodeSpec {
     pub budget_scale: Option<f64>,
     /// `two-back` (the long horizons' default), `shift`, `guided` (LG-RHP's default) or `cold`.
     pub warm_start: Option<String>,
-    /// `pyramid` (default) or `cone`.
+    /// `pyramid` (default, the authors' outer pyramid), `inscribed` or `cone`.
     pub friction: Option<String>,
     /// `realtime` (default), `offline` or `data`.
     pub preset: Option<String>,

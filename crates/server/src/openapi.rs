@@ -72,7 +72,7 @@ pub fn document() -> Value {
                     "phase_limits": {"type": "boolean", "description": "LG-RHP: keep the long horizon's phase limits (default true; false with authors)"},
                     "cycles": {"type": "integer", "minimum": 1}, "budget_scale": {"type": "number", "exclusiveMinimum": 0},
                     "warm_start": {"type": "string", "enum": ["two-back", "shift", "guided", "cold"]},
-                    "friction": {"type": "string", "enum": ["pyramid", "cone"]},
+                    "friction": {"type": "string", "enum": ["pyramid", "inscribed", "cone"]},
                     "preset": {"type": "string", "enum": ["realtime", "offline", "data"]},
                     "rescue": {"type": "integer", "minimum": 0, "maximum": 4, "description": "LG-RHP: solve each next cycle (and, in the time a cycle leaves, the one after) ahead, and plan a cycle whose next one would fail with the long horizon of this many steps (2..4; 0 for none; default 3 on a terrain with a patch steeper than 15 degrees, else 2; none with authors)"},
                     "deadline": {"type": "boolean", "description": "stop a scored cycle's solver at the end of its budget with its best feasible plan (default false)"},
@@ -114,7 +114,7 @@ pub fn document() -> Value {
             "/api/terrains/{id}": terrain_paths,
             "/api/solve": {"post": {"summary": "Solve one planning cycle (the `lgrhp solve` formats)", "operationId": "solve",
                 "parameters": [
-                    {"name": "friction", "in": "query", "schema": {"type": "string", "enum": ["pyramid", "cone"]}},
+                    {"name": "friction", "in": "query", "schema": {"type": "string", "enum": ["pyramid", "inscribed", "cone"]}},
                     {"name": "preset", "in": "query", "schema": {"type": "string", "enum": ["realtime", "offline", "data"]}}],
                 "requestBody": body(json!({"$ref": "#/components/schemas/CycleProblem"})),
                 "responses": {"200": json_response("the result, whatever the solver's status", json!({"$ref": "#/components/schemas/CycleResult"})),

@@ -204,7 +204,7 @@ pub async fn generate_terrain(
 #[derive(Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SolveQuery {
-    /// `pyramid` (default) or `cone`.
+    /// `pyramid` (default, the authors' outer pyramid), `inscribed` or `cone`.
     pub friction: Option<String>,
     /// `realtime` (default), `offline` or `data`.
     pub preset: Option<String>,
