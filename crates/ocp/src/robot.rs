@@ -67,10 +67,11 @@ pub fn lg_duration_bounds(j: usize, d: f64, slack: f64, phase_limits: bool) -> (
 /// ([`lg_duration_bounds`]) leave the TO any duration: `d` finite and a non-empty interval.
 /// Without the phase limits that needs `d > 0`, and a duration so short that `(1 + ε) d` lies
 /// below [`TS_MIN`] leaves none; with them, a prediction whose band misses the phase's limits
-/// (too short, zero or negative) falls back to the limits, as the long horizon has them.
+/// (too short, zero or negative) falls back to the limits, as the long horizon has them. A
+/// prediction longer than [`TS_MAX_LEVEL1`] is never usable (the problem's own bound).
 pub fn lg_duration_usable(j: usize, d: f64, slack: f64, phase_limits: bool) -> bool {
     let (lo, hi) = lg_duration_bounds(j, d, slack, phase_limits);
-    d.is_finite() && (d > 0.0 || phase_limits) && lo <= hi
+    d.is_finite() && (d > 0.0 || phase_limits) && d <= TS_MAX_LEVEL1 && lo <= hi
 }
 /// CoM position bounds (m), x, y, z, world frame.
 pub const COM_POS_BOUNDS: [(f64, f64); 3] = [(0.0, 50.0), (-1.0, 1.0), (-5.0, 5.0)];

@@ -14,7 +14,7 @@
 //! coordinates α of the landing point on surface r (9–10), and the three phase durations (11–13).
 
 use lgrhp_ocp::io::{LocalObjectiveJson, PlanJson};
-use lgrhp_ocp::robot::{lg_duration_usable, TS_MIN};
+use lgrhp_ocp::robot::{lg_duration_usable, TS_MAX_LEVEL1, TS_MIN};
 use lgrhp_terrain::file::Terrain;
 use lgrhp_terrain::Patch;
 use nalgebra::{Matrix3, Vector3};
@@ -130,8 +130,9 @@ pub enum PredictionError {
     #[error("oracle output {index} is not finite ({value})")]
     NotFinite { index: usize, value: f64 },
     /// A duration no timing can meet ([`lg_duration_usable`]): non-positive, or, without the
-    /// phase limits, so short that `(1 + ε) d` lies below the shortest phase ([`TS_MIN`]).
-    #[error("oracle predicted an unusable duration for phase {phase}: {value} s (non-positive, or with the timing slack ending before the formulation's {TS_MIN} s minimum)")]
+    /// phase limits, so short that `(1 + ε) d` lies below the shortest phase ([`TS_MIN`]), or
+    /// longer than the formulation's longest phase ([`TS_MAX_LEVEL1`]).
+    #[error("oracle predicted an unusable duration for phase {phase}: {value} s (non-positive, with the timing slack ending before the formulation's {TS_MIN} s minimum, or above its {TS_MAX_LEVEL1} s maximum)")]
     Duration { phase: usize, value: f64 },
     #[error("no contact surface {cycle} on the terrain")]
     NoPatch { cycle: usize },

@@ -130,10 +130,12 @@ impl lgrhp_rhp::Predictor for FixedSwing {
 
 /// A negative swing duration, and a positive one so short that even (1 + ε) d lies below the
 /// formulation's 0.005 s minimum phase (seen in a CS2 incremental run, 0.00155 s; it used to
-/// abort the whole run with "bounds of duration[2] are inconsistent").
+/// abort the whole run with "bounds of duration[2] are inconsistent"), and one above the
+/// formulation's 3.3 s maximum (3.8 s, seen on a CS1 terrain with the inscribed friction
+/// pyramid; the problem's validation used to abort the whole evaluation).
 #[test]
 fn an_unusable_prediction_is_a_failed_cycle_not_an_aborted_episode() {
-    for swing in [-0.1, 0.0015] {
+    for swing in [-0.1, 0.0015, 3.8] {
         let mut cfg = EpisodeConfig::long(1, 3);
         cfg.method = lgrhp_rhp::Method::LgRhp {
             oracle: "fixed-swing".into(),
@@ -209,6 +211,20 @@ fn a_too_short_prediction_is_clamped_by_the_phase_limits() {
         assert!(!lgrhp_ocp::robot::lg_duration_usable(
             1,
             f64::INFINITY,
+            0.15,
+            phase_limits
+        ));
+        // longer than the problem's bound (the oracle predicted 3.8 s on a CS1 terrain with the
+        // inscribed pyramid; the problem's validation then aborted the whole evaluation)
+        assert!(!lgrhp_ocp::robot::lg_duration_usable(
+            1,
+            3.8,
+            0.15,
+            phase_limits
+        ));
+        assert!(lgrhp_ocp::robot::lg_duration_usable(
+            1,
+            1.0,
             0.15,
             phase_limits
         ));
