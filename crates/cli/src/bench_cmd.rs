@@ -13,7 +13,8 @@ lgrhp bench ground-truth [--cs1 N] [--cs2 N] [--cs1-cycles C] [--cs2-cycles C]
                          [--terrains-dir DIR] [--out DIR] [--quiet]
 
 Rolls out the ground-truth planner with `lgrhp dataset generate`'s exact configuration (long
-horizon, warm start from two cycles back, cold fallback, the `data` preset) on the first N
+horizon, warm start from two cycles back, cold fallback, the `data` preset with the nonmonotone
+line search of the ground truth) on the first N
 training terrains of terrains/cs1 and terrains/cs2, one after the other on one thread, and
 prints what the cycles cost: cycles/s, median / p90 / max cycle time, SQP and interior-point
 iterations, the near-optimal share, cold fallbacks and plans failing the checker.
@@ -26,7 +27,7 @@ OPTIONS:
     --lookahead N       horizon of the ground truth (default 4)
     --warm two-back|shift|cold
                         warm start (default: the generator's, two-back)
-    --settings FILE     solver settings JSON over the data preset (fields of SqpSettings)
+    --settings FILE     solver settings JSON over the ground truth's (fields of SqpSettings)
     --terrains-dir DIR  where cs1/ and cs2/ are (default terrains)
     --out DIR           write summary.json, cycles.json and the episode records there
                         (check them with python3 tools/check_records.py DIR/records)
@@ -52,6 +53,15 @@ fn count(flag: &str, v: Option<&String>, max: usize) -> Result<usize, String> {
     match v.parse::<usize>() {
         Ok(n) if n <= max => Ok(n),
         _ => Err(format!("{flag}: `{v}` is not a whole number in 0..={max}")),
+    }
+}
+
+fn cycles(flag: &str, v: Option<&String>) -> Result<usize, String> {
+    match count(flag, v, 200)? {
+        0 => Err(format!(
+            "{flag}: 0 cycles; an episode plans at least 1 (1..=200)"
+        )),
+        n => Ok(n),
     }
 }
 
@@ -102,8 +112,8 @@ fn ground_truth(args: &[String]) -> Result<bool, String> {
         match args[i].as_str() {
             "--cs1" => cs1 = count("--cs1", v, 1000)?,
             "--cs2" => cs2 = count("--cs2", v, 1000)?,
-            "--cs1-cycles" => cs1_cycles = count("--cs1-cycles", v, 200)?.max(1),
-            "--cs2-cycles" => cs2_cycles = count("--cs2-cycles", v, 200)?.max(1),
+            "--cs1-cycles" => cs1_cycles = cycles("--cs1-cycles", v)?,
+            "--cs2-cycles" => cs2_cycles = cycles("--cs2-cycles", v)?,
             "--lookahead" => lookahead = count("--lookahead", v, 8)?,
             "--warm" => {
                 let w = v.ok_or("--warm needs a value")?;
