@@ -2,28 +2,13 @@
 //! passing the shared `check_plan.py`), and bad arguments exit 2 with one line saying what is
 //! wrong.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
 
+use std::path::PathBuf;
+use std::process::Command;
+
+use common::{root, run_in_root as run, text};
 use serde_json::Value;
-
-const BIN: &str = env!("CARGO_BIN_EXE_lgrhp");
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn run(args: &[&str]) -> Output {
-    Command::new(BIN)
-        .args(args)
-        .current_dir(root())
-        .output()
-        .unwrap_or_else(|e| panic!("cannot run {BIN}: {e}"))
-}
-
-fn text(b: &[u8]) -> String {
-    String::from_utf8_lossy(b).into_owned()
-}
 
 #[test]
 fn bad_arguments_exit_2_naming_the_problem() {
