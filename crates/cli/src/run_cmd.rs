@@ -207,6 +207,7 @@ fn config(method: Method, cycles: usize, c: &Common) -> EpisodeConfig {
         rescue: None,
         rescue_auto: false,
         deadline: c.deadline,
+        warm_max_iterations: None,
     };
     // LG-RHP's options (the long horizons plan their own lookahead: theirs stay unset)
     c.variant.apply(&mut cfg);

@@ -35,9 +35,16 @@ use crate::state::RobotState;
 /// terrains; docs/solver.md, "Ground-truth bench").
 pub const GROUND_TRUTH_WINDOW: usize = 8;
 
+/// The ground truth's iteration limit for a warm-started attempt (the cold fallback that follows
+/// keeps the preset's 100): on the ground-truth bench no converging solve took more than 46
+/// iterations, and the one warm solve that reached 50 ran on to 100 and failed. A limit of 50
+/// for every solve cut a cold n = 2 solve that converges within 100 (journal 2026-12-21).
+pub const GROUND_TRUTH_WARM_MAX_ITERATIONS: usize = 50;
+
 /// The episode configuration `lgrhp dataset generate` rolls out: long n-step, warm-started from
 /// two cycles back, cold fallback, the `data` preset (no practical wall-clock limit) with the
-/// nonmonotone line search of [`GROUND_TRUTH_WINDOW`].
+/// nonmonotone line search of [`GROUND_TRUTH_WINDOW`], and warm attempts limited to
+/// [`GROUND_TRUTH_WARM_MAX_ITERATIONS`].
 pub fn ground_truth_config(lookahead: usize, cycles: usize) -> EpisodeConfig {
     let mut config = EpisodeConfig::long(lookahead, cycles);
     config.preset = "data".into();
@@ -47,6 +54,7 @@ pub fn ground_truth_config(lookahead: usize, cycles: usize) -> EpisodeConfig {
         serde_json::json!(GROUND_TRUTH_WINDOW),
     );
     config.settings = Some(settings);
+    config.warm_max_iterations = Some(GROUND_TRUTH_WARM_MAX_ITERATIONS);
     config
 }
 

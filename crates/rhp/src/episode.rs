@@ -65,6 +65,9 @@ pub const LARGE_SLOPE_THRESHOLD: f64 = 0.2618;
 /// chosen on the CS2 training terrains (docs/solver.md, "Known limits"). The long horizons (method long, and LG-RHP's rescues) keep the preset's.
 pub const LG_RHP_WINDOW_LARGE_SLOPE: usize = 8;
 
+/// Largest `warm_max_iterations` accepted.
+pub const MAX_WARM_ITERATIONS: usize = 1000;
+
 /// lgrhp's LG-RHP (the default of `lgrhp episode`/`eval`, the server and the web UI; beyond the
 /// authors): the terminal viability time τ (s), ≈ 1/ω, the capture point's time constant, and
 /// measured best on the CS1/CS2 training terrains (docs/oracle.md).
@@ -390,6 +393,12 @@ pub struct EpisodeConfig {
     /// from the JSON when false, so older configurations keep their hash.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub deadline: bool,
+    /// SQP iteration limit of a warm-started attempt that a cold fallback follows (below the
+    /// preset's): a warm start still iterating then is given up for the cold start sooner. The
+    /// ground truth's ([`crate::dataset::ground_truth_config`]). Omitted from the JSON when
+    /// none, so older configurations keep their hash.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub warm_max_iterations: Option<usize>,
 }
 
 impl EpisodeConfig {
@@ -409,6 +418,7 @@ impl EpisodeConfig {
             rescue: None,
             rescue_auto: false,
             deadline: false,
+            warm_max_iterations: None,
         }
     }
 
@@ -466,6 +476,13 @@ impl EpisodeConfig {
         }
         if self.rescue_auto && !matches!(self.method, Method::LgRhp { .. }) {
             return bad("rescue_auto: only LG-RHP looks ahead and rescues (method long plans its own horizon)".into());
+        }
+        if let Some(k) = self.warm_max_iterations {
+            if !(1..=MAX_WARM_ITERATIONS).contains(&k) {
+                return bad(format!(
+                    "warm_max_iterations: {k} is outside 1..={MAX_WARM_ITERATIONS}"
+                ));
+            }
         }
         if let Some(k) = self.rescue {
             if !matches!(self.method, Method::LgRhp { .. }) {
@@ -865,11 +882,20 @@ impl Episode {
             }
             o
         });
-        for (warm, name) in starts {
+        // a warm attempt that a cold fallback follows, with the configured iteration limit
+        let warm_capped = self.config.warm_max_iterations.map(|k| {
+            let mut o = opts.clone();
+            o.settings.max_iterations = o.settings.max_iterations.min(k);
+            o
+        });
+        let attempts_planned = starts.len();
+        for (i, (warm, name)) in starts.into_iter().enumerate() {
+            let falls_back = warm.is_some() && i + 1 < attempts_planned;
             let mut problem = base.clone();
             problem.warm_start = warm;
-            let opts = match &from_step {
-                Some(o) if name == RESCUE_STEP => o,
+            let opts = match (&from_step, &warm_capped) {
+                (Some(o), _) if name == RESCUE_STEP => o,
+                (_, Some(o)) if falls_back => o,
                 _ => opts,
             };
             let sol = solve_problem(&problem, &with_deadline(opts, deadline)).map_err(|e| {

@@ -74,3 +74,52 @@ fn stalled_rollout_cycles_converge() {
         );
     }
 }
+
+/// A warm attempt that a cold fallback follows stops at `warm_max_iterations`; the cold attempt
+/// keeps the preset's limit. With a limit of 1 on the moderate demo terrain (long n = 2, cycles
+/// 2.. warm-started from two cycles back) every warm attempt takes at most one iteration, and
+/// every cycle still gets a plan (from the cold start where the warm one stopped).
+#[test]
+fn the_warm_attempts_iteration_limit_applies_to_warm_attempts_only() {
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../terrains/demo/moderate.json");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let file: lgrhp_terrain::file::TerrainFile = serde_json::from_str(&text).unwrap();
+    let mut config = ground_truth_config(2, 5);
+    config.warm_max_iterations = Some(1);
+    let mut ep = lgrhp_rhp::Episode::new(file, config).expect("a valid configuration");
+    ep.run(None, |_| {}).expect("the episode runs");
+    let rec = ep.record();
+    assert!(rec.summary.completed, "{:?}", rec.summary);
+    let mut warm = 0;
+    let mut cold_beyond = 0;
+    for c in &rec.cycles {
+        for a in &c.attempts {
+            if a.start == "cold" {
+                cold_beyond += usize::from(a.iterations > 1);
+            } else {
+                warm += 1;
+                assert!(
+                    a.iterations <= 1,
+                    "cycle {}: {} warm iterations",
+                    c.index,
+                    a.iterations
+                );
+            }
+        }
+    }
+    assert!(warm >= 3, "{warm} warm attempts");
+    assert!(
+        cold_beyond >= 1,
+        "no cold attempt went beyond the warm limit"
+    );
+    // out of range is a configuration error
+    let mut bad = ground_truth_config(2, 5);
+    bad.warm_max_iterations = Some(0);
+    let e = bad.validate().unwrap_err().to_string();
+    assert!(e.contains("warm_max_iterations: 0 is outside"), "{e}");
+    assert_eq!(
+        ground_truth_config(4, 30).warm_max_iterations,
+        Some(lgrhp_rhp::dataset::GROUND_TRUTH_WARM_MAX_ITERATIONS)
+    );
+}

@@ -192,6 +192,7 @@ impl EpisodeSpec {
             rescue: None,
             rescue_auto: false,
             deadline: self.deadline.unwrap_or(false),
+            warm_max_iterations: None,
             settings: match &self.settings {
                 None => None,
                 Some(Value::Object(m)) => Some(m.clone()),
