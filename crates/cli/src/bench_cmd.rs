@@ -95,6 +95,48 @@ fn terrains(dir: &Path, suite: &str, n: usize, cycles: usize) -> Result<Vec<Benc
         .collect()
 }
 
+/// One row per suite (and all), as the bench's help describes.
+fn print_table(rows: &[(&str, Option<BenchSummary>)]) {
+    println!(
+        "{:<5} {:>6} {:>8} {:>8} {:>8} {:>8} {:>8} {:>9} {:>9} {:>8} {:>9} {:>6}",
+        "suite",
+        "cycles",
+        "cycles/s",
+        "median",
+        "p90",
+        "max",
+        "SQP med",
+        "SQP max",
+        "IP med",
+        "near-opt",
+        "fallbacks",
+        "check"
+    );
+    for (name, s) in rows {
+        if let Some(s) = s {
+            println!(
+                "{:<5} {:>6} {:>8.3} {:>7.2}s {:>7.2}s {:>7.2}s {:>8.1} {:>9} {:>9.0} {:>7.1}% {:>9} {:>6}",
+                name,
+                s.cycles,
+                s.cycles_per_s,
+                s.median_s,
+                s.p90_s,
+                s.max_s,
+                s.median_sqp_iterations,
+                s.max_sqp_iterations,
+                s.median_qp_iterations,
+                100.0 * s.near_optimal_share,
+                s.fallbacks,
+                if s.check_failures == 0 {
+                    "pass".to_string()
+                } else {
+                    format!("{} fail", s.check_failures)
+                },
+            );
+        }
+    }
+}
+
 fn ground_truth(args: &[String]) -> Result<bool, String> {
     if args.iter().any(|a| a == "--help" || a == "-h") {
         print!("{USAGE}");
@@ -182,44 +224,7 @@ fn ground_truth(args: &[String]) -> Result<bool, String> {
         ),
         ("all", BenchSummary::of(&cycles)),
     ];
-    println!(
-        "{:<5} {:>6} {:>8} {:>8} {:>8} {:>8} {:>8} {:>9} {:>9} {:>8} {:>9} {:>6}",
-        "suite",
-        "cycles",
-        "cycles/s",
-        "median",
-        "p90",
-        "max",
-        "SQP med",
-        "SQP max",
-        "IP med",
-        "near-opt",
-        "fallbacks",
-        "check"
-    );
-    for (name, s) in &rows {
-        if let Some(s) = s {
-            println!(
-                "{:<5} {:>6} {:>8.3} {:>7.2}s {:>7.2}s {:>7.2}s {:>8.1} {:>9} {:>9.0} {:>7.1}% {:>9} {:>6}",
-                name,
-                s.cycles,
-                s.cycles_per_s,
-                s.median_s,
-                s.p90_s,
-                s.max_s,
-                s.median_sqp_iterations,
-                s.max_sqp_iterations,
-                s.median_qp_iterations,
-                100.0 * s.near_optimal_share,
-                s.fallbacks,
-                if s.check_failures == 0 {
-                    "pass".to_string()
-                } else {
-                    format!("{} fail", s.check_failures)
-                },
-            );
-        }
-    }
+    print_table(&rows);
     let unsolved: Vec<&BenchCycle> = cycles
         .iter()
         .filter(|c| c.status != "converged" && c.status != "near_optimal")
