@@ -27,7 +27,8 @@ The public API:
   motion; ``sample(t)`` gives an :class:`Instant` (CoM, feet poses with the swing arc, contacts,
   forces, corner positions) at any time, ``knot_instants()`` one per executed knot, exactly at the
   planner's knots;
-* :func:`swing_pose` — the swing foot's arc from lift-off to landing.
+* the swing foot's trajectory comes from :mod:`lgrhp_viewer.swing` (the tracker's too):
+  ``ReferenceMotion.swings`` holds one :class:`lgrhp_viewer.swing.Swing` per executed cycle.
 
 Coordinates: world frame, ``z`` up, metres, seconds, newtons. Rotations are 3×3 matrices whose columns
 are the sole's ``(t_x, t_y, n)``; :func:`lgrhp_viewer.geometry.quat_from_matrix` gives ``wxyz``.
@@ -43,13 +44,12 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
-from .geometry import quat_from_matrix, matrix_from_quat, slerp, unit
+from .geometry import unit
+from .swing import FOOT_HALF_LENGTH, FOOT_HALF_WIDTH, Swing, plan_swing
 
 KNOTS_PER_PHASE = 8
 PHASES_PER_STEP = 3
 KNOTS_PER_STEP = KNOTS_PER_PHASE * PHASES_PER_STEP  # 24
-FOOT_HALF_LENGTH = 0.11
-FOOT_HALF_WIDTH = 0.06
 FEET = ("left", "right")
 CORNER_NAMES = ("front-left", "front-right", "rear-left", "rear-right")
 # (sign along t_x, sign along t_y) of the corners, in CORNER_NAMES order
@@ -57,8 +57,6 @@ CORNER_SIGNS = np.array([[1.0, 1.0], [1.0, -1.0], [-1.0, 1.0], [-1.0, -1.0]])
 PHASE_NAMES = ("pre_swing", "swing", "landing")
 # statuses whose first step is executed (the planner's `converged` flag)
 EXECUTING_STATUSES = ("converged", "near_optimal")
-# apex of the swing arc above the straight line from lift-off to landing (m)
-SWING_HEIGHT = 0.10
 
 
 class RecordError(ValueError):
@@ -202,6 +200,10 @@ class Terrain:
             start_com=_vec(start.get("com", [0.0, 0.0, 0.75]), 3, f"{sp}.com"),
             goal=np.array([_num(x, f"{path}.goal[{i}]") for i, x in enumerate(_list(_get(t, "goal", path), f"{path}.goal"))]),
         )
+
+    def patch_list(self) -> list[Patch]:
+        """The start patches and the row."""
+        return [p for _, p in self.all_patches()]
 
     def all_patches(self) -> list[tuple[str, Patch]]:
         """``(name, patch)`` of the start patches and the row, named as in the scene."""
@@ -447,8 +449,8 @@ class Episode:
     source: str = ""
 
     def reference(self) -> "ReferenceMotion":
-        """The executed motion of the episode."""
-        return ReferenceMotion(self.cycles)
+        """The executed motion of the episode (swings clear of every patch of the terrain)."""
+        return ReferenceMotion(self.cycles, self.terrain.patch_list())
 
 
 def episode_from_json(obj: Any, source: str = "record") -> Episode:
@@ -495,27 +497,6 @@ def load_record(path: str | Path) -> Episode:
 # the reference motion
 
 
-def smoothstep5(s: float) -> float:
-    """Minimum-jerk time scaling on [0, 1]: zero velocity and acceleration at both ends."""
-    s = min(max(s, 0.0), 1.0)
-    return s * s * s * (10.0 + s * (-15.0 + 6.0 * s))
-
-
-def swing_pose(
-    p0: np.ndarray, r0: np.ndarray, p1: np.ndarray, r1: np.ndarray, s: float, height: float = SWING_HEIGHT
-) -> tuple[np.ndarray, np.ndarray]:
-    """Pose of the swing sole at phase ``s`` in [0, 1] of the swing, from lift-off ``(p0, r0)`` to
-    landing ``(p1, r1)``: the straight line under minimum-jerk timing plus a bump of apex ``height``
-    along +z, ``64 s³ (1 - s)³`` (zero velocity at both ends); the orientation is slerped with the
-    same timing. Returns ``(position, rotation)``."""
-    s = min(max(float(s), 0.0), 1.0)
-    sig = smoothstep5(s)
-    bump = 64.0 * s**3 * (1.0 - s) ** 3
-    p = np.asarray(p0) + sig * (np.asarray(p1) - np.asarray(p0)) + np.array([0.0, 0.0, height * bump])
-    q = slerp(quat_from_matrix(r0), quat_from_matrix(r1), sig)
-    return p, matrix_from_quat(q)
-
-
 @dataclass
 class Instant:
     """The reference at one time: what the whole-body IK and the scene need."""
@@ -544,10 +525,12 @@ class ReferenceMotion:
 
     Attributes (over the executed knots, the shared knot between two cycles kept once, the later
     cycle's): ``times`` (N,), ``com``, ``com_vel``, ``ang_mom`` (N, 3), ``forces`` (N, 2, 4, 3),
-    ``cycle_of`` (N,), ``knot_of`` (N,), and ``cycle_start`` (dict: cycle index → start time).
+    ``cycle_of`` (N,), ``knot_of`` (N,), ``cycle_start`` (dict: cycle index → start time) and
+    ``swings`` (dict: cycle index → :class:`lgrhp_viewer.swing.Swing`, clear of ``patches``: the
+    terrain's, or without them every patch the cycles name).
     """
 
-    def __init__(self, cycles: Sequence[Cycle]):
+    def __init__(self, cycles: Sequence[Cycle], patches: Sequence[Patch] | None = None):
         self.cycles: list[Cycle] = []
         for c in cycles:
             if not c.executes:
@@ -581,6 +564,18 @@ class ReferenceMotion:
         self.cycle_of = np.array(cyc, dtype=int)
         self.knot_of = np.array(kn, dtype=int)
         self.duration = t0
+        if patches is None:
+            patches = _cycle_patches(self.cycles)
+        self.patches = list(patches)
+        self.swings: dict[int, Swing] = {}
+        for c in self.cycles:
+            sw = c.swing
+            land = c.horizon[0] if c.horizon else c.patches[sw]
+            kt = self._knot_t[c.index]
+            self.swings[c.index] = plan_swing(
+                sw, kt[KNOTS_PER_PHASE], kt[2 * KNOTS_PER_PHASE], c.feet[sw], c.patches[sw].rotation,
+                c.plan.landings[0], land.rotation, self.patches, own=(c.patches[sw], land),
+            )
 
     def __len__(self) -> int:
         return len(self.cycles)
@@ -662,9 +657,9 @@ class ReferenceMotion:
             contact = {sw: True, st: True}
         elif phase_i == 1:
             # the swing phase covers knot coordinates [8, 16); 16 is landing
-            t_lift = self._knot_t[c.index][KNOTS_PER_PHASE]
-            swing_s = float(min(max((t - t_lift) / c.plan.durations[1], 0.0), 1.0))
-            feet[sw], rots[sw] = swing_pose(c.feet[sw], c.patches[sw].rotation, land_p, land_r, swing_s)
+            swing = self.swings[c.index]
+            swing_s = swing.phase(t)
+            feet[sw], rots[sw] = swing.at_phase(swing_s)[:2]
             contact = {sw: False, st: True}
         else:
             feet[sw], rots[sw] = np.array(land_p, dtype=float), land_r
@@ -691,6 +686,16 @@ class ReferenceMotion:
             return np.zeros(0)
         n = max(int(math.ceil(self.duration * rate_hz)), 1)
         return np.linspace(0.0, self.duration, n + 1)
+
+
+def _cycle_patches(cycles: Iterable[Cycle]) -> list[Patch]:
+    """Every patch the cycles name (feet's and horizons'), each once."""
+    out: list[Patch] = []
+    for c in cycles:
+        for p in list(c.patches.values()) + list(c.horizon):
+            if not any(np.array_equal(p.vertices, q.vertices) for q in out):
+                out.append(p)
+    return out
 
 
 def planned_com(cycle: Cycle) -> np.ndarray:

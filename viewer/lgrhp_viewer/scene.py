@@ -307,7 +307,8 @@ class Viewer:
                     self.server.scene.remove_by_name(path)
                 self._q = None
             self.cycles = list(cycles)
-            self.reference = ReferenceMotion(self.cycles)
+            # swings clear of the terrain's patches, as the tracker's (lgrhp_viewer.swing)
+            self.reference = ReferenceMotion(self.cycles, self.terrain.patch_list() if self.terrain is not None else None)
             ref = self.reference
             n_exec = len(ref)
             n_over = sum(c.over_budget for c in self.cycles)

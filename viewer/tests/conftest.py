@@ -64,6 +64,13 @@ def record_long(lgrhp, tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="session")
+def record_slope(lgrhp, tmp_path_factory) -> Path:
+    """A real LG-RHP record on the large-slope demo terrain far enough (8 cycles) to land on and
+    leave its 22-degree patch."""
+    return make_record(lgrhp, tmp_path_factory.mktemp("rec") / "slope.json", "terrains/demo/large-slope.json", "--method", "lg-rhp", cycles=8)
+
+
+@pytest.fixture(scope="session")
 def talos():
     from lgrhp_viewer.ik import Talos
 

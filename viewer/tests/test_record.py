@@ -11,12 +11,11 @@ from conftest import run_viewer_cli
 from lgrhp_viewer.record import (
     FEET,
     KNOTS_PER_STEP,
-    SWING_HEIGHT,
     RecordError,
     episode_from_json,
     load_record,
-    swing_pose,
 )
+from lgrhp_viewer.swing import LIFT_FRACTION
 from lgrhp_viewer.timebars import timebar_rows, timebars_html, timebars_markdown
 
 MASS = 95.0  # the planner's mass (formulation 1.1)
@@ -100,15 +99,16 @@ def test_sample_matches_knots_and_is_continuous(episode):
     feet = np.array([[ref.sample(t).feet[f] for f in FEET] for t in ts])
     dt = ts[1] - ts[0]
     assert np.abs(np.diff(pts, axis=0)).max() < 0.02  # 5 ms apart: no jumps
-    # the swing foot moves no faster than its minimum-jerk line (peak 1.875 d / T) plus the
-    # bump's rise (peak 3.43 h / T) allow, in the fastest swing of the episode; a jump would be
-    # a whole step length
-    peak = max(
-        (1.875 * np.linalg.norm(c.plan.landings[0] - c.feet[c.swing]) + 3.43 * SWING_HEIGHT)
-        / c.plan.durations[1]
-        for c in episode.cycles
-        if c.plan is not None
-    )
+    # the swing foot moves no faster than its minimum-jerk line over its travel phases (peak
+    # 1.875 d / (w T)) plus its lift's rise allow, in the fastest swing of the episode; a jump would
+    # be a whole step length
+    def peak_speed(c):
+        s = ref.swings[c.index]
+        w = s.travel[1] - s.travel[0]
+        rise = max(abs(s.vertical(x)[1]) for x in np.linspace(0.0, 1.0, 201))
+        return (1.875 / w * np.linalg.norm(c.plan.landings[0] - c.feet[c.swing]) + rise) / c.plan.durations[1]
+
+    peak = max(peak_speed(c) for c in ref.cycles)
     assert np.abs(np.diff(feet, axis=0)).max() <= 1.05 * peak * dt
     assert 1.05 * peak * dt < 0.1, "a step's length is a jump"
 
@@ -121,17 +121,20 @@ def test_swing_arc(episode):
     mid = ref.sample(0.5 * (lift + land))
     assert mid.phase == "swing" and not mid.contact[c.swing] and mid.contact[c.stance]
     assert mid.swing_s == pytest.approx(0.5)
+    # mid-swing: half-way along the straight line, the bump's apex above it
+    swing = ref.swings[c.index]
+    assert swing.lift is None and swing.travel == (LIFT_FRACTION, 1.0 - LIFT_FRACTION)  # the bump
     straight = 0.5 * (c.feet[c.swing] + c.plan.landings[0])
-    assert mid.feet[c.swing][2] == pytest.approx(straight[2] + 0.10, abs=1e-9)
+    np.testing.assert_allclose(mid.feet[c.swing], straight + [0.0, 0.0, swing.height], atol=1e-9)
+    assert swing.height >= 0.06
     before, after = ref.sample(lift - 1e-6), ref.sample(land + 1e-6)
     np.testing.assert_allclose(before.feet[c.swing], c.feet[c.swing], atol=1e-9)
     np.testing.assert_allclose(after.feet[c.swing], c.plan.landings[0], atol=1e-9)
     np.testing.assert_allclose(after.rotations[c.swing], c.horizon[0].rotation, atol=1e-9)
     # the arc leaves and lands with zero velocity
-    p0, r0, p1, r1 = c.feet[c.swing], c.patches[c.swing].rotation, c.plan.landings[0], c.horizon[0].rotation
     eps = 1e-4
     for s in (0.0, 1.0 - eps):
-        v = (swing_pose(p0, r0, p1, r1, s + eps)[0] - swing_pose(p0, r0, p1, r1, s)[0]) / eps
+        v = (swing.at_phase(s + eps)[0] - swing.at_phase(s)[0]) / eps
         assert np.linalg.norm(v) < 1e-2
 
 

@@ -36,7 +36,9 @@ import numpy as np
 import pinocchio as pin
 from scipy import sparse
 
-from .reference import Ref, _log3, _skew
+from ..swing import log3 as _log3
+from ..swing import skew as _skew
+from .reference import Ref
 from .robot import CORNERS, FEET, MU, PinTalos
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED

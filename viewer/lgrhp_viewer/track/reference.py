@@ -22,11 +22,9 @@ forces (the plan's own definition, 1.6.2). Everything the plan gives for 95 kg (
 ``m_robot / 95`` for the 90.27 kg model: the same accelerations.
 
 Feet. A stance foot is at its planned contact point with the orientation of its patch. The swing foot
-moves from lift-off to the planned landing with minimum-jerk timing ``σ((s − 0.15) / 0.7)`` along the
-straight line (the first and last 15 % of the swing are lift and descent), plus a bump
-``H · 16 s²(1 − s)²`` along +z; ``H`` is chosen per step so that the sole (its centre and
-corners) stays ``SWING_CLEARANCE`` above every patch it passes over (steps between patches reach ~0.15
-m); orientation by ``R0 Exp(σ φ)``. Positions, velocities and accelerations are analytic.
+follows the viewer's swing (:mod:`lgrhp_viewer.swing`, the one function both use: the same lift, line,
+clearance-aware bump over the terrain's patches), aimed ``LANDING_DEPTH`` below the landing patch;
+positions, velocities and accelerations are analytic.
 """
 
 from __future__ import annotations
@@ -36,135 +34,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import record as rec
+from ..swing import Swing
 from .robot import GRAVITY, PLAN_MASS
 
-SWING_CLEARANCE = 0.05
-SWING_MIN_HEIGHT = 0.06
-OWN_CLEARANCE = 0.05
-EDGE_INSET = 0.005
-SWING_MAX_HEIGHT = 0.3
 LANDING_DEPTH = 0.001
-LIFT_FRACTION = 0.15
 KPS = rec.KNOTS_PER_STEP
 KPP = rec.KNOTS_PER_PHASE
-
-
-def _skew(v: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
-
-
-def _log3(r: np.ndarray) -> np.ndarray:
-    c = np.clip((np.trace(r) - 1.0) / 2.0, -1.0, 1.0)
-    th = np.arccos(c)
-    w = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]])
-    if th < 1e-9:
-        return 0.5 * w
-    return th / (2.0 * np.sin(th)) * w
-
-
-def _exp3(w: np.ndarray) -> np.ndarray:
-    th = float(np.linalg.norm(w))
-    k = _skew(w)
-    if th < 1e-12:
-        return np.eye(3) + k
-    return np.eye(3) + np.sin(th) / th * k + (1 - np.cos(th)) / th**2 * (k @ k)
-
-
-def min_jerk(s: float) -> tuple[float, float, float]:
-    """σ(s), σ'(s), σ''(s) of 10 s³ − 15 s⁴ + 6 s⁵ on [0, 1] (clamped)."""
-    s = min(max(s, 0.0), 1.0)
-    return (
-        s**3 * (10 - 15 * s + 6 * s * s),
-        30 * s * s * (1 - s) ** 2,
-        60 * s * (1 - s) * (1 - 2 * s),
-    )
-
-
-def bump(s: float) -> tuple[float, float, float]:
-    """b(s) = 16 s² (1 − s)² and its first two derivatives (peak 1 at s = 1/2, zero velocity at both
-    ends; it rises faster than a sextic, which matters when a sole leaves from the foot of a step)."""
-    s = min(max(s, 0.0), 1.0)
-    b = 16 * s * s * (1 - s) ** 2
-    db = 32 * s * (1 - s) * (1 - 2 * s)
-    ddb = 32 * (1 - 6 * s + 6 * s * s)
-    return b, db, ddb
-
-
-def patch_height(patch: rec.Patch, x: float, y: float, inset: float = 0.0) -> float | None:
-    """z of the patch's plane at (x, y) when (x, y) lies in its footprint (seen from above) at least
-    ``inset`` from its edges, else None."""
-    v = patch.vertices
-    for i in range(4):
-        a, b = v[i, :2], v[(i + 1) % 4, :2]
-        e = b - a
-        if ((e[0]) * (y - a[1]) - (e[1]) * (x - a[0])) / np.linalg.norm(e) < inset - 1e-9:
-            return None
-    n = patch.normal
-    return float(v[0, 2] - (n[0] * (x - v[0, 0]) + n[1] * (y - v[0, 1])) / n[2])
-
-
-def terrain_height(patches: list[rec.Patch], x: float, y: float) -> float:
-    hs = [h for p in patches if (h := patch_height(p, x, y)) is not None]
-    return max(hs) if hs else -np.inf
-
-
-@dataclass
-class Swing:
-    """One swing of one foot: lift-off (p0, r0) at t0, landing (p1, r1) at t1, apex H."""
-
-    foot: str
-    t0: float
-    t1: float
-    p0: np.ndarray
-    r0: np.ndarray
-    p1: np.ndarray
-    r1: np.ndarray
-    height: float
-
-    def __post_init__(self) -> None:
-        self.phi = _log3(self.r0.T @ self.r1)
-
-    def pose(self, t: float):
-        """(p, R, v, ω, a, ω̇) in the world frame at time t."""
-        T = self.t1 - self.t0
-        s = (t - self.t0) / T
-        # horizontal motion and rotation start after LIFT_FRACTION of the swing and end
-        # LIFT_FRACTION before touch-down: the sole first rises, last descends, almost vertically
-        w = 1.0 - 2.0 * LIFT_FRACTION
-        sg, dsg, ddsg = min_jerk((s - LIFT_FRACTION) / w)
-        dsg, ddsg = dsg / w, ddsg / (w * w)
-        b, db, ddb = bump(s)
-        d = self.p1 - self.p0
-        ez = np.array([0.0, 0.0, 1.0])
-        p = self.p0 + sg * d + self.height * b * ez
-        v = (dsg * d + self.height * db * ez) / T
-        a = (ddsg * d + self.height * ddb * ez) / T**2
-        r = self.r0 @ _exp3(sg * self.phi)
-        w_axis = self.r0 @ self.phi
-        return p, r, v, w_axis * dsg / T, a, w_axis * ddsg / T**2
-
-
-def swing_height(patches: list[rec.Patch], p0, r0, p1, r1, own: tuple[rec.Patch, ...] = ()) -> float:
-    """Smallest bump apex keeping the sole (centre and corners) ``SWING_CLEARANCE`` above every patch
-    it passes over, other than ``own`` (the lift-off and landing patches, which the sole leaves and
-    reaches tangentially: over those it only has to stay above the plane); at least
-    ``SWING_MIN_HEIGHT``."""
-    need = SWING_MIN_HEIGHT
-    tmp = Swing("x", 0.0, 1.0, np.asarray(p0), np.asarray(r0), np.asarray(p1), np.asarray(r1), 0.0)
-    for s in np.linspace(0.05, 0.95, 37):
-        p, r, *_ = tmp.pose(s)
-        b = bump(s)[0]
-        for q in [p] + list(rec.foot_corners(p, r)):
-            for patch in patches:
-                own_patch = any(np.allclose(patch.vertices, o.vertices) for o in own)
-                # a corner exactly on the edge of a neighbouring patch (the planner lets a sole touch
-                # its patch's edge) counts once it is EDGE_INSET inside that neighbour
-                h = patch_height(patch, q[0], q[1], 0.0 if own_patch else EDGE_INSET)
-                if h is None:
-                    continue
-                margin = OWN_CLEARANCE * b if own_patch else SWING_CLEARANCE
-                need = max(need, (h + margin - q[2]) / b)
-    return float(min(need, SWING_MAX_HEIGHT))
 
 
 @dataclass
@@ -193,30 +68,21 @@ class TrackingReference:
 
     def __init__(self, episode: rec.Episode, robot_mass: float, force_scale: float = 1.0):
         self.episode = episode
-        self.motion = rec.ReferenceMotion(episode.cycles)
+        # the viewer's motion over the terrain's patches: its swings are the ones drawn
+        self.motion = episode.reference()
         self.cycles = self.motion.cycles
         if not self.cycles:
             raise ValueError("the episode has no executed cycle")
         self.ratio = robot_mass / PLAN_MASS
         self.force_scale = force_scale
-        terrain = episode.terrain
-        self.patches = list(terrain.start_patches.values()) + list(terrain.patches)
+        self.patches = self.motion.patches
         self.starts = [self.motion.cycle_start[c.index] for c in self.cycles]
         self.knot_t = [self.starts[i] + c.plan.knot_times()[: KPS + 1] for i, c in enumerate(self.cycles)]
         self.duration = self.motion.duration
-        self.swings: list[Swing] = []
-        self.landing_points: list[np.ndarray] = []
-        for i, c in enumerate(self.cycles):
-            kt = self.knot_t[i]
-            sw = c.swing
-            land_r = c.horizon[0].rotation if c.horizon else c.patches[sw].rotation
-            p0, r0, p1 = c.feet[sw], c.patches[sw].rotation, c.plan.landings[0]
-            h = swing_height(self.patches, p0, r0, p1, land_r, own=(c.patches[sw],) + ((c.horizon[0],) if c.horizon else ()))
-            # aim LANDING_DEPTH below the patch so that the sole meets it at (or just before) the
-            # planned touch-down instead of hovering on it
-            aim = p1 - LANDING_DEPTH * land_r[:, 2]
-            self.swings.append(Swing(sw, kt[KPP], kt[2 * KPP], p0, r0, aim, land_r, h))
-            self.landing_points.append(np.asarray(p1))
+        # aim LANDING_DEPTH below the patch so that the sole meets it at (or just before) the planned
+        # touch-down instead of hovering on it
+        self.swings: list[Swing] = [self.motion.swings[c.index].lowered(LANDING_DEPTH) for c in self.cycles]
+        self.landing_points: list[np.ndarray] = [np.asarray(c.plan.landings[0]) for c in self.cycles]
         # per-interval acceleration and angular-momentum rate from the forces
         self.acc, self.ldot = [], []
         g = np.array([0.0, 0.0, -GRAVITY])
