@@ -92,6 +92,14 @@ def main(argv: list[str] | None = None) -> int:
                     help="scale the plan's forces (0.5: a deliberately infeasible plan)")
     ap.add_argument("--mu", type=float, default=0.3,
                     help="friction coefficient of the simulation and the controller (default 0.3, the planner's)")
+    ap.add_argument("--controller-mu", type=float, default=None,
+                    help="friction coefficient of the controller's cones alone (default: --mu)")
+    ap.add_argument("--cone", choices=("elliptic", "pyramidal"), default="elliptic",
+                    help="MuJoCo's friction cone (default elliptic: the true Coulomb cone)")
+    ap.add_argument("--impratio", type=float, default=10.0,
+                    help="MuJoCo's frictional-to-normal impedance ratio (default 10; MuJoCo's own 1 lets loaded soles creep)")
+    ap.add_argument("--noslip", type=int, default=0, metavar="N",
+                    help="iterations of MuJoCo's no-slip solver (default 0: off)")
     ap.add_argument("--view", action="store_true", help="then replay the tracked motion beside the plan in viser")
     ap.add_argument("--port", type=int, default=8080, help="viser port for --view")
     ap.add_argument("--snapshot", metavar="FILE.png", help="also save a PNG of the viewer (plan and tracked robot; headless Chromium)")
@@ -108,7 +116,8 @@ def main(argv: list[str] | None = None) -> int:
     m = track_episode(
         episode,
         out_dir,
-        SimOptions(max_cycles=a.cycles, force_scale=a.force_scale, progress=a.progress, mu=a.mu),
+        SimOptions(max_cycles=a.cycles, force_scale=a.force_scale, progress=a.progress, mu=a.mu,
+                   controller_mu=a.controller_mu, cone=a.cone, impratio=a.impratio, noslip_iterations=a.noslip),
         command=command,
     )
     summary = {k: m[k] for k in ("title", "passed", "failures", "com_rms_m", "com_max_m", "landing_error_max_m", "slip_max_m", "fall")}

@@ -191,6 +191,14 @@ def markdown(m: dict, title: str, command: str | None, files: dict) -> str:
             + " |"
         )
     L += [""]
+    L += ["Stances: sole slip (origin / contact points), largest corner friction ratio of the simulated and the controller's forces.", "",
+          "| cycle | foot | from | to | slip | corner slip | friction sim | friction QP |", "|---|---|---|---|---|---|---|---|"]
+    for st in m["stances"]:
+        L.append(
+            f"| {st.get('cycle', '—')} | {st['foot']} | {st['t0']:.2f} s | {st['t1']:.2f} s | {_cm(st['max_slip'])} | "
+            f"{_cm(st.get('max_corner_slip'))} | {st.get('max_friction_sim', 0.0):.3f} | {st.get('max_friction_qp', 0.0):.3f} |"
+        )
+    L += [""]
     if "com" in files:
         for k in ("com", "feet", "forces"):
             L += [f"![{k}]({files[k]})", ""]

@@ -17,7 +17,8 @@ MuJoCo model (built in memory with ``mujoco.MjSpec``):
   bottom of each sphere on the sole plane: the plan's four contact points, on a 0.20 m x 0.10 m
   rectangle;
 * the terrain patches are vertical prisms (convex meshes), their top face the patch, friction
-  ``MU = 0.3`` (the planner's), elliptic (true Coulomb) cones.
+  ``MU = 0.3`` (the planner's), elliptic (true Coulomb) cones (``impratio`` is set by the
+  simulation's options, :class:`lgrhp_viewer.track.sim.SimOptions`).
 """
 
 from __future__ import annotations

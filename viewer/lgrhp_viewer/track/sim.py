@@ -25,7 +25,7 @@ import pinocchio as pin
 from .. import record as rec
 from .controller import Gains, WholeBodyController
 from .reference import TrackingReference
-from .robot import FEET, MU, build_mujoco, load_pinocchio
+from .robot import CORNERS, FEET, MU, build_mujoco, load_pinocchio
 
 SIM_DT = 0.001
 DECIMATION = 2
@@ -47,6 +47,15 @@ class SimOptions:
     settle: float = 0.0  # seconds of standing on the initial pose before the plan starts
     gains: Gains = field(default_factory=Gains)
     mu: float = MU  # friction coefficient of the simulated contacts and of the controller's cones
+    # the controller's own friction coefficient (None: ``mu``), to vary it alone
+    controller_mu: float | None = None
+    # MuJoCo's contact model: friction cone ("elliptic" or "pyramidal"), frictional-to-normal
+    # impedance ratio, iterations of the no-slip solver. impratio 10: with MuJoCo's default 1 the
+    # soft friction constraint lets a loaded sole creep well inside the cone (1.1 cm of the 3.0 cm
+    # slip of the large-slope cone plan, docs/journal/2026-12-22-slip.md)
+    cone: str = "elliptic"
+    impratio: float = 10.0
+    noslip_iterations: int = 0
     progress: bool = False
 
 
@@ -81,8 +90,15 @@ class Tracker:
         terrain = episode.terrain
         self.patches = [terrain.start_patches["left"], terrain.start_patches["right"]] + list(terrain.patches)
         self.mj, self.idx = build_mujoco(self.patches, SIM_DT, self.opt.mu)
+        cones = {"elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC, "pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL}
+        if self.opt.cone not in cones:
+            raise ValueError(f"cone: expected one of {sorted(cones)}, got {self.opt.cone!r}")
+        self.mj.opt.cone = cones[self.opt.cone]
+        self.mj.opt.impratio = self.opt.impratio
+        self.mj.opt.noslip_iterations = self.opt.noslip_iterations
         self.d = mujoco.MjData(self.mj)
-        self.ctrl = WholeBodyController(self.robot, self.opt.gains, self.opt.mu)
+        mu_c = self.opt.mu if self.opt.controller_mu is None else self.opt.controller_mu
+        self.ctrl = WholeBodyController(self.robot, self.opt.gains, mu_c)
         names = self.robot.joint_names
         self.qadr = np.array([self.idx["qpos"][n] for n in names])
         self.dadr = np.array([self.idx["dof"][n] for n in names])
@@ -221,6 +237,20 @@ class Tracker:
         stance_log = []  # slip per stance period
         stance_start = {f: (0.0, None) for f in FEET}
         slip_max = {f: 0.0 for f in FEET}
+        # per stance, diagnostics of the slip: the contact points' own slip (the sole origin's also
+        # moves when the sole tilts or turns), the largest corner friction ratio |f_t|/f_n of the
+        # simulated contact forces and of the controller's, and the cycle it starts in
+        corners0: dict = {f: None for f in FEET}
+        diag = {f: {"max_corner_slip": 0.0, "max_friction_sim": 0.0, "max_friction_qp": 0.0, "cycle": 0} for f in FEET}
+
+        def stance_entry(f, t0, t1):
+            return {"foot": f, "t0": t0, "t1": t1, "max_slip": slip_max[f], **diag[f]}
+
+        def friction_ratio(forces, n):
+            fn = forces @ n
+            ft = np.linalg.norm(forces - fn[:, None] * n[None, :], axis=1)
+            loaded = fn > 10.0
+            return float(np.max(ft[loaded] / fn[loaded])) if loaded.any() else 0.0
         landed_early: dict = {}
 
         log: dict[str, list] = {k: [] for k in (
@@ -247,6 +277,8 @@ class Tracker:
             anchors[f] = (p, R)
             stance_start[f] = (t, p)
             slip_max[f] = 0.0
+            corners0[f] = p[:, None] + R @ CORNERS.T
+            diag[f] = {"max_corner_slip": 0.0, "max_friction_sim": 0.0, "max_friction_qp": 0.0, "cycle": int(r.cycle)}
             if lnd is not None and lnd.t_contact is None:
                 lnd.t_contact = t
                 lnd.actual = p
@@ -266,7 +298,7 @@ class Tracker:
                     if contact[f] and not r.contact[f] and t_sim >= opt.settle and not landed_early.get((r.cycle, f)):
                         contact[f] = False
                         t0, _ = stance_start[f]
-                        stance_log.append({"foot": f, "t0": t0, "t1": t, "max_slip": slip_max[f]})
+                        stance_log.append(stance_entry(f, t0, t))
                     elif not contact[f] and r.contact[f]:
                         lnd = landing_by_cycle.get(r.cycle) if r.swing == f else None
                         waited = t - (lnd.t_planned if lnd else t)
@@ -304,8 +336,15 @@ class Tracker:
                         dp = poses[f][0] - p0
                         dp = dp - n * (dp @ n)
                         slip_max[f] = max(slip_max[f], float(np.linalg.norm(dp)))
+                        dc = poses[f][0][:, None] + poses[f][1] @ CORNERS.T - corners0[f]
+                        dc = dc - np.outer(n, n @ dc)
+                        dg = diag[f]
+                        dg["max_corner_slip"] = max(dg["max_corner_slip"], float(np.linalg.norm(dc, axis=0).max()))
+                        dg["max_friction_sim"] = max(dg["max_friction_sim"], friction_ratio(f_sim[f], n))
+                        dg["max_friction_qp"] = max(dg["max_friction_qp"], friction_ratio(cmd.forces[f], n))
                     elif contact[f] and stance_start[f][1] is None:
                         stance_start[f] = (stance_start[f][0], poses[f][0])
+                        corners0[f] = poses[f][0][:, None] + poses[f][1] @ CORNERS.T
                 if ctrl_steps % LOG_EVERY == 0:
                     log["t"].append(t)
                     log["com"].append(com.tolist())
@@ -341,7 +380,7 @@ class Tracker:
         wall = time.perf_counter() - wall0
         for f in FEET:
             if contact[f]:
-                stance_log.append({"foot": f, "t0": stance_start[f][0], "t1": log["t"][-1] if log["t"] else 0.0, "max_slip": slip_max[f]})
+                stance_log.append(stance_entry(f, stance_start[f][0], log["t"][-1] if log["t"] else 0.0))
         return {
             "log": log,
             "replay": replay,
