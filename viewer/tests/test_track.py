@@ -126,6 +126,11 @@ def test_short_episode_is_tracked(tracked):
     assert m["missed_landings"] == 0
     assert all(l["error"] is not None and l["error"] < 0.05 for l in m["landings"]), m["landings"]
     assert m["slip_max_m"] < 0.02
+    # the slip diagnostics: the contact points move at least as far as the sole origin (their
+    # centre), and the controller's corner forces stay inside its cone (0.98 mu)
+    for st in m["stances"]:
+        assert st["max_corner_slip"] >= st["max_slip"] - 1e-9, st
+        assert st["max_friction_qp"] <= 0.98 * 0.3 + 1e-3, st
     assert m["qp"]["fallbacks"] == 0
     assert m["passed"], m["failures"]
 
