@@ -258,6 +258,7 @@ fn cmd_solve(args: &[String]) -> ExitCode {
             friction,
             settings,
             exact_hessian,
+            cancel: None,
         },
     ) {
         Ok(s) => s,

@@ -2,7 +2,7 @@
 
 use std::time::Instant;
 
-use lgrhp_sqp::{SqpResult, SqpSettings, SqpStatus};
+use lgrhp_sqp::{Cancel, SqpResult, SqpSettings, SqpStatus};
 use lgrhp_terrain::{Patch, Vector3, FOOT_HALF_LENGTH, FOOT_HALF_WIDTH};
 
 use crate::cycle::{CycleNlp, ObjectiveTerms};
@@ -22,6 +22,8 @@ pub struct SolveOptions {
     /// Use the exact (clipped) Hessian model instead of Gauss–Newton (see
     /// [`CycleNlp::with_options`]); for comparisons, slower in practice.
     pub exact_hessian: bool,
+    /// Set from another thread to stop the solve (status `cancelled`, within an SQP iteration).
+    pub cancel: Option<Cancel>,
 }
 
 /// A solved cycle with everything the caller may want beyond the JSON result.
@@ -338,7 +340,8 @@ pub fn resume_problem(
             nlp.num_vars()
         )));
     }
-    let sqp = lgrhp_sqp::resume(&nlp, state, &opts.settings).map_err(|e| bad(e.to_string()))?;
+    let sqp = lgrhp_sqp::resume_cancellable(&nlp, state, &opts.settings, opts.cancel.as_ref())
+        .map_err(|e| bad(e.to_string()))?;
     finish(&nlp, sqp, problem.warm_start.is_some(), opts, t0)
 }
 
@@ -350,10 +353,11 @@ pub fn solve_nlp(
     opts: &SolveOptions,
     t0: Instant,
 ) -> Result<CycleSolution, ProblemError> {
-    let sqp = lgrhp_sqp::solve(nlp, x0, None, &opts.settings).map_err(|e| ProblemError {
-        field: "problem".into(),
-        message: e.to_string(),
-    })?;
+    let sqp = lgrhp_sqp::solve_cancellable(nlp, x0, None, &opts.settings, opts.cancel.as_ref())
+        .map_err(|e| ProblemError {
+            field: "problem".into(),
+            message: e.to_string(),
+        })?;
     finish(nlp, sqp, warm, opts, t0)
 }
 

@@ -15,7 +15,7 @@
 //! a nonmonotone line search ([`ground_truth_config`]).
 
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
 use lgrhp_terrain::file::TerrainFile;
@@ -118,7 +118,7 @@ pub struct DatasetJob {
     /// (index, count): this process's share.
     pub shard: (usize, usize),
     pub quiet: bool,
-    pub cancel: Option<std::sync::Arc<AtomicBool>>,
+    pub cancel: Option<lgrhp_sqp::Cancel>,
 }
 
 pub fn part_path(dir: &Path, seed: u64) -> PathBuf {
@@ -193,11 +193,7 @@ pub fn run_dataset(job: &DatasetJob) -> Result<Vec<Part>, String> {
     std::thread::scope(|s| {
         for _ in 0..job.jobs.max(1).min(todo.len().max(1)) {
             s.spawn(|| loop {
-                if job
-                    .cancel
-                    .as_ref()
-                    .is_some_and(|c| c.load(Ordering::Relaxed))
-                {
+                if job.cancel.as_ref().is_some_and(lgrhp_sqp::Cancel::is_set) {
                     break;
                 }
                 let q = next.fetch_add(1, Ordering::Relaxed);
@@ -206,7 +202,7 @@ pub fn run_dataset(job: &DatasetJob) -> Result<Vec<Part>, String> {
                 let result = (|| -> Result<Part, String> {
                     let mut ep = Episode::new(file.clone(), job.config.clone())
                         .map_err(|e| e.to_string())?;
-                    ep.run(job.cancel.as_deref(), |_| {})
+                    ep.run(job.cancel.as_ref(), |_| {})
                         .map_err(|e| e.to_string())?;
                     let rec = ep.record();
                     let points = if rec.summary.completed {
@@ -226,10 +222,7 @@ pub fn run_dataset(job: &DatasetJob) -> Result<Vec<Part>, String> {
                 })();
                 match result {
                     Ok(part) => {
-                        let cancelled = job
-                            .cancel
-                            .as_ref()
-                            .is_some_and(|c| c.load(Ordering::Relaxed));
+                        let cancelled = job.cancel.as_ref().is_some_and(lgrhp_sqp::Cancel::is_set);
                         if part.completed {
                             kept.fetch_add(1, Ordering::Relaxed);
                         }

@@ -1,7 +1,6 @@
 //! The receding-horizon loop (formulation §4), one cycle at a time.
 
 use std::str::FromStr;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use lgrhp_ocp::check::check_plan_with;
@@ -9,7 +8,7 @@ use lgrhp_ocp::io::{CycleProblemJson, CycleResultJson, LocalObjectiveJson, PlanJ
 use lgrhp_ocp::spec::MAX_HORIZON;
 use lgrhp_ocp::warm::{concat_plans, first_steps, guide_plan, shift_plan, step_of, translate_plan};
 use lgrhp_ocp::{resume_problem, solve_problem, FrictionModel, SolveOptions};
-use lgrhp_sqp::{SqpSettings, SqpStatus};
+use lgrhp_sqp::{Cancel, SqpSettings, SqpStatus};
 use lgrhp_terrain::file::{Terrain, TerrainFile};
 use serde::{Deserialize, Serialize};
 
@@ -450,6 +449,7 @@ impl EpisodeConfig {
             friction,
             settings,
             exact_hessian: false,
+            cancel: None,
         })
     }
 
@@ -1185,6 +1185,9 @@ impl Episode {
         if let (Some(k), true) = (self.config.rescue, planned.result.succeeded()) {
             follow = self.look_ahead_and_rescue(k, &mut planned, t0, deadline)?;
         }
+        if self.stop_if_cancelled() {
+            return Ok(None);
+        }
         let compute_s = t0.elapsed().as_secs_f64();
         let Planned {
             problem,
@@ -1449,16 +1452,33 @@ impl Episode {
         }
     }
 
+    /// Stops the episode soon after `cancel` is set: the solve in progress ends within an SQP
+    /// iteration, its cycle is not recorded, and the episode is done and cancelled.
+    pub fn set_cancel(&mut self, cancel: Cancel) {
+        self.opts.cancel = Some(cancel.clone());
+        self.rescue_opts.cancel = Some(cancel);
+    }
+
+    /// Whether the cancel flag is set; if so the episode is done and cancelled.
+    fn stop_if_cancelled(&mut self) -> bool {
+        if self.opts.cancel.as_ref().is_some_and(Cancel::is_set) {
+            self.cancelled = true;
+            self.done = true;
+        }
+        self.cancelled
+    }
+
     /// Runs to the end (or until `cancel` is set), calling `on_cycle` after each cycle.
     pub fn run(
         &mut self,
-        cancel: Option<&AtomicBool>,
+        cancel: Option<&Cancel>,
         mut on_cycle: impl FnMut(&CycleRecord),
     ) -> Result<(), EpisodeError> {
+        if let Some(c) = cancel {
+            self.set_cancel(c.clone());
+        }
         while !self.done {
-            if cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
-                self.cancelled = true;
-                self.done = true;
+            if self.stop_if_cancelled() {
                 break;
             }
             if let Some(c) = self.step()? {

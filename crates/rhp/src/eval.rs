@@ -1,7 +1,7 @@
 //! Many episodes in parallel: every method on every terrain, one solver per worker thread.
 
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
 use lgrhp_terrain::file::TerrainFile;
@@ -23,7 +23,7 @@ pub struct EvalJob {
     pub out_dir: Option<PathBuf>,
     pub quiet: bool,
     /// Set to stop (episodes in progress end at their next cycle).
-    pub cancel: Option<std::sync::Arc<AtomicBool>>,
+    pub cancel: Option<lgrhp_sqp::Cancel>,
     /// The oracle of `lg-rhp` methods.
     pub oracle: Option<std::sync::Arc<dyn crate::episode::Predictor>>,
     /// Generator seeds of the terrains the ground truth fails on (the suite's
@@ -115,7 +115,7 @@ pub fn run_eval(job: &EvalJob) -> Result<EvalOutcome, String> {
                             continue;
                         }
                     };
-                if let Err(e) = ep.run(job.cancel.as_deref(), |_| {}) {
+                if let Err(e) = ep.run(job.cancel.as_ref(), |_| {}) {
                     errors.lock().unwrap().push(format!("{src}: {e}"));
                 }
                 let rec = ep.record();

@@ -14,9 +14,10 @@
 //! interrupted run resumes where it stopped.
 
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
+use lgrhp_sqp::Cancel;
 use lgrhp_terrain::file::TerrainFile;
 use serde::{Deserialize, Serialize};
 
@@ -121,7 +122,7 @@ pub fn recover(
     gt: &Part,
     threshold: f64,
     stop_at_rejoin: bool,
-    cancel: Option<&AtomicBool>,
+    cancel: Option<&Cancel>,
 ) -> Result<Recovery, String> {
     let terrain = u.terrain.validate().map_err(|e| e.to_string())?;
     // as many cycles as asked for and as the terrain still holds
@@ -137,13 +138,16 @@ pub fn recover(
     }
     let mut ep = Episode::from_state(u.terrain.clone(), cfg.clone(), None, u.state.clone())
         .map_err(|e| e.to_string())?;
+    if let Some(c) = cancel {
+        ep.set_cancel(c.clone());
+    }
     let gt_row =
         |c: usize| -> Option<[f64; INPUT_DIM]> { gt.inputs.get(c)?.as_slice().try_into().ok() };
     let mut rows = Vec::new();
     let mut distances = Vec::new();
     let mut rejoined = false;
     while !ep.is_done() {
-        if cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
+        if cancel.is_some_and(Cancel::is_set) {
             return Err("cancelled".into());
         }
         let before = ep.robot().clone();
@@ -223,7 +227,7 @@ pub struct RecoveryJob<'a> {
     /// `DIR/parts/` receives one file per recovery.
     pub dir: PathBuf,
     pub quiet: bool,
-    pub cancel: Option<&'a AtomicBool>,
+    pub cancel: Option<&'a Cancel>,
 }
 
 /// Runs every recovery not already stored, `jobs` at a time; returns all of them in the order
@@ -265,7 +269,7 @@ pub fn run_recoveries(job: &RecoveryJob) -> Result<Vec<Recovery>, String> {
     std::thread::scope(|s| {
         for _ in 0..jobs.max(1).min(todo.len().max(1)) {
             s.spawn(|| loop {
-                if cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
+                if cancel.is_some_and(Cancel::is_set) {
                     break;
                 }
                 let q = next.fetch_add(1, Ordering::Relaxed);

@@ -230,6 +230,7 @@ pub fn solve_options(
         friction,
         settings,
         exact_hessian: false,
+        cancel: None,
     })
 }
 

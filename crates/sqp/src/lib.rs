@@ -68,16 +68,24 @@
 //! Outcomes are values ([`SqpStatus`]); `Err` is reserved for bad settings or a problem that
 //! reports inconsistent dimensions.
 
+mod active_set;
+mod convergence;
+mod hessian;
+mod line_search;
 pub mod lp;
+mod polish;
 mod qp;
+mod qp_step;
 mod settings;
 mod solver;
+mod status;
+mod structure;
+mod trust_region;
 
 pub use lp::{Lp, LpError, LpSolution, LpStatus};
 pub use settings::{QpLinearSolver, SqpSettings, SqpSettingsError};
-pub use solver::{
-    resume, solve, IterationLog, KktResiduals, SqpError, SqpResult, SqpState, SqpStatus, WorstRow,
-};
+pub use solver::{resume, resume_cancellable, solve, solve_cancellable, Cancel, SqpState};
+pub use status::{IterationLog, KktResiduals, SqpError, SqpResult, SqpStatus, WorstRow};
 
 use nalgebra::DMatrix;
 

@@ -144,14 +144,13 @@ impl Qp {
         let setup_ms = t_setup.elapsed().as_secs_f64() * 1e3;
         let t_solve = std::time::Instant::now();
         solver.solve();
-        if std::env::var_os("LGRHP_QP_TIMING").is_some() {
-            eprintln!(
-                "  clarabel: setup {setup_ms:.2} ms, solve {:.2} ms, {} iterations, nnz(A) {}",
-                t_solve.elapsed().as_secs_f64() * 1e3,
-                solver.solution.iterations,
-                a.nnz()
-            );
-        }
+        tracing::trace!(
+            setup_ms,
+            solve_ms = t_solve.elapsed().as_secs_f64() * 1e3,
+            iterations = solver.solution.iterations,
+            nnz_a = a.nnz(),
+            "clarabel"
+        );
         let sol = &solver.solution;
         let outcome = match sol.status {
             SolverStatus::Solved | SolverStatus::AlmostSolved => QpOutcome::Solved,
