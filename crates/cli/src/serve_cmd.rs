@@ -26,6 +26,16 @@ lgrhp serve [--addr 127.0.0.1:8080] [--db lgrhp.sqlite] [OPTIONS]
     --max-sessions N        most WebSocket sessions (default 32)
     --max-patches N         most contact patches in a terrain (default 400)
     --max-body BYTES        largest request body or WebSocket message (default 2097152)
+    --max-http-connections N  most HTTP connections at once, WebSocket ones aside (default
+                            512, lowered to stay below the descriptor limit; 503 beyond)
+    --header-timeout S      seconds to send a request's headers, and to keep an idle
+                            keep-alive connection (default 10)
+    --body-timeout S        seconds to send a request's body (default 30; 408 beyond)
+    --allow-origin ORIGIN   a web origin (http://host:port) besides the server's own whose
+                            pages may call the API and open the WebSocket (repeatable;
+                            others get 403)
+
+Logs go to stderr: LGRHP_LOG=error|warn|info|debug (debug: a line per request).
 
 Ctrl-C or SIGTERM stops it: running episodes end their current cycle and are stored as
 cancelled; a run cut short by a crash is marked interrupted at the next start.
@@ -45,6 +55,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
         .unwrap_or(1);
     let mut oracle = crate::run_cmd::default_oracle_dir();
     let mut limits = Limits::default();
+    let mut allowed_origins = vec![];
     let mut i = 0;
     while i < args.len() {
         let a = args[i].as_str();
@@ -77,6 +88,24 @@ pub fn run(args: &[String]) -> Result<(), String> {
             "--max-sessions" => limits.max_sessions = num(val)?,
             "--max-patches" => limits.max_patches = num(val)?,
             "--max-body" => limits.max_body_bytes = num(val)?,
+            "--max-http-connections" => limits.max_http_connections = num(val)?,
+            "--header-timeout" => limits.header_timeout_s = num(val)? as u64,
+            "--body-timeout" => limits.body_timeout_s = num(val)? as u64,
+            "--allow-origin" => {
+                let v = val?;
+                let host = v
+                    .strip_prefix("http://")
+                    .or_else(|| v.strip_prefix("https://"))
+                    .map(|h| h.trim_end_matches('/'));
+                let ok = host
+                    .is_some_and(|h| !h.is_empty() && !h.contains(['/', ' ', '?', '#'].as_slice()));
+                if !ok {
+                    return Err(format!(
+                        "--allow-origin: `{v}` is not an origin (scheme://host[:port], e.g. http://localhost:3000)"
+                    ));
+                }
+                allowed_origins.push(v);
+            }
             s => {
                 return Err(format!(
                     "serve: unknown option {s} (see lgrhp serve --help)"
@@ -91,6 +120,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
         workers,
         limits,
         oracle_dir: oracle,
+        allowed_origins,
     };
     run_blocking(cfg, addr, Duration::from_secs(30), |bound, state| {
         let host = if bound.ip().is_unspecified() {

@@ -97,13 +97,45 @@ pub struct NewEpisode<'a> {
 /// The database: one connection behind a mutex (every statement is short).
 pub struct Db {
     conn: Mutex<Connection>,
+    /// The database file, open with an exclusive advisory lock while this `Db` lives: a second
+    /// server on the same file refuses to start.
+    _lock: Option<std::fs::File>,
+}
+
+/// Takes an exclusive advisory lock (`flock`) on the file at `path` (created if missing).
+fn lock_file(path: &Path) -> Result<std::fs::File, String> {
+    let f = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .open(path)
+        .map_err(|e| format!("cannot open the database {}: {e}", path.display()))?;
+    #[cfg(unix)]
+    {
+        use rustix::fs::{flock, FlockOperation};
+        match flock(&f, FlockOperation::NonBlockingLockExclusive) {
+            Ok(()) => {}
+            Err(rustix::io::Errno::WOULDBLOCK) => {
+                return Err(format!(
+                    "the database {} is in use by another lgrhp server (it holds the file's lock): stop that server or give another --db",
+                    path.display()
+                ))
+            }
+            Err(e) => return Err(format!("cannot lock the database {}: {e}", path.display())),
+        }
+    }
+    Ok(f)
 }
 
 impl Db {
     /// Opens (or creates) the database at `path` (`:memory:` for a private in-memory one),
     /// creates the schema and marks interrupted runs. Returns the number of runs marked.
     pub fn open(path: &Path) -> Result<(Db, usize), String> {
-        let conn = if path.as_os_str() == ":memory:" {
+        let memory = path.as_os_str() == ":memory:";
+        // before anything is read or marked: a second server must not touch the first one's runs
+        let lock = if memory { None } else { Some(lock_file(path)?) };
+        let conn = if memory {
             Connection::open_in_memory()
         } else {
             Connection::open(path)
@@ -127,6 +159,7 @@ impl Db {
         setup().map_err(|e| format!("database {}: {e}", path.display()))?;
         let db = Db {
             conn: Mutex::new(conn),
+            _lock: lock,
         };
         let marked = db
             .mark_interrupted()

@@ -20,6 +20,7 @@ use serde_json::{json, Value};
 use crate::db::{EpisodeRow, NewEpisode};
 use crate::error::{parse_json, TextBody};
 use crate::rest::{validate_terrain, IdPath};
+use crate::validate::MAX_BUDGET_SCALE;
 use crate::{ApiError, AppState};
 
 /// Default cycles of an episode or a session when the request names none.
@@ -111,6 +112,7 @@ impl EpisodeSpec {
                 let text = v.to_string();
                 let f = TerrainFile::from_json(&text)
                     .map_err(|e| ApiError::bad_request(format!("terrain: {e}")))?;
+                crate::validate::terrain_fields(v).map_err(|e| e.prefixed("terrain"))?;
                 (None, f)
             }
         };
@@ -153,24 +155,24 @@ impl EpisodeSpec {
                 )))
             }
         };
+        // the server's limits, named in the messages (the planner's own are wider)
+        let max_n = s.limits.max_lookahead;
         let n = method.lookahead();
-        if n > s.limits.max_lookahead {
+        if n == 0 || n > max_n {
             return Err(ApiError::bad_request(format!(
-                "lookahead: {n} steps exceed this server's limit of {}",
-                s.limits.max_lookahead
+                "lookahead: {n} steps is outside 1..={max_n} (this server's limit)"
             )));
         }
-        if let Some(k) = self.rescue.filter(|&k| k > s.limits.max_lookahead) {
+        if let Some(k) = self.rescue.filter(|&k| k != 0 && !(2..=max_n).contains(&k)) {
             return Err(ApiError::bad_request(format!(
-                "rescue: a {k}-step horizon exceeds this server's limit of {}",
-                s.limits.max_lookahead
+                "rescue: a {k}-step horizon is outside 2..={max_n} (this server's limit; 0 for none)"
             )));
         }
         let cycles = self.cycles.unwrap_or(DEFAULT_CYCLES);
-        if cycles > s.limits.max_cycles {
+        let max_c = s.limits.max_cycles;
+        if cycles == 0 || cycles > max_c {
             return Err(ApiError::bad_request(format!(
-                "cycles: {cycles} exceed this server's limit of {}",
-                s.limits.max_cycles
+                "cycles: {cycles} is outside 1..={max_c} (this server's limit)"
             )));
         }
         let warm_start = match &self.warm_start {
@@ -179,10 +181,19 @@ impl EpisodeSpec {
                 .parse()
                 .map_err(|e| ApiError::bad_request(format!("warm_start: {e}")))?,
         };
+        let budget_scale = self.budget_scale.unwrap_or(1.0);
+        if !(budget_scale > 0.0 && budget_scale <= MAX_BUDGET_SCALE) {
+            return Err(ApiError::bad_request(format!(
+                "budget_scale: {budget_scale} is outside (0, {MAX_BUDGET_SCALE}] (this server's limit)"
+            )));
+        }
+        if let Some(Value::Object(m)) = &self.settings {
+            s.limits.solver.check(m)?;
+        }
         let config = EpisodeConfig {
             method,
             cycles,
-            budget_scale: self.budget_scale.unwrap_or(1.0),
+            budget_scale,
             warm_start,
             cold_fallback: true,
             friction: self.friction.clone().unwrap_or_else(|| "pyramid".into()),

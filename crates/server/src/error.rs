@@ -45,6 +45,10 @@ impl ApiError {
     pub fn unauthorized(message: impl Into<String>) -> Self {
         Self::new(StatusCode::UNAUTHORIZED, message)
     }
+    /// The same error with `what: ` before its message.
+    pub fn prefixed(self, what: &str) -> Self {
+        Self::new(self.status, format!("{what}: {}", self.message))
+    }
 }
 
 impl std::fmt::Display for ApiError {
@@ -53,13 +57,27 @@ impl std::fmt::Display for ApiError {
     }
 }
 
+/// What a client is told of a 5xx: the details go to the log only.
+pub const INTERNAL_MESSAGE: &str =
+    "internal error: the server logged the details under this response's x-request-id";
+
+impl ApiError {
+    /// The message for the client: the error's own for a 4xx; for a 5xx (logged here, with
+    /// the request's span) [`INTERNAL_MESSAGE`].
+    pub fn public_message(&self) -> &str {
+        if self.status.is_server_error() {
+            tracing::error!(status = self.status.as_u16(), "{}", self.message);
+            INTERNAL_MESSAGE
+        } else {
+            &self.message
+        }
+    }
+}
+
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
-        (
-            self.status,
-            Json(serde_json::json!({ "error": self.message })),
-        )
-            .into_response()
+        let msg = self.public_message().to_string();
+        (self.status, Json(serde_json::json!({ "error": msg }))).into_response()
     }
 }
 
@@ -89,7 +107,19 @@ impl FromRequest<AppState> for TextBody {
     type Rejection = ApiError;
 
     async fn from_request(req: Request, state: &AppState) -> Result<Self, ApiError> {
-        let bytes = Bytes::from_request(req, state).await.map_err(|r| {
+        // a deadline for the whole body, not only between its pieces: a client trickling
+        // bytes cannot hold the connection
+        let secs = state.limits().body_timeout_s.max(1);
+        let read = Bytes::from_request(req, state);
+        let bytes = tokio::time::timeout(std::time::Duration::from_secs(secs), read)
+            .await
+            .map_err(|_| {
+                ApiError::new(
+                    StatusCode::REQUEST_TIMEOUT,
+                    format!("request body: not received within {secs} s (this server's limit)"),
+                )
+            })?;
+        let bytes = bytes.map_err(|r| {
             if r.status() == StatusCode::PAYLOAD_TOO_LARGE {
                 ApiError::too_large(format!(
                     "request body too large: the limit is {} bytes",

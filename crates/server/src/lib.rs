@@ -39,6 +39,7 @@ pub mod error;
 pub mod openapi;
 pub mod rest;
 pub mod session;
+pub mod validate;
 pub mod ws;
 
 pub use error::ApiError;
@@ -90,6 +91,16 @@ pub struct Limits {
     pub max_connections: usize,
     /// Most one-cycle solves waiting for a worker (429 beyond).
     pub max_queued_solves: usize,
+    /// What a client's solver settings may ask for.
+    pub solver: validate::SolverLimits,
+    /// Most HTTP connections at once, WebSocket ones aside (a 503 beyond); lowered at start to
+    /// stay below the process's descriptor limit.
+    pub max_http_connections: usize,
+    /// Seconds a client has to send a request's headers; also how long an idle keep-alive
+    /// connection stays open.
+    pub header_timeout_s: u64,
+    /// Seconds a client has to send a request's whole body (408 beyond).
+    pub body_timeout_s: u64,
 }
 
 impl Default for Limits {
@@ -103,7 +114,31 @@ impl Default for Limits {
             max_sessions: 32,
             max_connections: 64,
             max_queued_solves: 16,
+            solver: validate::SolverLimits::default(),
+            max_http_connections: 512,
+            header_timeout_s: 10,
+            body_timeout_s: 30,
         }
+    }
+}
+
+impl Limits {
+    /// The limits within what the planner itself supports.
+    pub fn check(&self) -> Result<(), String> {
+        let (h, c) = (lgrhp_ocp::spec::MAX_HORIZON, lgrhp_rhp::episode::MAX_CYCLES);
+        if self.max_lookahead > h {
+            return Err(format!(
+                "max_lookahead: {} exceeds the planner's longest horizon, {h}",
+                self.max_lookahead
+            ));
+        }
+        if self.max_cycles > c {
+            return Err(format!(
+                "max_cycles: {} exceeds the planner's limit of {c} cycles",
+                self.max_cycles
+            ));
+        }
+        Ok(())
     }
 }
 
@@ -119,6 +154,8 @@ pub struct ServerConfig {
     pub limits: Limits,
     /// The oracle named `default`; other names are directories beside it.
     pub oracle_dir: PathBuf,
+    /// Origins (`http://host:port`) besides the server's own whose pages may call it.
+    pub allowed_origins: Vec<String>,
 }
 
 impl ServerConfig {
@@ -129,6 +166,7 @@ impl ServerConfig {
             workers: 2,
             limits: Limits::default(),
             oracle_dir: oracle_dir.into(),
+            allowed_origins: vec![],
         }
     }
 }
@@ -138,7 +176,25 @@ pub struct WorkerPool {
     sem: Arc<Semaphore>,
     workers: usize,
     waiting: AtomicUsize,
+    /// One-cycle solves (`POST /api/solve`) among the waiting.
+    solves_waiting: AtomicUsize,
     busy: Arc<AtomicUsize>,
+}
+
+/// Decrements a counter when dropped: a waiter whose caller went away gives its place back.
+struct Count<'a>(&'a AtomicUsize);
+
+impl<'a> Count<'a> {
+    fn up(c: &'a AtomicUsize) -> Self {
+        c.fetch_add(1, Ordering::Relaxed);
+        Count(c)
+    }
+}
+
+impl Drop for Count<'_> {
+    fn drop(&mut self) {
+        self.0.fetch_sub(1, Ordering::Relaxed);
+    }
 }
 
 impl WorkerPool {
@@ -148,6 +204,7 @@ impl WorkerPool {
             sem: Arc::new(Semaphore::new(workers)),
             workers,
             waiting: AtomicUsize::new(0),
+            solves_waiting: AtomicUsize::new(0),
             busy: Arc::new(AtomicUsize::new(0)),
         }
     }
@@ -163,48 +220,85 @@ impl WorkerPool {
     pub fn waiting(&self) -> usize {
         self.waiting.load(Ordering::Relaxed)
     }
+    /// One-cycle solves waiting for a worker.
+    pub fn solves_waiting(&self) -> usize {
+        self.solves_waiting.load(Ordering::Relaxed)
+    }
 
     /// Runs `f` on a worker once one is free. The worker stays taken until `f` returns, even if
-    /// the caller stops waiting (a solve cannot be interrupted half-way). A panic in `f` is a
-    /// 500, not a crash.
+    /// the caller stops waiting (a solve cannot be interrupted half-way); a caller that goes
+    /// away before a worker is free leaves the queue. A panic in `f` is a 500, not a crash.
     pub async fn run<T: Send + 'static>(
         &self,
         f: impl FnOnce() -> T + Send + 'static,
     ) -> Result<T, ApiError> {
-        self.waiting.fetch_add(1, Ordering::Relaxed);
+        self.run_counted(None, f).await
+    }
+
+    /// [`WorkerPool::run`], counted in `also` too while it waits.
+    async fn run_counted<T: Send + 'static>(
+        &self,
+        also: Option<&AtomicUsize>,
+        f: impl FnOnce() -> T + Send + 'static,
+    ) -> Result<T, ApiError> {
+        let waiting = (Count::up(&self.waiting), also.map(Count::up));
         let permit = self.sem.clone().acquire_owned().await;
-        self.waiting.fetch_sub(1, Ordering::Relaxed);
+        drop(waiting);
         let permit = permit.map_err(|_| ApiError::internal("the worker pool is closed"))?;
         let busy = self.busy.clone();
         busy.fetch_add(1, Ordering::Relaxed);
         let h = tokio::task::spawn_blocking(move || {
-            let out = f();
-            busy.fetch_sub(1, Ordering::Relaxed);
-            drop(permit);
-            out
+            // released however `f` ends, a panic included
+            let _busy = BusyGuard(busy);
+            let _permit = permit;
+            f()
         });
         h.await.map_err(|e| {
-            self.busy
-                .fetch_sub(usize::from(e.is_panic()), Ordering::Relaxed);
+            if e.is_panic() {
+                tracing::error!("a solver task panicked: {e}");
+            }
             ApiError::internal(format!("the solver task failed: {e}"))
         })
     }
 
-    /// [`WorkerPool::run`], or a 429 if `max_waiting` tasks already wait.
+    /// [`WorkerPool::run`] for a one-cycle solve, or a 429 if `max_waiting` one-cycle solves
+    /// already wait (WebSocket steps and episode cycles are not counted: they have their own
+    /// limits).
     pub async fn try_run<T: Send + 'static>(
         &self,
         max_waiting: usize,
         f: impl FnOnce() -> T + Send + 'static,
     ) -> Result<T, ApiError> {
-        if self.sem.available_permits() == 0 && self.waiting() >= max_waiting {
+        let n = self.solves_waiting();
+        if self.sem.available_permits() == 0 && n >= max_waiting {
             return Err(ApiError::too_many(format!(
-                "server busy: {} workers solving and {} solves waiting (limit {max_waiting}); retry later",
+                "server busy: {} workers solving and {n} one-cycle solves waiting (limit {max_waiting}); retry later",
                 self.workers,
-                self.waiting()
             )));
         }
-        self.run(f).await
+        self.run_counted(Some(&self.solves_waiting), f).await
     }
+}
+
+struct BusyGuard(Arc<AtomicUsize>);
+
+impl Drop for BusyGuard {
+    fn drop(&mut self) {
+        self.0.fetch_sub(1, Ordering::Relaxed);
+    }
+}
+
+/// Runs short CPU work (checks, not solves) on a blocking thread, off the async runtime; a
+/// panic in `f` is a 500.
+pub async fn blocking<T: Send + 'static>(
+    f: impl FnOnce() -> T + Send + 'static,
+) -> Result<T, ApiError> {
+    tokio::task::spawn_blocking(f).await.map_err(|e| {
+        if e.is_panic() {
+            tracing::error!("a check panicked: {e}");
+        }
+        ApiError::internal("internal error (a bug: see the server's log)")
+    })
 }
 
 /// Oracles by name, loaded once.
@@ -297,6 +391,7 @@ pub struct Inner {
     pub pool: WorkerPool,
     pub oracles: Oracles,
     pub token: Option<String>,
+    pub allowed_origins: Vec<String>,
     pub jobs: episodes::Jobs,
     pub sessions: session::Sessions,
     pub connections: AtomicUsize,
@@ -328,6 +423,7 @@ impl AppState {
                 );
             }
         }
+        cfg.limits.check()?;
         let (db, marked) = db::Db::open(&cfg.db_path)?;
         let demos = DEMO_TERRAINS
             .iter()
@@ -343,6 +439,11 @@ impl AppState {
             pool: WorkerPool::new(cfg.workers),
             oracles: Oracles::new(cfg.oracle_dir.clone()),
             token: cfg.token.clone(),
+            allowed_origins: cfg
+                .allowed_origins
+                .iter()
+                .map(|o| o.trim_end_matches('/').to_ascii_lowercase())
+                .collect(),
             jobs: episodes::Jobs::default(),
             sessions: session::Sessions::default(),
             connections: AtomicUsize::new(0),
@@ -434,9 +535,45 @@ fn same_secret(a: &[u8], b: &[u8]) -> bool {
     a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
 }
 
-/// The token check: `Authorization: Bearer TOKEN` or `?token=TOKEN` (for the browser's page and
-/// WebSocket). The token itself is never logged or echoed.
-async fn auth(State(state): State<AppState>, req: Request, next: Next) -> Response {
+/// The `token` of a query string, URL-decoded (`?token=a%2Fb` is `a/b`).
+#[derive(serde::Deserialize)]
+struct TokenQuery {
+    token: Option<String>,
+}
+
+/// `uri` without its `token=` query pairs, so that handlers (and logs) never see the token.
+fn without_token(uri: &axum::http::Uri) -> Option<axum::http::Uri> {
+    let q = uri.query()?;
+    let is_token = |kv: &str| kv == "token" || kv.starts_with("token=");
+    if !q.split('&').any(is_token) {
+        return None;
+    }
+    let rest: Vec<&str> = q.split('&').filter(|kv| !is_token(kv)).collect();
+    let pq = if rest.is_empty() {
+        uri.path().to_string()
+    } else {
+        format!("{}?{}", uri.path(), rest.join("&"))
+    };
+    let mut parts = uri.clone().into_parts();
+    parts.path_and_query = pq.parse().ok();
+    axum::http::Uri::from_parts(parts).ok()
+}
+
+/// The token check: `Authorization: Bearer TOKEN` or `?token=TOKEN` (URL-encoded, for the
+/// browser's page and WebSocket). The token itself is never logged or echoed, and the query
+/// pair is removed before the request goes on.
+async fn auth(State(state): State<AppState>, mut req: Request, next: Next) -> Response {
+    let query = match axum::extract::Query::<TokenQuery>::try_from_uri(req.uri()) {
+        Ok(q) => q.0.token,
+        Err(_) if state.token.is_some() => {
+            return ApiError::bad_request("query: not a valid URL-encoded query string")
+                .into_response()
+        }
+        Err(_) => None,
+    };
+    if let Some(uri) = without_token(req.uri()) {
+        *req.uri_mut() = uri;
+    }
     let Some(token) = &state.token else {
         return next.run(req).await;
     };
@@ -446,20 +583,95 @@ async fn auth(State(state): State<AppState>, req: Request, next: Next) -> Respon
         .and_then(|v| v.to_str().ok())
         .and_then(|v| v.strip_prefix("Bearer "))
         .map(str::trim);
-    let query = req.uri().query().and_then(|q| {
-        q.split('&')
-            .find_map(|kv| kv.strip_prefix("token="))
-            .map(str::to_string)
-    });
     let given = header.map(str::to_string).or(query);
     match given {
         Some(g) if same_secret(g.as_bytes(), token.as_bytes()) => next.run(req).await,
         Some(_) => ApiError::unauthorized("wrong token").into_response(),
         None => ApiError::unauthorized(
-            "this server needs a token: send `Authorization: Bearer TOKEN` or add `?token=TOKEN` to the URL",
+            "this server needs a token: send `Authorization: Bearer TOKEN` or add `?token=TOKEN` (URL-encoded) to the URL",
         )
         .into_response(),
     }
+}
+
+/// Whether `host` (a `Host` header: name or address, and port) names this machine.
+fn is_loopback_host(host: &str) -> bool {
+    let name = match host.rsplit_once(':') {
+        Some((n, p)) if p.bytes().all(|b| b.is_ascii_digit()) && !n.ends_with(':') => n,
+        _ => host,
+    };
+    let name = name.trim_start_matches('[').trim_end_matches(']');
+    name.eq_ignore_ascii_case("localhost")
+        || name
+            .parse::<std::net::IpAddr>()
+            .is_ok_and(|ip| ip.is_loopback())
+}
+
+/// Cross-origin protection: a request or WebSocket upgrade whose `Origin` is neither the
+/// server's own nor allowed is a 403 (requests without `Origin` come from no web page); a
+/// state-changing request with a body must be `Content-Type: application/json` (415), which a
+/// page cannot send to another origin without the server's consent.
+async fn origin_guard(State(state): State<AppState>, req: Request, next: Next) -> Response {
+    use axum::http::header;
+    let h = req.headers();
+    if let Some(origin) = h.get(header::ORIGIN) {
+        let origin = origin.to_str().unwrap_or("").trim_end_matches('/');
+        let host = h
+            .get(header::HOST)
+            .and_then(|v| v.to_str().ok())
+            .unwrap_or("");
+        let authority = origin
+            .strip_prefix("http://")
+            .or_else(|| origin.strip_prefix("https://"));
+        // the page's own server; on loopback without a token only under a loopback name,
+        // so that a rebound DNS name cannot pass for it
+        let own = authority.is_some_and(|a| {
+            a.eq_ignore_ascii_case(host) && (state.token.is_some() || is_loopback_host(host))
+        });
+        let allowed = state
+            .allowed_origins
+            .iter()
+            .any(|o| o.eq_ignore_ascii_case(origin));
+        if !(own || allowed) {
+            let shown: String = origin.chars().take(100).collect();
+            return ApiError::new(
+                StatusCode::FORBIDDEN,
+                format!(
+                    "origin `{shown}` may not use this server (start it with --allow-origin {shown} to allow it)"
+                ),
+            )
+            .into_response();
+        }
+    }
+    let changes = !matches!(*req.method(), Method::GET | Method::HEAD | Method::OPTIONS);
+    if changes {
+        let ctype = h.get(header::CONTENT_TYPE).and_then(|v| v.to_str().ok());
+        let has_body = h.contains_key(header::TRANSFER_ENCODING)
+            || h.get(header::CONTENT_LENGTH)
+                .and_then(|v| v.to_str().ok())
+                .is_some_and(|n| n.trim() != "0");
+        let json = ctype.is_some_and(|c| {
+            c.split(';')
+                .next()
+                .is_some_and(|m| m.trim().eq_ignore_ascii_case("application/json"))
+        });
+        if (ctype.is_some() || has_body) && !json {
+            return ApiError::new(
+                StatusCode::UNSUPPORTED_MEDIA_TYPE,
+                format!(
+                    "content-type: {} {} needs `Content-Type: application/json`, got {}",
+                    req.method(),
+                    req.uri().path(),
+                    ctype.map_or("none".to_string(), |c| format!(
+                        "`{}`",
+                        c.chars().take(80).collect::<String>()
+                    ))
+                ),
+            )
+            .into_response();
+        }
+    }
+    next.run(req).await
 }
 
 /// The whole HTTP surface over `state`.
@@ -481,14 +693,73 @@ pub fn app(state: AppState) -> Router {
     router
         .fallback(not_found)
         .method_not_allowed_fallback(method_not_allowed)
+        .layer(axum::middleware::from_fn_with_state(
+            state.clone(),
+            origin_guard,
+        ))
         .layer(axum::middleware::from_fn_with_state(state.clone(), auth))
         .layer(DefaultBodyLimit::max(state.limits.max_body_bytes))
         .layer(tower_http::catch_panic::CatchPanicLayer::custom(
-            |_: Box<dyn std::any::Any + Send>| {
-                ApiError::internal("internal error (a bug: the handler panicked)").into_response()
+            |p: Box<dyn std::any::Any + Send>| {
+                let what = p
+                    .downcast_ref::<String>()
+                    .map(String::as_str)
+                    .or_else(|| p.downcast_ref::<&str>().copied())
+                    .unwrap_or("(no message)");
+                ApiError::internal(format!("a handler panicked: {what}")).into_response()
             },
         ))
+        .layer(tower_http::request_id::PropagateRequestIdLayer::x_request_id())
+        .layer(
+            tower_http::trace::TraceLayer::new_for_http()
+                .make_span_with(request_span)
+                .on_request(())
+                .on_response(
+                    tower_http::trace::DefaultOnResponse::new().level(tracing::Level::DEBUG),
+                ),
+        )
+        .layer(tower_http::request_id::SetRequestIdLayer::x_request_id(
+            RequestIds::default(),
+        ))
         .with_state(state)
+}
+
+/// Request ids: 1, 2, 3, ... (a client's own `x-request-id` is kept).
+#[derive(Clone, Default)]
+struct RequestIds(Arc<std::sync::atomic::AtomicU64>);
+
+impl tower_http::request_id::MakeRequestId for RequestIds {
+    fn make_request_id<B>(
+        &mut self,
+        _: &axum::http::Request<B>,
+    ) -> Option<tower_http::request_id::RequestId> {
+        let n = self.0.fetch_add(1, Ordering::Relaxed) + 1;
+        Some(tower_http::request_id::RequestId::new(n.into()))
+    }
+}
+
+/// The span of a request: its id, method and path (never the query, which may hold the token).
+fn request_span<B>(req: &axum::http::Request<B>) -> tracing::Span {
+    let id = req
+        .headers()
+        .get("x-request-id")
+        .and_then(|v| v.to_str().ok())
+        .unwrap_or("-");
+    tracing::info_span!("request", id, method = %req.method(), path = req.uri().path())
+}
+
+/// Log lines to stderr (`LGRHP_LOG`: error, warn, info (the default), debug or trace; debug
+/// has a line per request). Once per process; later calls do nothing.
+pub fn init_logging() {
+    let level = std::env::var("LGRHP_LOG")
+        .ok()
+        .and_then(|l| l.parse::<tracing::Level>().ok())
+        .unwrap_or(tracing::Level::INFO);
+    let _ = tracing_subscriber::fmt()
+        .with_max_level(level)
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .try_init();
 }
 
 /// The web UI: one page with its script and style inlined (one request, no external one).
@@ -522,27 +793,108 @@ pub async fn shutdown_signal() {
     ctrl_c.await;
 }
 
+/// The descriptors left for HTTP connections: the soft `RLIMIT_NOFILE` less what the
+/// database, the WebSocket connections and the runtime need.
+fn descriptor_budget(limits: &Limits) -> usize {
+    // Linux: "Max open files  SOFT  HARD  files" in /proc/self/limits
+    let soft = std::fs::read_to_string("/proc/self/limits")
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("Max open files"))
+                .and_then(|l| l.split_whitespace().nth(3))
+                .and_then(|n| n.parse::<usize>().ok())
+        });
+    match soft {
+        Some(n) => n.saturating_sub(64 + limits.max_connections).max(8),
+        None => limits.max_http_connections,
+    }
+}
+
+/// Answers a connection over the cap with a 503 and closes it.
+async fn refuse(mut tcp: tokio::net::TcpStream, cap: usize) {
+    use tokio::io::AsyncWriteExt;
+    let body = serde_json::json!({
+        "error": format!("server busy: {cap} connections are open (the limit); retry later")
+    })
+    .to_string();
+    let msg = format!(
+        "HTTP/1.1 503 Service Unavailable\r\ncontent-type: application/json\r\ncontent-length: {}\r\nconnection: close\r\nretry-after: 1\r\n\r\n{body}",
+        body.len()
+    );
+    let _ = tokio::time::timeout(std::time::Duration::from_secs(1), async {
+        let _ = tcp.write_all(msg.as_bytes()).await;
+        let _ = tcp.shutdown().await;
+    })
+    .await;
+}
+
 /// Serves `state` on `listener` until `shutdown` resolves; then stops accepting, asks running
 /// episodes to stop, and waits for open requests to finish.
+///
+/// HTTP/1.1 (hyper) with a header-read timeout that also closes idle keep-alive connections,
+/// and at most [`Limits::max_http_connections`] connections (below the descriptor limit;
+/// a 503 beyond). The body-read timeout is in [`error::TextBody`].
 pub async fn serve(
     listener: tokio::net::TcpListener,
     state: AppState,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<(), String> {
-    use axum::serve::ListenerExt;
-    let st = state.clone();
-    let router = app(state);
-    // small WebSocket messages go out at once (no Nagle delay)
-    let listener = listener.tap_io(|tcp| {
+    use hyper_util::rt::{TokioIo, TokioTimer};
+    let cap = state
+        .limits
+        .max_http_connections
+        .min(descriptor_budget(&state.limits))
+        .max(1);
+    let header_timeout = std::time::Duration::from_secs(state.limits.header_timeout_s.max(1));
+    let router = app(state.clone());
+    let permits = Arc::new(Semaphore::new(cap));
+    let (close_tx, close_rx) = tokio::sync::watch::channel(false);
+    let mut shutdown = std::pin::pin!(shutdown);
+    loop {
+        let tcp = tokio::select! {
+            r = listener.accept() => match r {
+                Ok((tcp, _)) => tcp,
+                Err(e) => {
+                    // out of descriptors or a reset connection: wait a little, go on
+                    tracing::warn!("accept failed: {e}");
+                    tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+                    continue;
+                }
+            },
+            _ = &mut shutdown => break,
+        };
+        // small WebSocket messages go out at once (no Nagle delay)
         let _ = tcp.set_nodelay(true);
-    });
-    axum::serve(listener, router)
-        .with_graceful_shutdown(async move {
-            shutdown.await;
-            st.cancel_all();
-        })
-        .await
-        .map_err(|e| format!("server: {e}"))
+        let Ok(permit) = permits.clone().try_acquire_owned() else {
+            tokio::spawn(refuse(tcp, cap));
+            continue;
+        };
+        let svc = hyper_util::service::TowerToHyperService::new(router.clone());
+        let mut close = close_rx.clone();
+        tokio::spawn(async move {
+            let mut b = hyper::server::conn::http1::Builder::new();
+            b.timer(TokioTimer::new())
+                .header_read_timeout(header_timeout)
+                .keep_alive(true);
+            let conn = b.serve_connection(TokioIo::new(tcp), svc).with_upgrades();
+            let mut conn = std::pin::pin!(conn);
+            tokio::select! {
+                _ = conn.as_mut() => {}
+                _ = close.changed() => {
+                    conn.as_mut().graceful_shutdown();
+                    let _ = conn.await;
+                }
+            }
+            drop(permit);
+        });
+    }
+    drop(listener);
+    state.cancel_all();
+    close_tx.send_replace(true);
+    // open requests end (WebSocket connections close on the shutdown flag)
+    let _ = permits.acquire_many(cap as u32).await;
+    Ok(())
 }
 
 /// Whether serving on `addr` needs a token (anything but a loopback address).
@@ -564,6 +916,7 @@ pub fn run_blocking(
             "serving on {addr} (not a loopback address) needs a token: --token TOKEN or LGRHP_TOKEN"
         ));
     }
+    init_logging();
     let state = AppState::open(&cfg)?;
     let rt = tokio::runtime::Builder::new_multi_thread()
         .enable_all()

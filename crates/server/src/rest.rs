@@ -30,12 +30,24 @@ impl<S: Send + Sync> FromRequestParts<S> for IdPath {
             axum::extract::Path::<String>::from_request_parts(parts, state)
                 .await
                 .map_err(|e| ApiError::bad_request(format!("path: {e}")))?;
-        raw.parse::<i64>()
-            .ok()
-            .filter(|id| *id > 0)
-            .map(IdPath)
-            .ok_or_else(|| ApiError::bad_request(format!("id: `{raw}` is not a positive integer")))
+        parse_id(&raw).map(IdPath)
     }
+}
+
+/// A positive id written in decimal digits only (no sign, space or leading `+`).
+pub fn parse_id(raw: &str) -> Result<i64, ApiError> {
+    let digits = !raw.is_empty() && raw.bytes().all(|b| b.is_ascii_digit());
+    digits
+        .then(|| raw.parse::<i64>().ok())
+        .flatten()
+        .filter(|id| *id > 0)
+        .ok_or_else(|| {
+            let shown: String = raw.chars().take(40).collect();
+            ApiError::bad_request(format!(
+                "id: `{shown}` is not a positive integer (decimal digits only, at most {})",
+                i64::MAX
+            ))
+        })
 }
 
 pub async fn index() -> Html<String> {
@@ -50,6 +62,7 @@ pub async fn health(State(s): State<AppState>) -> Json<Value> {
         "workers": s.pool.workers(),
         "busy_workers": s.pool.busy(),
         "waiting": s.pool.waiting(),
+        "solves_waiting": s.pool.solves_waiting(),
         "episodes_active": s.jobs.active(),
         "sessions": s.sessions.len(),
         "oracles": s.oracles.names(),
@@ -73,6 +86,8 @@ pub async fn protocol_schema() -> Response {
 /// Parses and validates a terrain file against the server's limits; 400 naming the field.
 pub fn check_terrain(s: &AppState, text: &str) -> Result<TerrainFile, ApiError> {
     let file = TerrainFile::from_json(text).map_err(|e| ApiError::bad_request(e.to_string()))?;
+    let v: Value = serde_json::from_str(text).unwrap_or(Value::Null);
+    crate::validate::terrain_fields(&v)?;
     validate_terrain(s, &file)?;
     Ok(file)
 }
@@ -86,9 +101,10 @@ pub fn validate_terrain(s: &AppState, file: &TerrainFile) -> Result<(), ApiError
             s.limits.max_patches
         )));
     }
-    file.validate()
-        .map(|_| ())
-        .map_err(|e| ApiError::bad_request(e.to_string()))
+    let t = file
+        .validate()
+        .map_err(|e| ApiError::bad_request(e.to_string()))?;
+    crate::validate::terrain_bounds(file, &t)
 }
 
 /// A terrain file as JSON with its `id` beside its fields.
@@ -241,6 +257,9 @@ pub async fn solve(
     let Query(q) = query.map_err(|e| ApiError::bad_request(format!("query: {}", e.body_text())))?;
     let opts = solve_options(q.friction.as_deref(), q.preset.as_deref())?;
     let problem: CycleProblemJson = parse_json("problem", &text)?;
+    let raw: Value = serde_json::from_str(&text).unwrap_or(Value::Null);
+    crate::validate::problem_fields(&raw).map_err(|e| e.prefixed("problem"))?;
+    crate::validate::problem_bounds(&problem).map_err(|e| e.prefixed("problem"))?;
     if problem.horizon.len() > s.limits.max_lookahead {
         return Err(ApiError::bad_request(format!(
             "horizon: {} steps exceed this server's limit of {}",

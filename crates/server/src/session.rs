@@ -235,45 +235,59 @@ impl Session {
     }
 
     /// Applies an edit (validated against the format, the server's limits and the episode), and
-    /// broadcasts the new terrain.
-    pub fn edit(&self, app: &AppState, edit: &Edit, req: &Value) -> Result<(), ApiError> {
-        let mut st = self.lock();
-        let locked = st.locked();
-        let new = apply(&st.file, edit, locked).map_err(ApiError::bad_request)?;
-        validate_terrain(app, &new)?;
-        let t = new
-            .validate()
-            .map_err(|e| ApiError::bad_request(e.to_string()))?;
-        t.require_patches(st.config.cycles, st.config.method.lookahead())
-            .map_err(|e| ApiError::bad_request(e.to_string()))?;
-        let revision = st.revision + 1;
-        if let Some(ep) = &mut st.episode {
-            ep.update_terrain(new.clone())
-                .map_err(|e| ApiError::bad_request(e.to_string()))?;
-            st.episode_revision = revision;
+    /// broadcasts the new terrain. The impossible-step check (an LP per step) runs on a blocking
+    /// thread, outside the session's lock; if a cycle starts meanwhile the edit is made again.
+    pub async fn edit(&self, app: &AppState, edit: &Edit, req: &Value) -> Result<(), ApiError> {
+        for _ in 0..3 {
+            let (new, base, locked) = {
+                let st = self.lock();
+                let locked = st.locked();
+                let new = apply(&st.file, edit, locked).map_err(ApiError::bad_request)?;
+                validate_terrain(app, &new)?;
+                let t = new
+                    .validate()
+                    .map_err(|e| ApiError::bad_request(e.to_string()))?;
+                t.require_patches(st.config.cycles, st.config.method.lookahead())
+                    .map_err(|e| ApiError::bad_request(e.to_string()))?;
+                (new, st.revision, locked)
+            };
+            let f = new.clone();
+            let impossible = crate::blocking(move || impossible_steps(&f)).await?;
+            let mut st = self.lock();
+            if st.revision != base || st.locked() != locked {
+                continue;
+            }
+            let revision = st.revision + 1;
+            if let Some(ep) = &mut st.episode {
+                ep.update_terrain(new.clone())
+                    .map_err(|e| ApiError::bad_request(e.to_string()))?;
+                st.episode_revision = revision;
+            }
+            st.impossible = impossible;
+            st.file = new;
+            st.revision = revision;
+            let msg = json!({
+                "type": "terrain", "req": req, "revision": revision, "terrain": st.file,
+                "edit": edit, "locked": locked, "impossible_steps": st.impossible,
+            });
+            st.broadcast(&self.id, msg);
+            return Ok(());
         }
-        st.impossible = impossible_steps(&new);
-        st.file = new;
-        st.revision = revision;
-        let msg = json!({
-            "type": "terrain", "req": req, "revision": revision, "terrain": st.file,
-            "edit": edit, "locked": locked, "impossible_steps": st.impossible,
-        });
-        st.broadcast(&self.id, msg);
-        Ok(())
+        Err(ApiError::conflict(
+            "edit: the session changed while the edit was checked; send it again",
+        ))
     }
 
     /// Starts the episode again from the terrain's start (with a new configuration if given);
     /// a run stops, a cycle being planned is dropped.
-    pub fn reset(&self, prepared: Option<Prepared>, req: &Value) -> Result<(), ApiError> {
-        // outside the lock: an LP per step of the new terrain
-        let impossible = prepared.as_ref().map(|p| impossible_steps(&p.file));
+    /// `prepared` comes with the [`impossible_steps`] of its terrain.
+    pub fn reset(&self, prepared: Option<(Prepared, Value)>, req: &Value) -> Result<(), ApiError> {
         let mut st = self.lock();
         let episode = match prepared {
-            Some(p) => {
+            Some((p, impossible)) => {
                 st.terrain_id = p.terrain_id;
                 st.file = p.file;
-                st.impossible = impossible.unwrap_or_default();
+                st.impossible = impossible;
                 st.config = p.config;
                 st.oracle = p.oracle;
                 st.revision += 1;
@@ -536,8 +550,14 @@ impl Sessions {
         }
     }
 
-    /// A new session from a prepared episode (429 beyond the limit).
-    pub fn create(&self, app: &AppState, p: Prepared) -> Result<Arc<Session>, ApiError> {
+    /// A new session from a prepared episode and the [`impossible_steps`] of its terrain,
+    /// computed before (not under this lock); 429 beyond the limit.
+    pub fn create(
+        &self,
+        app: &AppState,
+        p: Prepared,
+        impossible: Value,
+    ) -> Result<Arc<Session>, ApiError> {
         let mut map = self.lock();
         if map.len() >= app.limits.max_sessions {
             return Err(ApiError::too_many(format!(
@@ -552,7 +572,7 @@ impl Sessions {
             id: id.clone(),
             st: Mutex::new(State {
                 terrain_id: p.terrain_id,
-                impossible: impossible_steps(&p.file),
+                impossible,
                 file: p.file,
                 revision: 0,
                 episode_revision: 0,

@@ -24,7 +24,7 @@ use tokio::sync::{mpsc, Notify};
 
 use crate::edit::Edit;
 use crate::episodes::EpisodeSpec;
-use crate::session::{spec_with_terrain, Client, Session, CLIENT_QUEUE};
+use crate::session::{impossible_steps, spec_with_terrain, Client, Session, CLIENT_QUEUE};
 use crate::{ApiError, AppState, PROTOCOL_VERSION};
 
 static NEXT_CONN: AtomicU64 = AtomicU64::new(1);
@@ -111,7 +111,7 @@ fn send(tx: &mpsc::Sender<Arc<str>>, v: Value) {
 fn error_msg(e: &ApiError, request: &str, req: &Value) -> Value {
     json!({
         "v": PROTOCOL_VERSION, "type": "error", "req": req, "request": request,
-        "code": e.status.as_u16(), "message": e.message,
+        "code": e.status.as_u16(), "message": e.public_message(),
     })
 }
 
@@ -229,8 +229,15 @@ async fn handle(
             }
             "create" => {
                 let spec: EpisodeSpec = body(k, m)?;
-                let p = spec.prepare(s)?;
-                let sess = s.sessions.create(s, p)?;
+                // an LP per step: on a blocking thread, not the runtime's nor under a lock
+                let s2 = s.clone();
+                let (p, impossible) = crate::blocking(move || {
+                    let p = spec.prepare(&s2)?;
+                    let impossible = impossible_steps(&p.file);
+                    Ok::<_, ApiError>((p, impossible))
+                })
+                .await??;
+                let sess = s.sessions.create(s, p, impossible)?;
                 conn.leave(s);
                 sess.join(conn.id, conn.client.clone(), "created", &req);
                 conn.session = Some(sess);
@@ -255,7 +262,7 @@ async fn handle(
             }
             "edit" => {
                 let b: EditBody = body(k, m)?;
-                conn.session()?.edit(s, &b.edit, &req)?;
+                conn.session()?.edit(s, &b.edit, &req).await?;
             }
             "reset" => {
                 let sess = conn.session()?;
@@ -265,11 +272,17 @@ async fn handle(
                     let spec: EpisodeSpec = body(k, m)?;
                     let keep = spec.terrain.is_none() && spec.terrain_id.is_none();
                     let (file, id) = sess.terrain();
-                    let mut p = spec_with_terrain(spec, &file).prepare(s)?;
+                    let s2 = s.clone();
+                    let (mut p, impossible) = crate::blocking(move || {
+                        let p = spec_with_terrain(spec, &file).prepare(&s2)?;
+                        let impossible = impossible_steps(&p.file);
+                        Ok::<_, ApiError>((p, impossible))
+                    })
+                    .await??;
                     if keep {
                         p.terrain_id = id;
                     }
-                    Some(p)
+                    Some((p, impossible))
                 };
                 sess.reset(prepared, &req)?;
             }

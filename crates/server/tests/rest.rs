@@ -214,7 +214,7 @@ async fn limits_answer_4xx() {
         (
             json!({"terrain_id": 1, "cycles": 5000}),
             StatusCode::BAD_REQUEST,
-            "cycles: 5000 exceed",
+            "cycles: 5000 is outside 1..=20",
         ),
         (
             json!({"terrain_id": 1, "method": "long", "lookahead": 7}),
@@ -260,7 +260,7 @@ async fn limits_answer_4xx() {
         (
             json!({"terrain_id": 1, "settings": {"max_iterations": 0}}),
             StatusCode::BAD_REQUEST,
-            "settings: invalid SQP setting `max_iterations`",
+            "settings.max_iterations: 0 is outside 1..=400 (this server's limit)",
         ),
         (
             json!({"terrain_id": 1, "settings": {"max_iteration": 7}}),
@@ -270,7 +270,7 @@ async fn limits_answer_4xx() {
         (
             json!({"terrain_id": 1, "method": "lg-rhp", "rescue": 6}),
             StatusCode::BAD_REQUEST,
-            "rescue: a 6-step horizon exceeds this server's limit of 4",
+            "rescue: a 6-step horizon is outside 2..=4",
         ),
         (
             json!({"terrain_id": 1, "method": "long", "rescue": 2}),

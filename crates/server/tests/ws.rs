@@ -314,7 +314,7 @@ async fn protocol_errors_over_channels() {
                     .to_string(),
             ),
             400,
-            "settings: invalid SQP setting `qp_tol`",
+            "settings.qp_tol: -1 is outside [1e-10, 0.01]",
         ),
         (
             Incoming::Text(json!({"v": 1, "type": "create", "terrain": {"name": "x"}}).to_string()),
