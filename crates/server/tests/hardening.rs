@@ -618,3 +618,68 @@ async fn slow_and_idle_connections_are_closed_and_capped() {
     assert!(refused.starts_with("HTTP/1.1 503"), "{refused}");
     assert!(refused.contains("3 connections are open"), "{refused}");
 }
+
+/// A log sink for one test.
+#[derive(Clone, Default)]
+struct Sink(std::sync::Arc<std::sync::Mutex<Vec<u8>>>);
+
+impl std::io::Write for Sink {
+    fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
+        self.0.lock().unwrap().extend_from_slice(b);
+        Ok(b.len())
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+/// Logging: a panic in a solve is logged with its details and its request's id; the client's
+/// 500 says nothing internal; every response carries an `x-request-id`.
+#[test]
+fn a_500_is_logged_and_its_body_says_nothing_internal() {
+    use axum::response::IntoResponse;
+    use http_body_util::BodyExt;
+    let sink = Sink::default();
+    let w = sink.clone();
+    let sub = tracing_subscriber::fmt()
+        .with_writer(move || w.clone())
+        .with_ansi(false)
+        .finish();
+    let _guard = tracing::subscriber::set_default(sub);
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    rt.block_on(async {
+        let pool = lgrhp_server::WorkerPool::new(1);
+        let span = tracing::info_span!("request", id = "r-77");
+        let err = {
+            use tracing::Instrument;
+            pool.run(|| -> u8 { panic!("secret detail at /srv/data") })
+                .instrument(span)
+                .await
+                .unwrap_err()
+        };
+        assert_eq!(err.status, StatusCode::INTERNAL_SERVER_ERROR);
+        let resp = err.into_response();
+        let body = resp.into_body().collect().await.unwrap().to_bytes();
+        let v: serde_json::Value = serde_json::from_slice(&body).unwrap();
+        assert_eq!(v["error"], lgrhp_server::error::INTERNAL_MESSAGE);
+        assert!(!body.windows(6).any(|w| w == b"secret"), "no internal text");
+        // a response through the router has its request id
+        let s = memory_state();
+        let req = axum::http::Request::get("/api/health")
+            .body(axum::body::Body::empty())
+            .unwrap();
+        use tower::ServiceExt;
+        let resp = lgrhp_server::app(s).oneshot(req).await.unwrap();
+        assert!(resp.headers().contains_key("x-request-id"));
+    });
+    let log = String::from_utf8(sink.0.lock().unwrap().clone()).unwrap();
+    assert!(log.contains("ERROR"), "{log}");
+    assert!(log.contains("secret detail at /srv/data"), "{log}");
+    assert!(
+        log.contains("r-77"),
+        "the line carries the request's span: {log}"
+    );
+}
