@@ -49,7 +49,7 @@ pub fn document() -> Value {
         "info": {
             "title": "lgrhp interactive planner",
             "version": env!("CARGO_PKG_VERSION"),
-            "description": "REST API of `lgrhp serve`. Every error is `{\"error\": \"...\"}` with a 4xx for bad input. With a token configured, every route needs `Authorization: Bearer TOKEN` (or `?token=TOKEN`). The WebSocket protocol of `/ws` is described by the JSON Schema at `/api/protocol/schema`."
+            "description": "REST API of `lgrhp serve`. Every error is `{\"error\": \"...\"}` with a 4xx for bad input. With a token configured, every route needs `Authorization: Bearer TOKEN` (or `?token=TOKEN`, URL-encoded). On every route: 403 for an `Origin` that is not the server's own nor allowed (`--allow-origin`), 415 for a body that is not `Content-Type: application/json`, 408 for a body not received in time; a 5xx body says only that the details are in the server's log under the response's `x-request-id`. The WebSocket protocol of `/ws` is described by the JSON Schema at `/api/protocol/schema`."
         },
         "components": {
             "securitySchemes": {"token": {"type": "http", "scheme": "bearer"}},

@@ -279,6 +279,11 @@ fn patch_in_box(p: &[Vec<f64>], field: &str) -> Result<(), ApiError> {
     for (i, v) in p.iter().enumerate() {
         point_in_box(v, &format!("{field}[{i}]"))?;
     }
+    // a patch has 4 vertices (others are refused by the format's check); no quadratic work on
+    // a hostile list
+    if p.len() > 4 {
+        return Ok(());
+    }
     for a in p {
         for b in p {
             let d = a
