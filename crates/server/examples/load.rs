@@ -168,6 +168,44 @@ fn pct(v: &[f64], p: f64) -> f64 {
     v[i]
 }
 
+/// Asks `/api/health` every 10 ms over one keep-alive connection until `done`: the latencies (s).
+async fn poll_health(
+    addr: std::net::SocketAddr,
+    done: std::sync::Arc<std::sync::atomic::AtomicBool>,
+) -> Result<Vec<f64>, String> {
+    use tokio::io::AsyncBufReadExt;
+    let tcp = tokio::net::TcpStream::connect(addr)
+        .await
+        .map_err(|e| e.to_string())?;
+    let _ = tcp.set_nodelay(true);
+    let (rd, mut wr) = tcp.into_split();
+    let mut rd = tokio::io::BufReader::new(rd);
+    let mut out = vec![];
+    while !done.load(std::sync::atomic::Ordering::Relaxed) {
+        let t0 = Instant::now();
+        let req = format!("GET /api/health HTTP/1.1\r\nHost: {addr}\r\n\r\n");
+        wr.write_all(req.as_bytes())
+            .await
+            .map_err(|e| e.to_string())?;
+        let mut len = 0;
+        loop {
+            let mut line = String::new();
+            rd.read_line(&mut line).await.map_err(|e| e.to_string())?;
+            if let Some(v) = line.to_ascii_lowercase().strip_prefix("content-length:") {
+                len = v.trim().parse().map_err(|_| "bad content-length")?;
+            }
+            if line == "\r\n" || line.is_empty() {
+                break;
+            }
+        }
+        let mut body = vec![0u8; len];
+        rd.read_exact(&mut body).await.map_err(|e| e.to_string())?;
+        out.push(t0.elapsed().as_secs_f64());
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    Ok(out)
+}
+
 #[tokio::main(flavor = "multi_thread", worker_threads = 2)]
 async fn main() -> Result<(), String> {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -206,6 +244,8 @@ async fn main() -> Result<(), String> {
         "load: {sessions} WebSocket sessions x {cycles} steps and {episodes} REST episodes x {cycles} cycles \
          (LG-RHP, flat demo terrain) on {workers} workers, server at {addr}"
     );
+    let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let health = tokio::spawn(poll_health(addr, done.clone()));
     let t0 = Instant::now();
     let ws: Vec<_> = (0..sessions)
         .map(|_| tokio::spawn(session(addr, cycles)))
@@ -234,6 +274,9 @@ async fn main() -> Result<(), String> {
         peak = peak.max(rss_mb());
     }
     let wall = t0.elapsed().as_secs_f64();
+    done.store(true, std::sync::atomic::Ordering::Relaxed);
+    let mut health = health.await.map_err(|e| e.to_string())??;
+    health.sort_by(f64::total_cmp);
     tokio::time::sleep(Duration::from_millis(500)).await;
     let rss1 = rss_mb();
     overheads.sort_by(f64::total_cmp);
@@ -247,6 +290,13 @@ async fn main() -> Result<(), String> {
         pct(&overheads, 0.5) * 1e3,
         pct(&overheads, 0.99) * 1e3,
         overheads.last().copied().unwrap_or(f64::NAN) * 1e3
+    );
+    println!(
+        "load: /api/health meanwhile ({} requests): p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms",
+        health.len(),
+        pct(&health, 0.5) * 1e3,
+        pct(&health, 0.99) * 1e3,
+        health.last().copied().unwrap_or(f64::NAN) * 1e3
     );
     println!("load: resident memory {rss0:.0} MB at start, {peak:.0} MB at peak, {rss1:.0} MB after (sessions left: {})", state.sessions.len());
     if !problems.is_empty() {

@@ -288,16 +288,22 @@ impl Drop for BusyGuard {
     }
 }
 
-/// Runs short CPU work (checks, not solves) on a blocking thread, off the async runtime; a
-/// panic in `f` is a 500.
+/// Runs short CPU work (checks, not solves) on a blocking thread, off the async runtime, at
+/// most `permits` at once (few threads: each keeps its own allocator arena); a panic in `f`
+/// is a 500.
 pub async fn blocking<T: Send + 'static>(
+    permits: &Semaphore,
     f: impl FnOnce() -> T + Send + 'static,
 ) -> Result<T, ApiError> {
+    let _permit = permits
+        .acquire()
+        .await
+        .map_err(|_| ApiError::internal("the check pool is closed"))?;
     tokio::task::spawn_blocking(f).await.map_err(|e| {
         if e.is_panic() {
             tracing::error!("a check panicked: {e}");
         }
-        ApiError::internal("internal error (a bug: see the server's log)")
+        ApiError::internal(format!("a check failed: {e}"))
     })
 }
 
@@ -395,6 +401,8 @@ pub struct Inner {
     pub jobs: episodes::Jobs,
     pub sessions: session::Sessions,
     pub connections: AtomicUsize,
+    /// Checks (the impossible steps of a terrain) running at once: [`blocking`].
+    pub checks: Semaphore,
     /// Set to `true` when the server shuts down: WebSocket connections close.
     pub shutdown: tokio::sync::watch::Sender<bool>,
     pub started: Instant,
@@ -447,6 +455,7 @@ impl AppState {
             jobs: episodes::Jobs::default(),
             sessions: session::Sessions::default(),
             connections: AtomicUsize::new(0),
+            checks: Semaphore::new(std::thread::available_parallelism().map_or(2, |n| n.get())),
             shutdown: tokio::sync::watch::channel(false).0,
             started: Instant::now(),
             interrupted_at_start: marked,

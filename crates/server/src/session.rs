@@ -252,7 +252,7 @@ impl Session {
                 (new, st.revision, locked)
             };
             let f = new.clone();
-            let impossible = crate::blocking(move || impossible_steps(&f)).await?;
+            let impossible = crate::blocking(&app.checks, move || impossible_steps(&f)).await?;
             let mut st = self.lock();
             if st.revision != base || st.locked() != locked {
                 continue;

@@ -231,7 +231,7 @@ async fn handle(
                 let spec: EpisodeSpec = body(k, m)?;
                 // an LP per step: on a blocking thread, not the runtime's nor under a lock
                 let s2 = s.clone();
-                let (p, impossible) = crate::blocking(move || {
+                let (p, impossible) = crate::blocking(&s.checks, move || {
                     let p = spec.prepare(&s2)?;
                     let impossible = impossible_steps(&p.file);
                     Ok::<_, ApiError>((p, impossible))
@@ -273,7 +273,7 @@ async fn handle(
                     let keep = spec.terrain.is_none() && spec.terrain_id.is_none();
                     let (file, id) = sess.terrain();
                     let s2 = s.clone();
-                    let (mut p, impossible) = crate::blocking(move || {
+                    let (mut p, impossible) = crate::blocking(&s.checks, move || {
                         let p = spec_with_terrain(spec, &file).prepare(&s2)?;
                         let impossible = impossible_steps(&p.file);
                         Ok::<_, ApiError>((p, impossible))
