@@ -438,7 +438,7 @@ impl Session {
     ) -> Result<(), ApiError> {
         if n == 0 || n > app.limits.max_cycles {
             return Err(ApiError::bad_request(format!(
-                "cycles: {n} is outside 1..={}",
+                "cycles: {n} is outside 1..={} (this server's limit)",
                 app.limits.max_cycles
             )));
         }
