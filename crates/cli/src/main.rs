@@ -289,6 +289,8 @@ fn cmd_solve(args: &[String]) -> ExitCode {
 }
 
 fn main() -> ExitCode {
+    // log lines on stderr at the level LGRHP_LOG names (the solver's spans at debug and trace)
+    lgrhp_server::init_logging();
     let args: Vec<String> = std::env::args().skip(1).collect();
     match args.first().map(String::as_str) {
         Some("solve") => cmd_solve(&args[1..]),

@@ -1,9 +1,9 @@
 //! Episode runs over REST: `POST /api/episodes` answers 202 at once and a background task plans
-//! the cycles one at a time on the worker pool, checking its cancel flag between cycles; the run
+//! the cycles one at a time on the worker pool; its cancel flag also stops the solve in progress; the run
 //! and its record are written to SQLite when it ends.
 
 use std::collections::HashMap;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -249,7 +249,8 @@ impl EpisodeSpec {
 
 /// A run in progress.
 pub struct Job {
-    pub cancel: AtomicBool,
+    /// Stops the run within an SQP iteration (the cycle in progress is not recorded).
+    pub cancel: lgrhp_sqp::Cancel,
     pub cycles_done: AtomicUsize,
     /// Status of the last cycle planned.
     pub last_status: Mutex<Option<String>>,
@@ -273,7 +274,7 @@ impl Jobs {
     }
     pub fn cancel_all(&self) {
         for j in self.lock().values() {
-            j.cancel.store(true, Ordering::Relaxed);
+            j.cancel.set();
         }
     }
     /// Waits until no run is in progress, at most `timeout`; whether none is left.
@@ -320,7 +321,7 @@ fn row_json(s: &AppState, row: &EpisodeRow) -> Value {
             .unwrap_or_else(|e| e.into_inner())
             .clone();
         v["progress"]["last_status"] = json!(last);
-        v["cancel_requested"] = json!(j.cancel.load(Ordering::Relaxed));
+        v["cancel_requested"] = json!(j.cancel.is_set());
     }
     if row.record.is_some() {
         v["record"] = parse_stored(&row.record);
@@ -337,7 +338,7 @@ pub async fn create(
     let limit = s.limits.max_episodes;
     // reserve the slot and write the row under the lock, so that the limit holds under races
     let job = Arc::new(Job {
-        cancel: AtomicBool::new(false),
+        cancel: lgrhp_sqp::Cancel::new(),
         cycles_done: AtomicUsize::new(0),
         last_status: Mutex::new(None),
     });
@@ -360,7 +361,9 @@ pub async fn create(
         map.insert(id, job.clone());
         id
     };
-    tokio::spawn(run(s.clone(), id, job, p.episode));
+    let mut episode = p.episode;
+    episode.set_cancel(job.cancel.clone());
+    tokio::spawn(run(s.clone(), id, job, episode));
     Ok((
         StatusCode::ACCEPTED,
         [(header::LOCATION, format!("/api/episodes/{id}"))],
@@ -381,7 +384,7 @@ async fn run(s: AppState, id: i64, job: Arc<Job>, episode: Episode) {
             ep = Some(e);
             break;
         }
-        if job.cancel.load(Ordering::Relaxed) {
+        if job.cancel.is_set() {
             cancelled = true;
             ep = Some(e);
             break;
@@ -416,7 +419,9 @@ async fn run(s: AppState, id: i64, job: Arc<Job>, episode: Episode) {
     let (status, done, summary, record) = match &ep {
         Some(e) => {
             let mut rec = e.record();
-            rec.summary.cancelled = cancelled;
+            // (the episode marks itself cancelled when the flag stopped a solve)
+            rec.summary.cancelled |= cancelled;
+            let cancelled = rec.summary.cancelled;
             let status = match (&error, cancelled) {
                 (Some(_), _) => "error",
                 (None, true) => "cancelled",
@@ -477,7 +482,7 @@ pub async fn get(
 pub async fn cancel(State(s): State<AppState>, IdPath(id): IdPath) -> Result<Response, ApiError> {
     match s.jobs.get(id) {
         Some(j) => {
-            j.cancel.store(true, Ordering::Relaxed);
+            j.cancel.set();
             Ok((
                 StatusCode::ACCEPTED,
                 Json(json!({"id": id, "status": "cancelling"})),
@@ -496,7 +501,7 @@ pub async fn cancel(State(s): State<AppState>, IdPath(id): IdPath) -> Result<Res
 
 pub async fn delete(State(s): State<AppState>, IdPath(id): IdPath) -> Result<StatusCode, ApiError> {
     if let Some(j) = s.jobs.get(id) {
-        j.cancel.store(true, Ordering::Relaxed);
+        j.cancel.set();
     }
     if s.db.delete_episode(id)? {
         Ok(StatusCode::NO_CONTENT)

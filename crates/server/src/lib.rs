@@ -405,6 +405,9 @@ pub struct Inner {
     pub checks: Semaphore,
     /// Set to `true` when the server shuts down: WebSocket connections close.
     pub shutdown: tokio::sync::watch::Sender<bool>,
+    /// Set when the server shuts down: every solve in progress (a session's step, a one-cycle
+    /// solve) ends within an SQP iteration. Episode runs have their own flag each.
+    pub stopping: lgrhp_sqp::Cancel,
     pub started: Instant,
     /// Runs marked interrupted when the database was opened.
     pub interrupted_at_start: usize,
@@ -457,6 +460,7 @@ impl AppState {
             connections: AtomicUsize::new(0),
             checks: Semaphore::new(std::thread::available_parallelism().map_or(2, |n| n.get())),
             shutdown: tokio::sync::watch::channel(false).0,
+            stopping: lgrhp_sqp::Cancel::new(),
             started: Instant::now(),
             interrupted_at_start: marked,
         })))
@@ -466,8 +470,10 @@ impl AppState {
         &self.0.limits
     }
 
-    /// Asks every running episode and session run to stop after its current cycle.
+    /// Stops every running episode and session run, and every solve in progress within an SQP
+    /// iteration.
     pub fn cancel_all(&self) {
+        self.stopping.set();
         self.jobs.cancel_all();
         self.sessions.cancel_all();
         self.shutdown.send_replace(true);
@@ -932,7 +938,7 @@ pub fn run_blocking(
         .max_blocking_threads(cfg.workers.max(1) + 8)
         .build()
         .map_err(|e| format!("cannot start the runtime: {e}"))?;
-    rt.block_on(async move {
+    let served = rt.block_on(async move {
         let listener = tokio::net::TcpListener::bind(addr)
             .await
             .map_err(|e| format!("cannot bind {addr}: {e}"))?;
@@ -944,5 +950,8 @@ pub fn run_blocking(
         state.cancel_all();
         state.jobs.wait_idle(grace).await;
         Ok(())
-    })
+    });
+    // every solve stops within an SQP iteration once cancelled; none holds the process longer
+    rt.shutdown_timeout(grace);
+    served
 }

@@ -135,7 +135,7 @@ pub fn document() -> Value {
                            "parameters": id_param("episode id"),
                            "responses": {"204": {"description": "deleted"}, "404": not_found}}
             },
-            "/api/episodes/{id}/cancel": {"post": {"summary": "Stop a run after its current cycle", "operationId": "cancelEpisode",
+            "/api/episodes/{id}/cancel": {"post": {"summary": "Stop a run: its solve in progress ends within an SQP iteration, that cycle unrecorded", "operationId": "cancelEpisode",
                 "parameters": id_param("episode id"),
                 "responses": {"202": json_response("cancelling", obj()), "404": not_found,
                               "409": error_response("the run is not running")}}},

@@ -256,7 +256,8 @@ pub async fn solve(
     TextBody(text): TextBody,
 ) -> Result<Json<Value>, ApiError> {
     let Query(q) = query.map_err(|e| ApiError::bad_request(format!("query: {}", e.body_text())))?;
-    let opts = solve_options(q.friction.as_deref(), q.preset.as_deref())?;
+    let mut opts = solve_options(q.friction.as_deref(), q.preset.as_deref())?;
+    opts.cancel = Some(s.stopping.clone());
     let problem: CycleProblemJson = parse_json("problem", &text)?;
     let raw: Value = serde_json::from_str(&text).unwrap_or(Value::Null);
     crate::validate::problem_fields(&raw).map_err(|e| e.prefixed("problem"))?;

@@ -351,6 +351,8 @@ impl Session {
                 st.episode_revision = st.revision;
             }
             st.stepping = true;
+            // a shutdown stops the solve in progress (a stopped run only skips the next cycle)
+            ep.set_cancel(app.stopping.clone());
             (ep, st.generation, st.config.method.lookahead())
         };
         let asked = std::time::Instant::now();

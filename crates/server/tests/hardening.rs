@@ -683,3 +683,47 @@ fn a_500_is_logged_and_its_body_says_nothing_internal() {
         "the line carries the request's span: {log}"
     );
 }
+
+/// Item 1: a cancel stops the solve in progress. The one cycle of a cold long n = 4 episode
+/// takes seconds; cancelled while it is planned, the run ends `cancelled` with no cycle (were the
+/// flag read only between cycles, that cycle would be planned and the run `done`).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_cancel_stops_the_solve_in_progress() {
+    use std::time::{Duration, Instant};
+    let s = memory_state();
+    let body =
+        json!({"terrain_id": 2, "method": "long", "lookahead": 4, "cycles": 1, "preset": "data"});
+    let (st, v) = call(&s, "POST", "/api/episodes", Some(body.to_string())).await;
+    assert_eq!(st, StatusCode::ACCEPTED, "{v}");
+    let id = v["id"].as_i64().unwrap();
+    let status = |v: &serde_json::Value| v["status"].as_str().unwrap_or("").to_string();
+    let t0 = Instant::now();
+    loop {
+        let (_, v) = call(&s, "GET", &format!("/api/episodes/{id}?record=false"), None).await;
+        if status(&v) == "running" {
+            break;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(60), "{v}");
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    let (st, v) = call(&s, "POST", &format!("/api/episodes/{id}/cancel"), None).await;
+    assert_eq!(st, StatusCode::ACCEPTED, "{v}");
+    let t0 = Instant::now();
+    let v = loop {
+        let (_, v) = call(&s, "GET", &format!("/api/episodes/{id}"), None).await;
+        if !["queued", "running"].contains(&status(&v).as_str()) {
+            break v;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(60), "{v}");
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    };
+    assert_eq!(v["status"], "cancelled", "{v}");
+    assert_eq!(v["summary"]["cancelled"], true, "{v}");
+    assert_eq!(
+        v["record"]["cycles"].as_array().map(Vec::len),
+        Some(0),
+        "{v}"
+    );
+    assert_eq!(s.jobs.active(), 0);
+}
