@@ -32,8 +32,10 @@
 //! Globalisation is a backtracking line search on the ℓ1 exact-penalty merit
 //! `φ(x) = f(x) + ν θ(x)` (θ the ℓ1 norm of the constraint violation), with ν kept above the
 //! multipliers' ∞-norm. An infeasible linearisation switches to an elastic QP in which every
-//! row may be relaxed at an ℓ1 price; a stationary point of the elastic problem with θ > 0 is
-//! reported as [`SqpStatus::LocallyInfeasible`].
+//! row may be relaxed at an ℓ1 price, and so does a normal step the line search rejects at an
+//! infeasible iterate (until an iterate is feasible); a stationary point of the elastic problem
+//! with θ > 0 is reported as [`SqpStatus::LocallyInfeasible`]. A caller's [`Cancel`] flag ends a
+//! solve as [`SqpStatus::Cancelled`] within an iteration.
 //!
 //! # Convergence
 //!
