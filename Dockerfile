@@ -16,7 +16,8 @@ RUN cargo build --release --locked -p lgrhp-cli \
 
 # ---- run ----
 FROM debian:bookworm-slim
-RUN useradd --system --create-home --home-dir /app lgrhp \
+RUN groupadd --system --gid 10001 lgrhp \
+    && useradd --system --uid 10001 --gid 10001 --create-home --home-dir /app lgrhp \
     && mkdir -p /data && chown lgrhp /data
 COPY --from=build /usr/local/bin/lgrhp /usr/local/bin/lgrhp
 COPY --from=build /src/oracles /app/oracles

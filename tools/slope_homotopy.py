@@ -8,7 +8,7 @@ sequence of λ, each solve warm-started from the last converged plan. Where the 
 from its own warm start, this tells whether a plan can be followed from an easy slope to the real
 one, and the steepest tilt at which it still converges.
 
-    lgrhp episode --terrain terrains/cs2/test/cs2-seed-1004.json --method long --lookahead 3 \\
+    lgrhp episode --terrain terrains/cs2/validation/cs2-seed-1004.json --method long --lookahead 3 \\
         --preset data --out ep1004.json
     python3 tools/slope_homotopy.py ep1004.json --cycle 4 --lambdas 0,0.5,0.75,0.8,0.9,1
 

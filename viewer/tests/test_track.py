@@ -159,8 +159,38 @@ def test_eval_step_writes_a_table(episode_path, tmp_path):
         row = doc["episodes"][method]["moderate-seed-1"]
         assert row["cycles"] == 1 and row["passed"], row
         assert (tmp_path / "tracking" / method / "moderate-seed-1" / "track.json").is_file()
+        assert row["planned"] == track_eval.planned_online(json.loads(episode_path.read_text())["summary"])
+    s = doc["summary"]["lg-rhp"]
+    assert (s["episodes"], s["passed"], s["falls"], s["online_but_fell"]) == (1, 1, 0, 0)
+    assert 0 <= s["slip_max_worst_m"] < 0.02 and s["com_max_worst_m"] >= s["com_rms_worst_m"]
     md = (tmp_path / "tracking" / "tracking.md").read_text()
-    assert "| lg-rhp | 1 | 1 | 0 |" in md
+    planned = s["planned_online"]
+    assert f"| lg-rhp | 1 | {planned} | 1 | 0 | 0 |" in md
+
+
+def test_eval_step_samples_successes_and_counts_an_online_fall(tmp_path):
+    """--successes keeps only the episodes planned online; a planned-online episode that falls is
+    counted as `online_but_fell` (the summary is computed from the rows)."""
+    from lgrhp_viewer.track import eval as track_eval
+
+    d = tmp_path / "records" / "lg-rhp"
+    d.mkdir(parents=True)
+    ok = {"completed": True, "over_budget_cycles": 0}
+    (d / "a.json").write_text(json.dumps({"summary": ok}))
+    (d / "b.json").write_text(json.dumps({"summary": {"completed": False, "over_budget_cycles": 0}}))
+    (d / "c.json").write_text(json.dumps({"summary": {"completed": True, "over_budget_cycles": 2}}))
+    assert [p.name for p in track_eval.sample_records(tmp_path, 10, successes=True)["lg-rhp"]] == ["a.json"]
+    assert len(track_eval.sample_records(tmp_path, 10)["lg-rhp"]) == 3
+    row = {"com_rms_m": 0.05, "com_max_m": 0.3, "slip_max_m": 0.04, "torque_saturation": 0.1, "passed": False}
+    eps = {
+        "a": dict(row, planned=True, fall={"t": 3.0, "cycle": 1}),
+        "b": dict(row, planned=False, fall={"t": 2.0, "cycle": 1}),
+        "c": dict(row, planned=True, fall=None, com_rms_m=0.01, com_max_m=0.02, slip_max_m=0.005, passed=True),
+        "d": {"skipped": "no executed cycle"},
+    }
+    s = track_eval.summarize(eps)
+    assert (s["episodes"], s["planned_online"], s["passed"], s["falls"], s["online_but_fell"]) == (3, 2, 1, 2, 1)
+    assert s["slip_max_worst_m"] == 0.04 and abs(s["com_rms_mean_m"] - 0.11 / 3) < 1e-12
 
 
 def test_view_replays_beside_the_plan(episode, tracked):
@@ -185,3 +215,30 @@ def test_view_replays_beside_the_plan(episode, tracked):
         assert np.allclose(robot.handles[i].position, placements[i][0], atol=1e-6)
     finally:
         server.stop()
+
+
+def test_tables_track_each_suite_beside_the_planning_tables(lgrhp, tmp_path):
+    """`lgrhp tables` runs the tracking step itself (this venv's Python): CS1's first episode of each
+    method over one cycle, and the report carries the tracking table from tracking.json."""
+    import sys
+
+    out = tmp_path / "tables"
+    r = subprocess.run(
+        [
+            str(lgrhp), "tables", "--out", str(out), "--cs2", "none", "--cs1-methods", "long:1",
+            "--limit", "1", "--cycles", "2", "--jobs", "1",
+            "--track", "1", "--track-cycles", "1", "--viewer-python", sys.executable,
+        ],
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
+    assert r.returncode == 0, r.stderr
+    doc = json.loads((out / "cs1" / "tracking" / "tracking.json").read_text())
+    assert doc["cycles"] == 1 and doc["sample"] == 1
+    methods = set(doc["summary"])
+    assert "long-n1" in methods, methods
+    report = (out / "report.md").read_text()
+    assert "## Whole-body tracking (Talos in MuJoCo)" in report
+    s = doc["summary"]["long-n1"]
+    assert f"| long-n1 | {s['episodes']} | {s['planned_online']} | {s['passed']} | {s['falls']} |" in report

@@ -12,6 +12,7 @@ use lgrhp_terrain::suite::{generate_file_with_draw, GeneratorKind, Manifest, Spl
 pub const USAGE: &str = "\
 lgrhp dataset generate --terrains MANIFEST | --kind moderate|large-slope --episodes N [--seed S]
                        --out DIR [--jobs J] [--shard i/N] [--cycles C] [--lookahead 4] [--quiet]
+                       [--friction pyramid|inscribed|cone] [--dry-run]
     Rolls out the long-horizon planner (n = 4, the ground truth) on the manifest's TRAINING
     terrains (or on N generated terrains with seeds S, S+1, ...), keeps the fully successful
     episodes and writes one data point per cycle (85 inputs, 14 outputs):
@@ -23,6 +24,10 @@ lgrhp dataset generate --terrains MANIFEST | --kind moderate|large-slope --episo
     cluster array job: see deploy/); `lgrhp dataset merge` of the N shards equals one run.
     The shard index may also come from the environment: --shard env:N reads
     JOB_COMPLETION_INDEX (Kubernetes Indexed Job) or SLURM_ARRAY_TASK_ID.
+    --friction F: the friction model of the rollouts (default pyramid, the authors' outer one;
+    `lgrhp episode --help`); the oracle learns the plans of that model.
+    --dry-run checks the command line, the terrains and the shard, prints the seeds this shard
+    would roll out and writes nothing (check a cluster job's command before submitting it).
 
 lgrhp dataset merge --out DIR SHARD_DIR...
     Merges the parts of several shard directories into one data set.
@@ -128,6 +133,8 @@ fn generate(args: &[String]) -> Result<(), String> {
     let (mut manifest, mut kind, mut episodes, mut seed, mut out) = (None, None, None, 0u64, None);
     let (mut jobs, mut shard, mut cycles, mut lookahead, mut quiet) =
         (1usize, (0, 1), None, 4, false);
+    let mut dry_run = false;
+    let mut friction = None;
     let mut i = 0;
     while i < args.len() {
         let a = args[i].as_str();
@@ -152,6 +159,13 @@ fn generate(args: &[String]) -> Result<(), String> {
             "--cycles" => cycles = Some(int(val()?)?),
             "--lookahead" => lookahead = int(val()?)?,
             "--quiet" => quiet = true,
+            "--dry-run" => dry_run = true,
+            "--friction" => {
+                let f = val()?;
+                f.parse::<lgrhp_ocp::spec::FrictionModel>()
+                    .map_err(|e| format!("--friction: {e}"))?;
+                friction = Some(f);
+            }
             s => {
                 return Err(format!(
                     "dataset generate: unknown option {s} (see lgrhp dataset --help)"
@@ -182,7 +196,30 @@ fn generate(args: &[String]) -> Result<(), String> {
             )
         }
     };
-    let config = ground_truth_config(lookahead, cycles.unwrap_or(default_cycles));
+    let mut config = ground_truth_config(lookahead, cycles.unwrap_or(default_cycles));
+    if let Some(f) = friction {
+        config.friction = f;
+    }
+    if dry_run {
+        let all = terrains.len();
+        let mine: Vec<String> = lgrhp_rhp::dataset::shard_terrains(terrains, shard)
+            .iter()
+            .map(|(s, _)| s.to_string())
+            .collect();
+        println!(
+            "dataset generate (dry run): shard {}/{} would roll out {} of the {} terrains of {source} (seeds {}), {} cycles of n = {} ({} friction), into {}; nothing written",
+            shard.0,
+            shard.1,
+            mine.len(),
+            all,
+            if mine.is_empty() { "none".to_string() } else { mine.join(", ") },
+            config.cycles,
+            config.method.lookahead(),
+            config.friction,
+            out.display()
+        );
+        return Ok(());
+    }
     let job = DatasetJob {
         terrains,
         config: config.clone(),
@@ -221,24 +258,26 @@ const SHIPPED_SUITES: [(&str, &str); 2] = [
     ),
 ];
 
-/// Generated training terrains must not be test terrains of a shipped suite of the same kind
-/// (a CS2 test seed generated as a large-slope terrain *is* that test terrain).
+/// Generated training terrains must not be validation or test terrains of a shipped suite of the
+/// same kind (a CS2 test seed generated as a large-slope terrain *is* that test terrain).
 fn refuse_shipped_test_seeds(kind: GeneratorKind, seeds: &[u64]) -> Result<(), String> {
     for (name, text) in SHIPPED_SUITES {
         let man = Manifest::from_json(text).map_err(|e| format!("{name}: {e}"))?;
         if man.generator_kind().ok() != Some(kind) {
             continue;
         }
-        let test = man.seeds(Split::Test);
-        let clash: Vec<u64> = seeds.iter().copied().filter(|s| test.contains(s)).collect();
-        if let Some(first) = clash.first() {
-            return Err(format!(
-                "--seed/--episodes: {} of the generated seeds ({first}{}) are held-out test terrains of {name}; training data must never see them (pick seeds outside {}..={})",
-                clash.len(),
-                if clash.len() > 1 { ", ..." } else { "" },
-                test.iter().min().unwrap_or(first),
-                test.iter().max().unwrap_or(first),
-            ));
+        for split in [Split::Validation, Split::Test] {
+            let held = man.seeds(split);
+            let clash: Vec<u64> = seeds.iter().copied().filter(|s| held.contains(s)).collect();
+            if let Some(first) = clash.first() {
+                return Err(format!(
+                    "--seed/--episodes: {} of the generated seeds ({first}{}) are held-out {split} terrains of {name}; training data must never see them (pick seeds outside {}..={})",
+                    clash.len(),
+                    if clash.len() > 1 { ", ..." } else { "" },
+                    held.iter().min().unwrap_or(first),
+                    held.iter().max().unwrap_or(first),
+                ));
+            }
         }
     }
     Ok(())
@@ -273,12 +312,14 @@ fn generated_terrains(kind: GeneratorKind, seeds: &[u64]) -> Vec<(u64, TerrainFi
 /// (seed, terrain) pairs, where they came from, and the suite's generator kind.
 pub type TrainingTerrains = (Vec<(u64, TerrainFile)>, String, GeneratorKind);
 
-/// The training terrains of a suite manifest (the test split is refused: it is held out), with
-/// the name of where they came from and the suite's generator kind.
+/// The training terrains of a suite manifest (the validation and test splits are refused: they are
+/// held out), with the name of where they came from and the suite's generator kind.
 pub fn training_terrains(manifest: &str) -> Result<TrainingTerrains, String> {
-    let path = manifest.split('#').next().unwrap_or(manifest);
-    if manifest.contains("#test") {
-        return Err("the test split is held out; training data comes from #train only".into());
+    let (path, split) = manifest.split_once('#').unwrap_or((manifest, "train"));
+    if split != "train" {
+        return Err(format!(
+            "{manifest}: training data comes from the #train split only (the validation and test splits are held out)"
+        ));
     }
     let man = Manifest::read(Path::new(path)).map_err(|e| e.to_string())?;
     let kind = man.generator_kind().map_err(|e| e.to_string())?;

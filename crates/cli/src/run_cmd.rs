@@ -68,7 +68,8 @@ lgrhp eval --terrains DIR|GLOB|MANIFEST[#split] --method M[,M...] [OPTIONS]
     (the paper's tables) and SVG plots in --out
 
     --terrains SPEC         a directory of terrain files, a glob (terrains/demo/*.json), a file, or a
-                            suite manifest (its test split; MANIFEST#train, #test or #all)
+                            suite manifest (its validation split; MANIFEST#train, #validation,
+                            #test (the sealed test: only once the choices are frozen) or #all)
     --method M,...          long:N (long horizon, N steps), long with --lookahead, or lg-rhp
                             (with --oracle MODEL_DIR and --slack E as for `episode`); repeatable
     --lookahead N,...       horizons for a plain `long` (default 2)

@@ -9,7 +9,9 @@ use lgrhp_rhp::metrics::MethodMetrics;
 pub const USAGE: &str = "\
 lgrhp tables --out DIR [OPTIONS]
     Regenerates the paper's Tables I-VI as DIR/report.md (with plots): `lgrhp eval` of the CS1
-    and CS2 test terrains (DIR/cs1, DIR/cs2, each a full evaluation report), the budget sweep,
+    and CS2 validation terrains (DIR/cs1, DIR/cs2, each a full evaluation report; --split test
+    for the sealed test once every choice is frozen), whole-body tracking of a sample of their
+    episodes in MuJoCo (DIR/<suite>/tracking, docs/tracking.md), the budget sweep,
     Table VI from `lgrhp train incremental` directories, and optionally one oracle for both
     terrain kinds against the two separate ones (DIR/cs1-both, DIR/cs2-both). The `lg-rhp` rows
     are lgrhp's LG-RHP (`lgrhp eval --method lg-rhp`); the authors' LG-RHP as published
@@ -19,6 +21,15 @@ lgrhp tables --out DIR [OPTIONS]
 OPTIONS:
     --cs1 MANIFEST            moderate suite (default terrains/cs1/manifest.json; `none` skips it)
     --cs2 MANIFEST            large-slope suite (default terrains/cs2/manifest.json; `none` skips)
+    --split S                 the manifests' split: validation (default), test (the sealed test:
+                              only once the choices are frozen), train or all
+    --track K                 track in MuJoCo the first K episodes of each CS1 method (their
+                              first --track-cycles cycles) and every CS2 episode planned online
+                              (default 10; 0: no tracking). Needs the viewer's Python
+                              (docs/viewer.md): --viewer-python PY, else $LGRHP_VIEWER_PYTHON,
+                              else target/viewer-venv/bin/python
+    --track-cycles C          CS1 cycles tracked per episode (default 10)
+    --viewer-python PY        the Python of the viewer's virtual environment
     --cs1-methods M,...       default long:2,lg-rhp (long:2 is the paper's 1-step-PH baseline)
     --cs2-methods M,...       default long:3,lg-rhp (long:3 is the paper's 2-step-PH baseline)
     --oracle-cs1 DIR          LG-RHP's oracle on CS1 (default: the shipped default)
@@ -97,6 +108,8 @@ pub fn run(args: &[String]) -> Result<(), String> {
     let (mut viability, mut phase_limits) = (None::<String>, false);
     let (mut rescue, mut rescue_cs2) = (None::<String>, None::<String>);
     let mut deadline = false;
+    let (mut split, mut track, mut track_cycles, mut viewer_py) =
+        (None::<String>, 10usize, 10usize, None::<PathBuf>);
     let mut i = 0;
     while i < args.len() {
         let a = args[i].as_str();
@@ -126,6 +139,10 @@ pub fn run(args: &[String]) -> Result<(), String> {
             "--rescue" => rescue = Some(val()?),
             "--rescue-cs2" => rescue_cs2 = Some(val()?),
             "--deadline" => deadline = true,
+            "--split" => split = Some(val()?),
+            "--track" => track = count("--track", &val()?)?,
+            "--track-cycles" => track_cycles = count("--track-cycles", &val()?)?,
+            "--viewer-python" => viewer_py = Some(PathBuf::from(val()?)),
             s => {
                 return Err(format!(
                     "tables: unknown option {s} (see lgrhp tables --help)"
@@ -135,6 +152,22 @@ pub fn run(args: &[String]) -> Result<(), String> {
         i += 1;
     }
     let out = out.ok_or("tables needs --out DIR")?;
+    if let Some(sp) = &split {
+        sp.parse::<lgrhp_terrain::Split>()
+            .map_err(|e| format!("tables: --split: {e}"))?;
+        for m in [&mut cs1.manifest, &mut cs2.manifest] {
+            if m != "none" {
+                *m = format!("{m}#{sp}");
+            }
+        }
+    }
+    let split_name = split.clone().unwrap_or_else(|| "validation".into());
+    // fail before hours of evaluation, not after
+    let python = if track > 0 {
+        Some(viewer_python(viewer_py, &root)?)
+    } else {
+        None
+    };
     if phase_limits && viability.is_none() {
         return Err("tables: --phase-limits goes with --viability TAU".into());
     }
@@ -304,7 +337,33 @@ pub fn run(args: &[String]) -> Result<(), String> {
             None => results.push((name.clone(), m)),
         }
     }
-    let md = report(&results, inc1.as_deref(), inc2.as_deref(), &both)?;
+    let mut tracking = Vec::new();
+    if let Some(py) = &python {
+        for (suite, sample, cycles, successes) in [
+            ("cs1", track, Some(track_cycles), false),
+            ("cs2", usize::MAX, None, true),
+        ] {
+            let dir = out.join(suite);
+            if !runs.iter().any(|r| r.name == suite) {
+                continue;
+            }
+            let json = dir.join("tracking/tracking.json");
+            if rerun || !json.exists() {
+                run_tracking(py, &dir, sample, cycles, successes)?;
+            } else {
+                eprintln!("tables: {suite}: reusing {}", json.display());
+            }
+            tracking.push((suite.to_string(), read_json(&json)?));
+        }
+    }
+    let mut md = report(
+        &results,
+        inc1.as_deref(),
+        inc2.as_deref(),
+        &both,
+        &split_name,
+    )?;
+    tracking_section(&mut md, &tracking);
     std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
     for ((kind, _), dir) in PAPER_TABLE6.iter().zip([&inc1, &inc2]) {
         if let Some(svg) = dir
@@ -320,6 +379,118 @@ pub fn run(args: &[String]) -> Result<(), String> {
     write_text(&out.join("report.md"), &md)?;
     eprintln!("tables: {}", out.join("report.md").display());
     Ok(())
+}
+
+fn count(flag: &str, v: &str) -> Result<usize, String> {
+    v.parse()
+        .map_err(|_| format!("tables: {flag}: `{v}` is not a count"))
+}
+
+/// The viewer's Python: the one given, `$LGRHP_VIEWER_PYTHON`, or `target/viewer-venv/bin/python`;
+/// it must import the tracker.
+fn viewer_python(given: Option<PathBuf>, root: &Path) -> Result<PathBuf, String> {
+    let py = given
+        .or_else(|| std::env::var_os("LGRHP_VIEWER_PYTHON").map(PathBuf::from))
+        .unwrap_or_else(|| root.join("target/viewer-venv/bin/python"));
+    let ok = std::process::Command::new(&py)
+        .args(["-c", "import lgrhp_viewer.track.eval, mujoco"])
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false);
+    if ok {
+        Ok(py)
+    } else {
+        Err(format!(
+            "tables: whole-body tracking needs the viewer's Python with MuJoCo, and {} does not import lgrhp_viewer.track: \
+             python3 -m venv target/viewer-venv && target/viewer-venv/bin/pip install -e viewer (docs/viewer.md), \
+             or --viewer-python PY, or --track 0 to leave tracking out",
+            py.display()
+        ))
+    }
+}
+
+/// `python -m lgrhp_viewer.track.eval DIR ...`: writes DIR/tracking/tracking.{json,md}.
+fn run_tracking(
+    py: &Path,
+    dir: &Path,
+    sample: usize,
+    cycles: Option<usize>,
+    successes: bool,
+) -> Result<(), String> {
+    let mut c = std::process::Command::new(py);
+    c.args(["-m", "lgrhp_viewer.track.eval"]).arg(dir).args([
+        "--sample",
+        &sample.min(1_000_000).to_string(),
+        "--progress",
+    ]);
+    if let Some(n) = cycles {
+        c.args(["--cycles", &n.to_string()]);
+    }
+    if successes {
+        c.arg("--successes");
+    }
+    eprintln!("tables: tracking {}: {c:?}", dir.display());
+    let status = c
+        .status()
+        .map_err(|e| format!("tables: cannot run {}: {e}", py.display()))?;
+    if status.success() {
+        Ok(())
+    } else {
+        Err(format!(
+            "tables: tracking {} failed ({status}); its output is above",
+            dir.display()
+        ))
+    }
+}
+
+fn read_json(path: &Path) -> Result<serde_json::Value, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+/// The tracking summaries, a table per suite, beside the planning tables.
+fn tracking_section(s: &mut String, tracking: &[(String, serde_json::Value)]) {
+    if tracking.is_empty() {
+        return;
+    }
+    let _ = writeln!(
+        s,
+        "\n## Whole-body tracking (Talos in MuJoCo)\n\n\
+         The executed plans tracked by a whole-body inverse-dynamics QP at 500 Hz (docs/tracking.md): \
+         on CS1 the first episodes of each method over their first cycles, on CS2 every episode planned online. \
+         *Online but fell*: the planner completed the episode with every cycle online, and the robot fell.\n"
+    );
+    let cm = |v: &serde_json::Value| v.as_f64().map_or("—".into(), |x| f(100.0 * x, 2));
+    for (suite, doc) in tracking {
+        let cycles = doc["cycles"]
+            .as_u64()
+            .map_or("all".into(), |c| c.to_string());
+        let _ = writeln!(
+            s,
+            "{} ([table]({suite}/tracking/tracking.md), cycles per episode: {cycles}):\n\n\
+             | method | episodes | planned online | passed | falls | online but fell | mean CoM RMS (cm) | worst CoM max (cm) | worst slip (cm) | mean torque sat. (%) |\n\
+             |---|---|---|---|---|---|---|---|---|---|",
+            suite.to_uppercase()
+        );
+        if let Some(methods) = doc["summary"].as_object() {
+            for (m, v) in methods {
+                let _ = writeln!(
+                    s,
+                    "| {m} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                    v["episodes"],
+                    v["planned_online"],
+                    v["passed"],
+                    v["falls"],
+                    v["online_but_fell"],
+                    cm(&v["com_rms_mean_m"]),
+                    cm(&v["com_max_worst_m"]),
+                    cm(&v["slip_max_worst_m"]),
+                    cm(&v["torque_saturation_mean"]),
+                );
+            }
+        }
+        let _ = writeln!(s);
+    }
 }
 
 /// The paper's Table VI by suite: episodic success after incremental-training iterations 1–5 (%).
@@ -381,6 +552,7 @@ fn report(
     inc1: Option<&Path>,
     inc2: Option<&Path>,
     both: &Option<String>,
+    split: &str,
 ) -> Result<String, String> {
     let get = |k: &str| {
         results
@@ -391,8 +563,13 @@ fn report(
     let mut s = String::from("# lgrhp: the paper's Tables I–VI\n\n");
     let _ = writeln!(
         s,
-        "Held-out test terrains, the paper's budget (motion duration of the previous cycle), cycles 0 and 1 not scored. \
-         Each suite's full report (plots, Fig. 5 time bars, per-status failures) is in its directory: [cs1](cs1/report.md), [cs2](cs2/report.md).\n"
+        "Terrains: the suites' {split} split{}. The paper's budget (motion duration of the previous cycle), cycles 0 and 1 not scored. \
+         Each suite's full report (plots, Fig. 5 time bars, per-status failures) is in its directory: [cs1](cs1/report.md), [cs2](cs2/report.md).\n",
+        if split == "test" {
+            " (sealed: evaluated once the choices were frozen)"
+        } else {
+            " (where the choices are made; the sealed test split is `--split test`)"
+        }
     );
     let _ = writeln!(
         s,

@@ -23,13 +23,13 @@ USAGE:
         --slope-draw D forces draw D (0: the seed's first draw, crossable or not)
     lgrhp terrain validate TERRAIN...
         check terrain files; TERRAIN is a file, a directory, a glob ('dir/cs1-*.json') or a
-        manifest (its test split, or MANIFEST#train|#test|#all); one line per terrain
+        manifest (its validation split, or MANIFEST#train|#validation|#test|#all); one line per terrain
     lgrhp terrain stances TERRAIN... [--each]
         can each step be taken at all? the largest-margin double support of every step (both
         feet's CoM polytopes and height rows, reachability both ways, feet inside their patches;
         an LP): one line per terrain with its least margin, or IMPOSSIBLE and the step with no
         double support; --each prints every step. Exit 1 if some terrain has such a step
-    lgrhp terrain suite MANIFEST --out DIR [--split train|test|all]
+    lgrhp terrain suite MANIFEST --out DIR [--split train|validation|test|all]
         regenerate the terrains of a suite from their seeds into DIR (default split: all)
 
 Exit status: 0 on success, 2 for bad input or an invalid terrain (one 'lgrhp: ...' line each).
@@ -285,7 +285,9 @@ fn for_each_terrain(
                     }
                 }
                 SpecItem::Manifest(path, split) => {
-                    match Manifest::read(&path).and_then(|m| m.sources(split)) {
+                    match Manifest::read(&path)
+                        .and_then(|m| m.sources(split.unwrap_or_else(|| m.default_split())))
+                    {
                         Ok(list) => {
                             for (source, file) in list {
                                 f(&source, &file, &mut errors);

@@ -164,23 +164,33 @@ fn shards_merge_to_the_single_run_and_a_model_guides_an_episode() {
 }
 
 #[test]
-fn the_test_split_and_broken_models_are_refused() {
+fn the_held_out_splits_and_broken_models_are_refused() {
     let d = scratch("refuse");
-    let manifest = s(&root().join("terrains/cs1/manifest.json#test"));
     let out = s(&d.join("x"));
-    let o = run(&[
-        "dataset",
-        "generate",
-        "--terrains",
-        &manifest,
-        "--out",
-        &out,
-    ]);
-    assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("held out"));
+    for split in ["test", "validation", "all"] {
+        let manifest = s(&root().join(format!("terrains/cs1/manifest.json#{split}")));
+        let o = run(&[
+            "dataset",
+            "generate",
+            "--terrains",
+            &manifest,
+            "--out",
+            &out,
+        ]);
+        assert_eq!(o.status.code(), Some(2), "{split}");
+        assert!(
+            String::from_utf8_lossy(&o.stderr).contains("held out"),
+            "{split}"
+        );
+    }
 
     // generated terrains whose seeds are test terrains of a shipped suite of the same kind
-    for (kind, seed, test_seed) in [("large-slope", "1000", "1004"), ("moderate", "7", "9")] {
+    for (kind, seed, test_seed, split) in [
+        ("large-slope", "1000", "1004", "validation"),
+        ("moderate", "7", "9", "validation"),
+        ("moderate", "89998", "90000", "test"),
+        ("large-slope", "91050", "91050", "test"),
+    ] {
         let o = run(&[
             "dataset",
             "generate",
@@ -196,11 +206,46 @@ fn the_test_split_and_broken_models_are_refused() {
         assert_eq!(o.status.code(), Some(2), "{kind} {seed}");
         let err = String::from_utf8_lossy(&o.stderr);
         assert!(
-            err.contains("held-out test terrains") && err.contains(test_seed),
+            err.contains(&format!("held-out {split} terrains")) && err.contains(test_seed),
             "{err}"
         );
         assert!(!d.join("x").exists(), "nothing written for a refused run");
     }
+
+    // the rollouts' friction model, checked up front
+    let o = run(&[
+        "dataset",
+        "generate",
+        "--kind",
+        "flat",
+        "--episodes",
+        "2",
+        "--out",
+        &out,
+        "--friction",
+        "cone",
+        "--dry-run",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("(cone friction)"));
+    let o = run(&[
+        "dataset",
+        "generate",
+        "--kind",
+        "flat",
+        "--episodes",
+        "2",
+        "--out",
+        &out,
+        "--friction",
+        "wet",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--friction"));
+    assert!(
+        !d.join("x").exists(),
+        "nothing written for a dry or refused run"
+    );
 
     let bad_shard = run(&[
         "dataset",

@@ -16,6 +16,8 @@ fn rerun(out: &Path, option: &str, dir: &Path) -> String {
             &out.display().to_string(),
             "--limit",
             "1",
+            "--track",
+            "0",
             option,
             &dir.display().to_string(),
         ])
@@ -76,6 +78,8 @@ fn tables_put_measured_rows_beside_the_papers() {
             "2",
             "--rescue-cs2",
             "3",
+            "--track",
+            "0",
         ])
         .output()
         .expect("run lgrhp");
@@ -217,4 +221,41 @@ fn tables_put_measured_rows_beside_the_papers() {
         "an unscored iteration has a dash: {report}"
     );
     let _ = std::fs::remove_dir_all(&out);
+}
+
+/// Tracking is asked for by default, so a missing viewer Python is an error before any evaluation
+/// (the tracking itself is tested with the viewer: viewer/tests/test_track.py).
+#[test]
+fn tables_refuse_to_start_without_the_trackers_python() {
+    let out = std::env::temp_dir().join(format!("lgrhp_tables_nopy_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let o = Command::new(BIN)
+        .args([
+            "tables",
+            "--out",
+            &out.display().to_string(),
+            "--viewer-python",
+            "/nonexistent/python3",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("/nonexistent/python3") && err.contains("--track 0"),
+        "{err}"
+    );
+    assert!(!out.join("cs1").exists(), "nothing evaluated");
+    let o = Command::new(BIN)
+        .args([
+            "tables",
+            "--out",
+            &out.display().to_string(),
+            "--split",
+            "dev",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("unknown split 'dev'"));
 }

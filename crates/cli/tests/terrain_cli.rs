@@ -128,7 +128,7 @@ fn validate_shipped_terrains() {
         "terrain",
         "validate",
         p(&root.join("demo")),
-        p(&root.join("cs2/test/cs2-seed-10*4.json")),
+        p(&root.join("cs2/validation/cs2-seed-10*4.json")),
         &format!("{}#train", p(&root.join("cs1/manifest.json"))),
     ]);
     let stdout = assert_ok("shipped", &out);
@@ -150,7 +150,7 @@ fn suite_writes_the_split() {
         "--out",
         p(&dir),
         "--split",
-        "test",
+        "validation",
     ]);
     assert_ok("suite", &out);
     let mut names: Vec<String> = std::fs::read_dir(&dir)
@@ -161,7 +161,7 @@ fn suite_writes_the_split() {
     assert_eq!(names.len(), 20);
     // The same files as shipped.
     for n in &names {
-        let shipped = terrains().join("cs2/test").join(n);
+        let shipped = terrains().join("cs2/validation").join(n);
         assert_eq!(
             std::fs::read_to_string(dir.join(n)).unwrap(),
             std::fs::read_to_string(&shipped).unwrap(),
@@ -173,7 +173,7 @@ fn suite_writes_the_split() {
         "suite all",
         &run(&["terrain", "suite", p(&manifest), "--out", p(&all)]),
     );
-    assert_eq!(std::fs::read_dir(&all).unwrap().count(), 100);
+    assert_eq!(std::fs::read_dir(&all).unwrap().count(), 200);
     let _ = std::fs::remove_dir_all(&dir);
     let _ = std::fs::remove_dir_all(&all);
 }
@@ -350,9 +350,9 @@ fn bad_arguments_exit_2() {
             "--out",
             "/tmp/unused",
             "--split",
-            "val",
+            "dev",
         ]),
-        &["val"],
+        &["dev"],
     );
     assert_bad(
         "bad split suffix",
@@ -364,7 +364,7 @@ fn bad_arguments_exit_2() {
         &run(&[
             "terrain",
             "validate",
-            p(&terrains().join("cs1/test/*.yaml")),
+            p(&terrains().join("cs1/validation/*.yaml")),
         ]),
         &["no terrain files match"],
     );
@@ -420,7 +420,7 @@ fn stances_and_slope_draws() {
         "{stdout}"
     );
     assert!(text(&out.stderr).contains("1 of 1 terrains have a step with no double support"));
-    // without --slope-draw the generator takes draw 2, the test split's terrain
+    // without --slope-draw the generator takes draw 2, the validation split's terrain
     let out = run(&[
         "terrain",
         "generate",
@@ -438,7 +438,7 @@ fn stances_and_slope_draws() {
     let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
     assert_eq!(v["generator"]["slope_draw"], 2);
     let shipped: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(terrains().join("cs2/test/cs2-seed-1039.json")).unwrap(),
+        &std::fs::read_to_string(terrains().join("cs2/validation/cs2-seed-1039.json")).unwrap(),
     )
     .unwrap();
     assert_eq!(v["patches"], shipped["patches"]);

@@ -175,5 +175,5 @@ fn cs2_manifest_slope_draws_are_the_first_possible_ones() {
         ));
     }
     assert_eq!(listed, m.slope_draws.len());
-    assert_eq!(listed, 15);
+    assert_eq!(listed, 31); // 15 of the seeds 1000–1099, 16 of the sealed test seeds 91000–91099
 }

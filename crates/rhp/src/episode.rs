@@ -1571,7 +1571,8 @@ mod tests {
     #[test]
     fn a_paused_rescue_goes_on_where_it_stopped() {
         let repo = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-        let file = TerrainFile::read(&repo.join("terrains/cs1/test/cs1-seed-74.json")).unwrap();
+        let file =
+            TerrainFile::read(&repo.join("terrains/cs1/validation/cs1-seed-74.json")).unwrap();
         let oracle = load_default_oracle(&repo.join("oracles/default")).unwrap();
         let method = Method::LgRhp {
             oracle: "default".into(),

@@ -21,7 +21,7 @@ fn run(deadline: bool) -> EpisodeRecord {
         deadline,
         ..EpisodeConfig::long(2, 4)
     };
-    let file = TerrainFile::read(&repo().join("terrains/cs1/test/cs1-seed-74.json")).unwrap();
+    let file = TerrainFile::read(&repo().join("terrains/cs1/validation/cs1-seed-74.json")).unwrap();
     let mut ep = Episode::new(file, cfg).expect("valid episode");
     ep.run(None, |_| {}).expect("no malformed cycle");
     ep.record()

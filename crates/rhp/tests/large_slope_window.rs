@@ -26,8 +26,8 @@ fn episode(terrain: &str, cfg: EpisodeConfig) -> Episode {
     Episode::with_oracle(file, cfg, oracle).expect("valid episode")
 }
 
-const CS2: &str = "terrains/cs2/test/cs2-seed-1059.json";
-const CS1: &str = "terrains/cs1/test/cs1-seed-74.json";
+const CS2: &str = "terrains/cs2/validation/cs2-seed-1059.json";
+const CS1: &str = "terrains/cs1/validation/cs1-seed-74.json";
 
 #[test]
 fn the_window_is_lg_rhps_on_large_slopes_only() {

@@ -11,7 +11,7 @@ mod common;
 use common::{lg_rhp, repo};
 
 fn run(cfg: EpisodeConfig) -> EpisodeRecord {
-    let file = TerrainFile::read(&repo().join("terrains/cs1/test/cs1-seed-74.json")).unwrap();
+    let file = TerrainFile::read(&repo().join("terrains/cs1/validation/cs1-seed-74.json")).unwrap();
     let oracle = load_default_oracle(&repo().join("oracles/default")).unwrap();
     let mut ep = Episode::with_oracle(file, cfg, Some(oracle)).expect("valid episode");
     ep.run(None, |_| {}).expect("no malformed cycle");
@@ -293,7 +293,7 @@ fn the_cycle_after_a_rescue_follows_the_rescue_plans_second_step() {
 /// the next cycle goes back to the oracle; an edit that changes nothing ahead keeps it.
 #[test]
 fn an_edit_ahead_drops_the_rescues_step() {
-    let path = repo().join("terrains/cs1/test/cs1-seed-74.json");
+    let path = repo().join("terrains/cs1/validation/cs1-seed-74.json");
     let oracle = load_default_oracle(&repo().join("oracles/default")).unwrap();
     let first_start = |edit: bool| {
         let file = TerrainFile::read(&path).unwrap();
@@ -391,8 +391,8 @@ fn lgrhps_lg_rhp_is_the_default_variant_and_its_rescue_horizon_follows_the_terra
     let mut auto = bare();
     LgRhpVariant::default().apply(&mut auto);
     for (path, steps) in [
-        ("terrains/cs1/test/cs1-seed-74.json", 2),
-        ("terrains/cs2/test/cs2-seed-1004.json", 3),
+        ("terrains/cs1/validation/cs1-seed-74.json", 2),
+        ("terrains/cs2/validation/cs2-seed-1004.json", 3),
     ] {
         let file = TerrainFile::read(&repo().join(path)).unwrap();
         let terrain = file.validate().unwrap();
@@ -408,7 +408,7 @@ fn lgrhps_lg_rhp_is_the_default_variant_and_its_rescue_horizon_follows_the_terra
         ..Default::default()
     }
     .apply(&mut three);
-    let file = TerrainFile::read(&repo().join("terrains/cs1/test/cs1-seed-74.json")).unwrap();
+    let file = TerrainFile::read(&repo().join("terrains/cs1/validation/cs1-seed-74.json")).unwrap();
     let ep = Episode::with_oracle(file, three, Some(oracle)).unwrap();
     assert_eq!(ep.config().rescue, Some(3));
     // the automatic rescue is LG-RHP's alone

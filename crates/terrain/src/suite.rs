@@ -15,17 +15,21 @@
 //! # Manifests
 //!
 //! A suite (`terrains/cs1/manifest.json`, `terrains/cs2/manifest.json`) is a list of seeds for one
-//! generator, split into training and test seeds:
+//! generator, split into training, validation and (sealed) test seeds:
 //!
 //! ```json
 //! {"suite": "cs1", "kind": "moderate", "steps": 40, "cycles": 30,
-//!  "train": [0, 1, 2], "test": [4, 9], "files": {"test": "test/"}}
+//!  "train": [0, 1, 2], "validation": [4], "test": [3000, 3001],
+//!  "files": {"validation": "validation/", "test": "test/"}}
 //! ```
 //!
 //! * `suite`: the suite's name; terrain `S` of the suite is named `<suite>-seed-<S>`;
 //! * `kind`, `steps`: the generator and the number of contact patches of every terrain;
 //! * `cycles`: the number of planning cycles of an episode of the suite;
-//! * `train`, `test`: the seeds of the two splits (disjoint, no repeats);
+//! * `train`, `validation`, `test`: the seeds of the splits (disjoint, no repeats; `validation` may be
+//!   absent). Choices (parameters, defaults, oracles) are made on training and validation terrains;
+//!   the test split is evaluated only when they are frozen, so a bare manifest names its validation
+//!   split, and the test split must be asked for by name (`#test`);
 //! * `files` (optional): for a split, the directory (relative to the manifest) holding its terrains as
 //!   files `<suite>-seed-<S>.json`; a split without one is regenerated from its seeds;
 //! * `description` (optional) and any other field: informational.
@@ -35,7 +39,8 @@
 //! [`load_terrains`] accepts a terrain file, a directory (its `*.json` files but `manifest.json`, sorted
 //! by name), a glob with `*` and `?` in the file-name part (`terrains/cs1/test/cs1-seed-*.json`, sorted,
 //! `manifest.json` skipped) or a manifest (a file named `manifest.json`, or any JSON object with a
-//! `suite` field): its test split, or the split named by a suffix `#train`, `#test` or `#all`.
+//! `suite` field): its validation split (its test split if it has no validation split), or the split
+//! named by a suffix `#train`, `#validation`, `#test` or `#all`.
 
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -209,17 +214,23 @@ pub fn generate_file_with_draw(
 pub enum Split {
     /// The training seeds.
     Train,
-    /// The test seeds.
+    /// The validation seeds: where choices are made beside the training seeds.
+    Validation,
+    /// The sealed test seeds: evaluated once the choices are frozen.
     Test,
-    /// Training then test seeds.
+    /// Training, validation, then test seeds.
     All,
 }
 
 impl Split {
-    /// `"train"`, `"test"` or `"all"`.
+    /// The splits a manifest holds, in order.
+    pub const PARTS: [Split; 3] = [Split::Train, Split::Validation, Split::Test];
+
+    /// `"train"`, `"validation"`, `"test"` or `"all"`.
     pub fn name(self) -> &'static str {
         match self {
             Split::Train => "train",
+            Split::Validation => "validation",
             Split::Test => "test",
             Split::All => "all",
         }
@@ -237,9 +248,12 @@ impl FromStr for Split {
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         match s {
             "train" => Ok(Split::Train),
+            "validation" | "val" => Ok(Split::Validation),
             "test" => Ok(Split::Test),
             "all" => Ok(Split::All),
-            _ => Err(format!("unknown split '{s}': expected train, test or all")),
+            _ => Err(format!(
+                "unknown split '{s}': expected train, validation, test or all"
+            )),
         }
     }
 }
@@ -250,6 +264,9 @@ pub struct ManifestFiles {
     /// Directory of the training terrains.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub train: Option<String>,
+    /// Directory of the validation terrains.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub validation: Option<String>,
     /// Directory of the test terrains.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub test: Option<String>,
@@ -278,7 +295,10 @@ pub struct Manifest {
     pub cycles: usize,
     /// Training seeds.
     pub train: Vec<u64>,
-    /// Test seeds.
+    /// Validation seeds (none in older manifests).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub validation: Vec<u64>,
+    /// Sealed test seeds.
     pub test: Vec<u64>,
     /// Free text.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -362,11 +382,11 @@ impl Manifest {
             ));
         }
         let mut seen = std::collections::HashSet::new();
-        for (split, seeds) in [("train", &self.train), ("test", &self.test)] {
-            for s in seeds {
+        for split in Split::PARTS {
+            for s in self.split_seeds(split) {
                 if !seen.insert(*s) {
                     return Err(TerrainFileError::new(
-                        split,
+                        split.name(),
                         format!("seed {s} is listed twice (the splits must be disjoint)"),
                     ));
                 }
@@ -402,12 +422,32 @@ impl Manifest {
             .map_err(|e: String| TerrainFileError::new("kind", e))
     }
 
-    /// The seeds of a split (`All`: training then test seeds).
+    fn split_seeds(&self, split: Split) -> &[u64] {
+        match split {
+            Split::Train => &self.train,
+            Split::Validation => &self.validation,
+            Split::Test => &self.test,
+            Split::All => &[],
+        }
+    }
+
+    /// The seeds of a split (`All`: training, validation, then test seeds).
     pub fn seeds(&self, split: Split) -> Vec<u64> {
         match split {
-            Split::Train => self.train.clone(),
-            Split::Test => self.test.clone(),
-            Split::All => self.train.iter().chain(&self.test).copied().collect(),
+            Split::All => Split::PARTS
+                .iter()
+                .flat_map(|&p| self.split_seeds(p).iter().copied())
+                .collect(),
+            part => self.split_seeds(part).to_vec(),
+        }
+    }
+
+    /// The split a bare manifest names: validation, or test if the suite has no validation split.
+    pub fn default_split(&self) -> Split {
+        if self.validation.is_empty() {
+            Split::Test
+        } else {
+            Split::Validation
         }
     }
 
@@ -424,12 +464,13 @@ impl Manifest {
         Ok(f)
     }
 
-    /// Where terrain `seed` of split `split` (`Train` or `Test`) is stored, if the manifest was read from
-    /// a file and names a directory for that split.
+    /// Where terrain `seed` of split `split` (not `All`) is stored, if the manifest was read from a file
+    /// and names a directory for that split.
     pub fn stored_path(&self, split: Split, seed: u64) -> Option<PathBuf> {
         let files = self.files.as_ref()?;
         let sub = match split {
             Split::Train => files.train.as_ref()?,
+            Split::Validation => files.validation.as_ref()?,
             Split::Test => files.test.as_ref()?,
             Split::All => return None,
         };
@@ -445,8 +486,9 @@ impl Manifest {
     /// read from their files (which must exist), the others generated from their seeds.
     pub fn sources(&self, split: Split) -> Result<Vec<(String, TerrainFile)>, TerrainFileError> {
         let parts: &[Split] = match split {
-            Split::All => &[Split::Train, Split::Test],
+            Split::All => &Split::PARTS,
             Split::Train => &[Split::Train],
+            Split::Validation => &[Split::Validation],
             Split::Test => &[Split::Test],
         };
         let mut out = Vec::new();
@@ -487,8 +529,8 @@ impl Manifest {
 pub enum SpecItem {
     /// A terrain file.
     File(PathBuf),
-    /// A split of the manifest at this path.
-    Manifest(PathBuf, Split),
+    /// A split of the manifest at this path (`None`: the manifest's [`Manifest::default_split`]).
+    Manifest(PathBuf, Option<Split>),
 }
 
 /// `*` matches any run of characters, `?` one character.
@@ -545,7 +587,7 @@ fn list_dir(
     if names.is_empty() {
         let hint = if dir.join("manifest.json").is_file() {
             format!(
-                " (it has a manifest: use {} for its test split)",
+                " (it has a manifest: use {} for its validation split)",
                 dir.join("manifest.json").display()
             )
         } else {
@@ -596,7 +638,7 @@ pub fn resolve_spec(spec: &str) -> Result<Vec<SpecItem>, TerrainFileError> {
                 format!("no manifest {path} (a #{split} suffix needs a manifest file)"),
             ));
         }
-        return Ok(vec![SpecItem::Manifest(p.to_path_buf(), split)]);
+        return Ok(vec![SpecItem::Manifest(p.to_path_buf(), Some(split))]);
     }
     if p.is_dir() {
         let files = list_dir(p, &|n| n.ends_with(".json"), spec)?;
@@ -632,13 +674,14 @@ pub fn resolve_spec(spec: &str) -> Result<Vec<SpecItem>, TerrainFileError> {
         ));
     }
     if is_manifest(p) {
-        return Ok(vec![SpecItem::Manifest(p.to_path_buf(), Split::Test)]);
+        return Ok(vec![SpecItem::Manifest(p.to_path_buf(), None)]);
     }
     Ok(vec![SpecItem::File(p.to_path_buf())])
 }
 
 /// Loads the terrains a spec names (module docs): a terrain file, a directory, a glob, or a manifest
-/// (`MANIFEST`, `MANIFEST#train`, `#test`, `#all`; the test split by default). Each comes with its source
+/// (`MANIFEST`, `MANIFEST#train`, `#validation`, `#test`, `#all`; by default the validation split, or
+/// the test split of a manifest without one). Each comes with its source
 /// (its path, or `<suite>#<split>:<name>` for a generated one). The files are parsed, not validated.
 /// Errors start with the file they are about.
 pub fn load_terrains(spec: &str) -> Result<Vec<(String, TerrainFile)>, TerrainFileError> {
@@ -657,7 +700,9 @@ pub fn load_terrains(spec: &str) -> Result<Vec<(String, TerrainFile)>, TerrainFi
                 out.push((label, f));
             }
             SpecItem::Manifest(path, split) => {
-                out.extend(Manifest::read(&path)?.sources(split)?);
+                let m = Manifest::read(&path)?;
+                let split = split.unwrap_or_else(|| m.default_split());
+                out.extend(m.sources(split)?);
             }
         }
     }
@@ -688,9 +733,10 @@ mod tests {
             assert_eq!(k.name().parse::<GeneratorKind>(), Ok(k));
         }
         assert!("steep".parse::<GeneratorKind>().is_err());
-        for s in [Split::Train, Split::Test, Split::All] {
+        for s in [Split::Train, Split::Validation, Split::Test, Split::All] {
             assert_eq!(s.name().parse::<Split>(), Ok(s));
         }
-        assert!("validation".parse::<Split>().is_err());
+        assert_eq!("val".parse::<Split>(), Ok(Split::Validation));
+        assert!("dev".parse::<Split>().is_err());
     }
 }

@@ -549,11 +549,18 @@ fn manifests() {
         let m = read_manifest(suite);
         assert_eq!((m.suite.as_str(), m.kind.as_str()), (suite, kind));
         assert_eq!((m.steps, m.cycles), (steps, cycles));
-        assert_eq!((m.train.len(), m.test.len()), (80, 20));
+        assert_eq!(
+            (m.train.len(), m.validation.len(), m.test.len()),
+            (80, 20, 100)
+        );
+        assert_eq!(m.default_split(), Split::Validation);
         let mut all = m.seeds(Split::All);
         all.sort_unstable();
         all.dedup();
-        assert_eq!(all.len(), 100, "{suite}: train and test overlap");
+        assert_eq!(all.len(), 200, "{suite}: the splits overlap");
+        // The sealed test seeds are fresh: none below 90 000 (the seeds used before 2026-12-22 for
+        // training, validation and generated training data are all below 10 000).
+        assert!(m.test.iter().all(|&s| s >= 90_000), "{suite}");
         // Long enough for the suite's episodes with horizons of up to 4 steps.
         let t = m.generate(m.test[0]).unwrap().validate().unwrap();
         t.require_patches(m.cycles, 4).unwrap();
@@ -567,26 +574,31 @@ fn manifests() {
 }
 
 #[test]
-fn shipped_test_files_are_what_the_seeds_generate() {
-    for suite in ["cs1", "cs2"] {
+fn shipped_split_files_are_what_the_seeds_generate() {
+    for (suite, split) in [
+        ("cs1", Split::Validation),
+        ("cs1", Split::Test),
+        ("cs2", Split::Validation),
+        ("cs2", Split::Test),
+    ] {
         let m = read_manifest(suite);
-        let dir = terrains_dir().join(suite).join("test");
+        let seeds = m.seeds(split);
+        let dir = terrains_dir().join(suite).join(split.name());
         let mut names: Vec<String> = std::fs::read_dir(&dir)
             .unwrap()
             .map(|e| e.unwrap().file_name().into_string().unwrap())
             .collect();
         names.sort();
-        let mut expected: Vec<String> = m
-            .test
+        let mut expected: Vec<String> = seeds
             .iter()
             .map(|s| format!("{suite}-seed-{s}.json"))
             .collect();
         expected.sort();
         assert_eq!(
             names, expected,
-            "{suite}: files in test/ differ from the test seeds"
+            "{suite}: files in {split}/ differ from the {split} seeds"
         );
-        for &seed in &m.test {
+        for &seed in &seeds {
             let path = dir.join(format!("{suite}-seed-{seed}.json"));
             let text = std::fs::read_to_string(&path).unwrap();
             let generated = m.generate(seed).unwrap();
@@ -602,10 +614,10 @@ fn shipped_test_files_are_what_the_seeds_generate() {
             assert_eq!(shipped.name, format!("{suite}-seed-{seed}"));
             shipped.validate().unwrap();
         }
-        // The manifest's test split reads those files; train is generated.
+        // The manifest's split reads those files; train is generated.
         assert_eq!(
-            m.terrains(Split::Test).unwrap(),
-            m.test
+            m.terrains(split).unwrap(),
+            seeds
                 .iter()
                 .map(|&s| m.generate(s).unwrap())
                 .collect::<Vec<_>>()
@@ -613,7 +625,7 @@ fn shipped_test_files_are_what_the_seeds_generate() {
         let train = m.terrains(Split::Train).unwrap();
         assert_eq!(train.len(), 80);
         assert_eq!(train[0], m.generate(m.train[0]).unwrap());
-        assert_eq!(m.terrains(Split::All).unwrap().len(), 100);
+        assert_eq!(m.terrains(Split::All).unwrap().len(), 200);
     }
 }
 
@@ -675,7 +687,7 @@ fn load_terrains_specs() {
     let s = |p: &Path| p.to_str().unwrap().to_string();
 
     // A directory: its files, sorted by name.
-    let dir = load_terrains(&s(&cs1.join("test"))).unwrap();
+    let dir = load_terrains(&s(&cs1.join("validation"))).unwrap();
     assert_eq!(dir.len(), 20);
     let sources: Vec<&String> = dir.iter().map(|(s, _)| s).collect();
     let mut sorted = sources.clone();
@@ -683,7 +695,7 @@ fn load_terrains_specs() {
     assert_eq!(sources, sorted);
 
     // A glob.
-    let glob = load_terrains(&s(&cs1.join("test").join("cs1-seed-?4.json"))).unwrap();
+    let glob = load_terrains(&s(&cs1.join("validation").join("cs1-seed-?4.json"))).unwrap();
     let names: Vec<&str> = glob.iter().map(|(_, f)| f.name.as_str()).collect();
     assert_eq!(
         names,
@@ -700,7 +712,7 @@ fn load_terrains_specs() {
         ]
     );
     assert_eq!(
-        load_terrains(&s(&cs1.join("test").join("*.json")))
+        load_terrains(&s(&cs1.join("validation").join("*.json")))
             .unwrap()
             .len(),
         20
@@ -711,24 +723,34 @@ fn load_terrains_specs() {
     assert_eq!(one.len(), 1);
     assert_eq!(one[0].1.name, "flat");
 
-    // A manifest: test split by default, or as asked.
+    // A manifest: the validation split by default, the sealed test split only by name.
     let manifest = s(&cs1.join("manifest.json"));
-    let test = load_terrains(&manifest).unwrap();
-    assert_eq!(test.len(), 20);
-    assert_eq!(test, load_terrains(&format!("{manifest}#test")).unwrap());
+    let validation = load_terrains(&manifest).unwrap();
+    assert_eq!(validation.len(), 20);
+    assert_eq!(
+        validation,
+        load_terrains(&format!("{manifest}#validation")).unwrap()
+    );
+    assert_eq!(
+        validation,
+        load_terrains(&format!("{manifest}#val")).unwrap()
+    );
+    let test = load_terrains(&format!("{manifest}#test")).unwrap();
+    assert_eq!(test.len(), 100);
+    assert_eq!(test[0].1.name, "cs1-seed-90000");
     let train = load_terrains(&format!("{manifest}#train")).unwrap();
     assert_eq!(train.len(), 80);
     assert_eq!(train[0].1.name, "cs1-seed-0");
     assert!(train[0].0.contains("cs1#train"), "{}", train[0].0);
     assert_eq!(
         load_terrains(&format!("{manifest}#all")).unwrap().len(),
-        100
+        200
     );
 
     // Errors name the spec.
-    let e = load_terrains(&format!("{manifest}#validation")).unwrap_err();
-    assert!(e.to_string().contains("validation"), "{e}");
-    let e = load_terrains(&s(&cs1.join("test").join("nothing-*.json"))).unwrap_err();
+    let e = load_terrains(&format!("{manifest}#dev")).unwrap_err();
+    assert!(e.to_string().contains("dev"), "{e}");
+    let e = load_terrains(&s(&cs1.join("validation").join("nothing-*.json"))).unwrap_err();
     assert!(e.to_string().contains("no terrain files match"), "{e}");
     let e = load_terrains(&s(&cs1)).unwrap_err();
     assert!(e.to_string().contains("manifest"), "{e}");
@@ -736,7 +758,7 @@ fn load_terrains_specs() {
     assert!(e.to_string().contains("/nonexistent/lgrhp/x.json"), "{e}");
     assert!(matches!(
         resolve_spec(&manifest).unwrap()[..],
-        [SpecItem::Manifest(_, Split::Test)]
+        [SpecItem::Manifest(_, None)]
     ));
 }
 
@@ -770,6 +792,8 @@ fn manifest_errors() {
         assert!(e.message.contains(word), "{e}");
     };
     bad(json!({"test": [2]}), "test", "twice");
+    bad(json!({"validation": [1]}), "validation", "twice");
+    bad(json!({"validation": [3]}), "test", "twice");
     bad(json!({"kind": "rubble"}), "kind", "rubble");
     bad(json!({"steps": 20}), "steps", "at least 30");
     bad(
@@ -779,6 +803,15 @@ fn manifest_errors() {
     );
     bad(json!({"suite": "a/b"}), "suite", "a/b");
     bad(json!({"cycles": 0}), "cycles", "at least 1");
+    // Without a validation split, a bare manifest names its test split (older manifests).
+    let m = Manifest::from_json(&good.to_string()).unwrap();
+    assert_eq!(m.default_split(), Split::Test);
+    assert_eq!(m.seeds(Split::Validation), Vec::<u64>::new());
+    let mut v = good.clone();
+    v["validation"] = json!([7, 8]);
+    let m = Manifest::from_json(&v.to_string()).unwrap();
+    assert_eq!(m.default_split(), Split::Validation);
+    assert_eq!(m.seeds(Split::All), [1, 2, 7, 8, 3]);
     let e = Manifest::from_json("{\"suite\": \"x\"}").unwrap_err();
     assert!(e.message.contains("missing field"), "{e}");
 
