@@ -24,6 +24,8 @@ lgrhp serve [--addr 127.0.0.1:8080] [--db lgrhp.sqlite] [OPTIONS]
     --max-lookahead N       longest horizon (default 4)
     --max-episodes N        most REST episodes running at once (default 8)
     --max-sessions N        most WebSocket sessions (default 32)
+    --session-grace S       seconds a session no client watches stays open to be joined
+                            again, e.g. by a reloaded page (default 60; 0: closes at once)
     --max-patches N         most contact patches in a terrain (default 400)
     --max-body BYTES        largest request body or WebSocket message (default 2097152)
     --max-http-connections N  most HTTP connections at once, WebSocket ones aside (default
@@ -86,6 +88,18 @@ pub fn run(args: &[String]) -> Result<(), String> {
             "--max-lookahead" => limits.max_lookahead = num(val)?,
             "--max-episodes" => limits.max_episodes = num(val)?,
             "--max-sessions" => limits.max_sessions = num(val)?,
+            "--session-grace" => {
+                let v = val?;
+                limits.session_grace_s = v
+                    .parse::<u64>()
+                    .ok()
+                    .filter(|s| *s <= 86_400)
+                    .ok_or_else(|| {
+                        format!(
+                            "--session-grace: `{v}` is not a whole number of seconds in 0..=86400"
+                        )
+                    })?;
+            }
             "--max-patches" => limits.max_patches = num(val)?,
             "--max-body" => limits.max_body_bytes = num(val)?,
             "--max-http-connections" => limits.max_http_connections = num(val)?,

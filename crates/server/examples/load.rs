@@ -227,6 +227,8 @@ async fn main() -> Result<(), String> {
     cfg.limits = Limits {
         max_episodes: episodes.max(1),
         max_sessions: sessions.max(1),
+        // sessions close when their clients go, as in the measurements of docs/server.md
+        session_grace_s: 0,
         ..Limits::default()
     };
     let state = AppState::open(&cfg)?;

@@ -14,6 +14,10 @@ use serde::Serialize;
 
 use crate::error::ApiError;
 
+/// The `meta` key of the demo terrains' ids (comma-separated), written when they are seeded
+/// (a database seeded before it existed has no demo flags).
+const DEMO_IDS_KEY: &str = "demo_terrain_ids";
+
 /// Version of the schema (the `user_version` pragma).
 pub const SCHEMA_VERSION: i64 = 1;
 
@@ -63,6 +67,50 @@ pub struct TerrainSummary {
     pub patches: usize,
     pub created_at: i64,
     pub updated_at: i64,
+    /// One of the demo terrains the database was seeded with (the UI asks before overwriting).
+    pub demo: bool,
+}
+
+/// Longest terrain name (characters).
+pub const MAX_NAME_CHARS: usize = 80;
+
+/// A terrain's name: 1..=[`MAX_NAME_CHARS`] characters, no control characters.
+pub fn check_name(name: &str) -> Result<(), ApiError> {
+    let n = name.chars().count();
+    if name.trim().is_empty() {
+        return Err(ApiError::bad_request(
+            "name: empty: give the terrain a name",
+        ));
+    }
+    if n > MAX_NAME_CHARS {
+        return Err(ApiError::bad_request(format!(
+            "name: {n} characters exceed this server's limit of {MAX_NAME_CHARS}"
+        )));
+    }
+    if name.chars().any(char::is_control) {
+        return Err(ApiError::bad_request(
+            "name: control characters (newlines, tabs, ...) are not allowed",
+        ));
+    }
+    Ok(())
+}
+
+/// 400 if another terrain than `except` has this name (checked in the write's transaction).
+fn unique_name(tx: &rusqlite::Transaction<'_>, name: &str, except: i64) -> Result<(), ApiError> {
+    let other: Option<i64> = tx
+        .query_row(
+            "SELECT id FROM terrains WHERE name = ?1 AND id != ?2 ORDER BY id LIMIT 1",
+            params![name, except],
+            |r| r.get(0),
+        )
+        .optional()
+        .map_err(db_err)?;
+    match other {
+        Some(id) => Err(ApiError::bad_request(format!(
+            "name: a terrain named `{name}` exists already (id {id}); choose another name"
+        ))),
+        None => Ok(()),
+    }
 }
 
 /// A stored episode run.
@@ -199,6 +247,7 @@ impl Db {
             return Ok(false);
         }
         let t = now();
+        let mut ids = vec![];
         for f in terrains {
             tx.execute(
                 "INSERT INTO terrains (name, patches, body, created_at, updated_at)
@@ -206,19 +255,23 @@ impl Db {
                 params![f.name, f.patches.len() as i64, f.to_json_pretty(), t],
             )
             .map_err(db_err)?;
+            ids.push(tx.last_insert_rowid().to_string());
         }
         tx.execute(
-            "INSERT INTO meta (key, value) VALUES (?1, ?2)",
-            params![key, t.to_string()],
+            "INSERT INTO meta (key, value) VALUES (?1, ?2), (?3, ?4)",
+            params![key, t.to_string(), DEMO_IDS_KEY, ids.join(",")],
         )
         .map_err(db_err)?;
         tx.commit().map_err(db_err)?;
         Ok(true)
     }
 
+    /// Saves a new terrain; 400 if its name is too long or taken.
     pub fn insert_terrain(&self, f: &TerrainFile) -> Result<i64, ApiError> {
+        check_name(&f.name)?;
         let mut c = self.conn();
         let tx = c.transaction().map_err(db_err)?;
+        unique_name(&tx, &f.name, 0)?;
         let t = now();
         tx.execute(
             "INSERT INTO terrains (name, patches, body, created_at, updated_at)
@@ -231,10 +284,13 @@ impl Db {
         Ok(id)
     }
 
-    /// Replaces a terrain; `Ok(false)` if there is none with that id.
+    /// Replaces a terrain; `Ok(false)` if there is none with that id; 400 if its name is too
+    /// long or another terrain's.
     pub fn update_terrain(&self, id: i64, f: &TerrainFile) -> Result<bool, ApiError> {
+        check_name(&f.name)?;
         let mut c = self.conn();
         let tx = c.transaction().map_err(db_err)?;
+        unique_name(&tx, &f.name, id)?;
         let n = tx
             .execute(
                 "UPDATE terrains SET name = ?1, patches = ?2, body = ?3, updated_at = ?4
@@ -284,6 +340,16 @@ impl Db {
 
     pub fn list_terrains(&self) -> Result<Vec<TerrainSummary>, ApiError> {
         let c = self.conn();
+        let demo_ids: Vec<i64> = c
+            .query_row(
+                "SELECT value FROM meta WHERE key = ?1",
+                [DEMO_IDS_KEY],
+                |r| r.get::<_, String>(0),
+            )
+            .optional()
+            .map_err(db_err)?
+            .map(|v| v.split(',').filter_map(|i| i.parse().ok()).collect())
+            .unwrap_or_default();
         let mut st = c
             .prepare("SELECT id, name, patches, created_at, updated_at FROM terrains ORDER BY id")
             .map_err(db_err)?;
@@ -295,10 +361,15 @@ impl Db {
                     patches: r.get::<_, i64>(2)? as usize,
                     created_at: r.get(3)?,
                     updated_at: r.get(4)?,
+                    demo: false,
                 })
             })
             .map_err(db_err)?;
-        rows.collect::<Result<Vec<_>, _>>().map_err(db_err)
+        let mut rows = rows.collect::<Result<Vec<_>, _>>().map_err(db_err)?;
+        for r in &mut rows {
+            r.demo = demo_ids.contains(&r.id);
+        }
+        Ok(rows)
     }
 
     pub fn insert_episode(&self, e: &NewEpisode<'_>) -> Result<i64, ApiError> {

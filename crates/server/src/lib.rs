@@ -87,6 +87,9 @@ pub struct Limits {
     pub max_episodes: usize,
     /// Most WebSocket sessions at once.
     pub max_sessions: usize,
+    /// Seconds a session no client watches stays open, to be joined again (a reloaded page);
+    /// 0 closes it at once.
+    pub session_grace_s: u64,
     /// Most WebSocket connections at once (429 on the upgrade beyond).
     pub max_connections: usize,
     /// Most one-cycle solves waiting for a worker (429 beyond).
@@ -112,6 +115,7 @@ impl Default for Limits {
             max_cycles: 200,
             max_episodes: 8,
             max_sessions: 32,
+            session_grace_s: 60,
             max_connections: 64,
             max_queued_solves: 16,
             solver: validate::SolverLimits::default(),
@@ -506,6 +510,7 @@ pub fn routes() -> Vec<RouteDef> {
     let (get, post, put, delete) = (Method::GET, Method::POST, Method::PUT, Method::DELETE);
     vec![
         route(get.clone(), "/", index),
+        route(get.clone(), "/favicon.ico", favicon),
         route(get.clone(), "/api/health", health),
         route(get.clone(), "/api/openapi.json", openapi_doc),
         route(get.clone(), "/api/protocol/schema", protocol_schema),
@@ -592,6 +597,10 @@ async fn auth(State(state): State<AppState>, mut req: Request, next: Next) -> Re
     let Some(token) = &state.token else {
         return next.run(req).await;
     };
+    // the browser asks for the icon without the page's token
+    if req.uri().path() == "/favicon.ico" {
+        return next.run(req).await;
+    }
     let header = req
         .headers()
         .get(axum::http::header::AUTHORIZATION)

@@ -36,7 +36,7 @@ pub fn document() -> Value {
                 "parameters": id_param("terrain id"),
                 "responses": {"200": json_response("the terrain file plus `id`", json!({"allOf": [terrain_ref, {"type": "object", "properties": {"id": {"type": "integer"}}, "required": ["id"]}]})),
                               "404": not_found}},
-        "put": {"summary": "Replace a saved terrain (validated)", "operationId": "updateTerrain",
+        "put": {"summary": "Replace a saved terrain (validated; its name 1..=80 characters, not another terrain's)", "operationId": "updateTerrain",
                 "parameters": id_param("terrain id"), "requestBody": body(terrain_ref.clone()),
                 "responses": {"200": json_response("saved", json!({"$ref": "#/components/schemas/TerrainRef"})),
                               "400": bad, "404": not_found, "413": too_large}},
@@ -89,6 +89,8 @@ pub fn document() -> Value {
         "paths": {
             "/": {"get": {"summary": "The web UI (one HTML page, nothing external)", "operationId": "webUi",
                           "responses": {"200": {"description": "HTML", "content": {"text/html": {}}}}}},
+            "/favicon.ico": {"get": {"summary": "The page's icon (SVG; no token needed)", "operationId": "favicon",
+                                     "responses": {"200": {"description": "SVG", "content": {"image/svg+xml": {}}}}}},
             "/ws": {"get": {"summary": "WebSocket upgrade: protocol v1 (see /api/protocol/schema)", "operationId": "webSocket",
                             "responses": {"101": {"description": "switching protocols"}, "400": bad, "429": busy}}},
             "/api/health": {"get": {"summary": "Liveness, version, workers, limits and oracles", "operationId": "health",
@@ -98,9 +100,11 @@ pub fn document() -> Value {
             "/api/protocol/schema": {"get": {"summary": "JSON Schema of the WebSocket protocol", "operationId": "protocolSchema",
                                              "responses": {"200": {"description": "JSON Schema (draft 2020-12)", "content": {"application/schema+json": {}}}}}},
             "/api/terrains": {
-                "get": {"summary": "The saved terrains", "operationId": "listTerrains",
-                        "responses": {"200": json_response("list", json!({"type": "object", "properties": {"terrains": {"type": "array", "items": obj()}}}))}},
-                "post": {"summary": "Save a terrain file (validated); answers with its `id`", "operationId": "createTerrain",
+                "get": {"summary": "The saved terrains (id, name, patches, created_at, updated_at, demo: one of the shipped demo terrains)", "operationId": "listTerrains",
+                        "responses": {"200": json_response("list", json!({"type": "object", "properties": {"terrains": {"type": "array", "items": {"type": "object", "properties": {
+                            "id": {"type": "integer"}, "name": {"type": "string"}, "patches": {"type": "integer"},
+                            "created_at": {"type": "integer"}, "updated_at": {"type": "integer"}, "demo": {"type": "boolean"}}}}}}))}},
+                "post": {"summary": "Save a terrain file (validated; its name 1..=80 characters, not another terrain's: 400 otherwise); answers with its `id`", "operationId": "createTerrain",
                          "requestBody": body(terrain_ref.clone()),
                          "responses": {"201": json_response("created", json!({"$ref": "#/components/schemas/TerrainRef"})), "400": bad, "413": too_large}}
             },

@@ -54,6 +54,24 @@ pub async fn index() -> Html<String> {
     Html(crate::index_page())
 }
 
+/// The page's icon, an SVG (a green patch and a blue foot); served without a token.
+pub const FAVICON_SVG: &str = concat!(
+    r##"<svg xmlns="http://www.w3.org/2000/svg" viewBox="0 0 32 32">"##,
+    r##"<path d="M2 26 L30 18 L30 24 L2 30 Z" fill="#6c6"/>"##,
+    r##"<rect x="9" y="8" width="14" height="8" rx="3" fill="#2a6fdb"/></svg>"##
+);
+
+pub async fn favicon() -> Response {
+    (
+        [
+            (header::CONTENT_TYPE, "image/svg+xml"),
+            (header::CACHE_CONTROL, "max-age=86400"),
+        ],
+        FAVICON_SVG,
+    )
+        .into_response()
+}
+
 pub async fn health(State(s): State<AppState>) -> Json<Value> {
     Json(json!({
         "status": "ok",
@@ -203,6 +221,7 @@ pub async fn generate_terrain(
     if let Some(n) = req.name {
         file.name = n;
     }
+    crate::db::check_name(&file.name)?;
     validate_terrain(&s, &file)?;
     if req.save == Some(false) {
         return Ok(Json(serde_json::to_value(&file).unwrap_or(Value::Null)).into_response());

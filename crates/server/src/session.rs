@@ -16,6 +16,7 @@ use lgrhp_terrain::file::TerrainFile;
 use serde_json::{json, Value};
 use tokio::sync::{mpsc, Notify};
 
+use crate::db::NewEpisode;
 use crate::edit::{apply, Edit};
 use crate::episodes::{EpisodeSpec, Prepared};
 use crate::rest::validate_terrain;
@@ -58,6 +59,13 @@ struct State {
     generation: u64,
     /// The `cycle` payloads so far (for clients that join later).
     history: Vec<Value>,
+    /// The episode's row in the database (`GET /api/episodes`): written at its first cycle,
+    /// ended with its record when it is over, reset or the session closes.
+    row: Option<i64>,
+    /// The episode's row, ended or not (`episode_id` of `session` messages).
+    episode_id: Option<i64>,
+    /// The session was removed (a cycle being planned ends its row when it returns).
+    closed: bool,
 }
 
 /// One session.
@@ -104,6 +112,70 @@ pub fn impossible_steps(file: &TerrainFile) -> Value {
     )
 }
 
+/// What a session's episode row is created with.
+struct RowSpec {
+    terrain_id: Option<i64>,
+    terrain_name: String,
+    method: String,
+    config: String,
+    cycles: usize,
+}
+
+/// Stores that a session's episode has planned `n` cycles: its row (`row.0`), or a new one
+/// (`row.1`); the row's id (`None` if the database refused: logged, the session goes on).
+fn store_progress(app: &AppState, row: (Option<i64>, Option<RowSpec>), n: usize) -> Option<i64> {
+    let id = match row {
+        (Some(id), _) => id,
+        (None, Some(r)) => {
+            let new = NewEpisode {
+                terrain_id: r.terrain_id,
+                terrain_name: &r.terrain_name,
+                method: &r.method,
+                config: &r.config,
+                cycles_requested: r.cycles,
+            };
+            match app.db.insert_episode(&new) {
+                Ok(id) => id,
+                Err(e) => {
+                    tracing::warn!("a session's episode is not stored: {e}");
+                    return None;
+                }
+            }
+        }
+        (None, None) => return None,
+    };
+    if let Err(e) = app.db.episode_progress(id, "running", n) {
+        tracing::warn!("episode {id}: progress not stored: {e}");
+    }
+    Some(id)
+}
+
+/// Writes the end of a session's episode row (the record serialised off the async threads).
+fn finish_row(app: &AppState, id: i64, ep: &Episode, error: Option<String>) {
+    let rec = ep.record();
+    let status = match (&error, ep.is_done() && !rec.summary.cancelled) {
+        (Some(_), _) => "error",
+        (None, true) => "done",
+        (None, false) => "cancelled",
+    };
+    let app = app.clone();
+    tokio::task::spawn_blocking(move || {
+        let summary = serde_json::to_string(&rec.summary).ok();
+        let record = serde_json::to_string(&rec).ok();
+        let r = app.db.finish_episode(
+            id,
+            status,
+            rec.cycles.len(),
+            summary.as_deref(),
+            record.as_deref(),
+            error.as_deref(),
+        );
+        if let Err(e) = r {
+            tracing::warn!("episode {id}: its end is not stored: {e}");
+        }
+    });
+}
+
 fn cycle_payload(c: &CycleRecord, lookahead: usize) -> Value {
     json!({
         "index": c.index,
@@ -129,6 +201,26 @@ fn cycle_payload(c: &CycleRecord, lookahead: usize) -> Value {
 }
 
 impl State {
+    /// After a cycle: the row (written on the worker) is the episode's; its end is stored
+    /// when the episode is over or the session closed.
+    fn stored_cycle(&mut self, app: &AppState, row: Option<i64>) {
+        if let Some(id) = row {
+            self.row = Some(id);
+            self.episode_id = Some(id);
+        }
+        if self.done || self.closed {
+            self.finish_row(app, None);
+        }
+    }
+
+    /// Ends the episode's row (if any) with the record so far: `done` if the episode is over,
+    /// `error` with `error`, else `cancelled` (reset, or the session closed).
+    fn finish_row(&mut self, app: &AppState, error: Option<String>) {
+        let Some(ep) = &self.episode else { return };
+        let Some(id) = self.row.take() else { return };
+        finish_row(app, id, ep, error);
+    }
+
     fn locked(&self) -> usize {
         self.next_cycle + usize::from(self.stepping)
     }
@@ -189,6 +281,7 @@ impl State {
             "state": self.robot(),
             "clients": self.clients.len(),
             "impossible_steps": self.impossible,
+            "episode_id": self.episode_id,
         })
     }
 }
@@ -281,8 +374,17 @@ impl Session {
     /// Starts the episode again from the terrain's start (with a new configuration if given);
     /// a run stops, a cycle being planned is dropped.
     /// `prepared` comes with the [`impossible_steps`] of its terrain.
-    pub fn reset(&self, prepared: Option<(Prepared, Value)>, req: &Value) -> Result<(), ApiError> {
+    pub fn reset(
+        &self,
+        app: &AppState,
+        prepared: Option<(Prepared, Value)>,
+        req: &Value,
+    ) -> Result<(), ApiError> {
         let mut st = self.lock();
+        // the episode so far is stored as cancelled (a cycle being planned stores it on return)
+        st.finish_row(app, None);
+        st.row = None;
+        st.episode_id = None;
         let episode = match prepared {
             Some((p, impossible)) => {
                 st.terrain_id = p.terrain_id;
@@ -327,7 +429,7 @@ impl Session {
         req: &Value,
         from_run: bool,
     ) -> Result<StepEnd, ApiError> {
-        let (mut ep, generation, lookahead) = {
+        let (mut ep, generation, lookahead, row) = {
             let mut st = self.lock();
             if st.run.is_some() && !from_run {
                 return Err(ApiError::conflict("a run is in progress: stop it first"));
@@ -353,9 +455,23 @@ impl Session {
             st.stepping = true;
             // a shutdown stops the solve in progress (a stopped run only skips the next cycle)
             ep.set_cancel(app.stopping.clone());
-            (ep, st.generation, st.config.method.lookahead())
+            // the episode's row, written at its first cycle
+            let new_row = st.row.is_none().then(|| RowSpec {
+                terrain_id: st.terrain_id,
+                terrain_name: st.file.name.clone(),
+                method: st.config.method.name(),
+                config: serde_json::to_string(&st.config).unwrap_or_default(),
+                cycles: st.config.cycles,
+            });
+            (
+                ep,
+                st.generation,
+                st.config.method.lookahead(),
+                (st.row, new_row),
+            )
         };
         let asked = std::time::Instant::now();
+        let db = app.clone();
         let out = app
             .pool
             .run(move || {
@@ -369,21 +485,32 @@ impl Session {
                         p
                     })
                 });
-                (ep, r)
+                // the database writes here, off the async threads
+                let row = match &r {
+                    Ok(Some(_)) => store_progress(&db, row, ep.cycles().len()),
+                    _ => row.0,
+                };
+                (ep, r, row)
             })
             .await;
         let mut st = self.lock();
         if st.generation != generation {
+            // reset meanwhile: the old episode's row ends here
+            if let Ok((ep, _, Some(id))) = &out {
+                finish_row(app, *id, ep, None);
+            }
             return Ok(StepEnd::Discarded);
         }
         st.stepping = false;
-        let (mut ep, res) = match out {
+        let (mut ep, res, row) = match out {
             Ok(x) => x,
             Err(e) => {
                 // the solver panicked: the episode is lost, start it again
                 let fresh =
                     Episode::with_oracle(st.file.clone(), st.config.clone(), st.oracle.clone());
                 st.episode = fresh.ok();
+                st.row = None;
+                st.episode_id = None;
                 st.next_cycle = 0;
                 st.history.clear();
                 st.episode_revision = st.revision;
@@ -407,9 +534,12 @@ impl Session {
                 st.done = ep.is_done();
                 st.history.push(payload.clone());
                 st.episode = Some(ep);
+                st.stored_cycle(app, row);
+                let episode_id = row;
                 let robot = st.robot();
                 let done = st.done;
-                let msg = json!({"type": "cycle", "req": req, "cycle": payload, "state": robot, "done": done});
+                let msg = json!({"type": "cycle", "req": req, "cycle": payload, "state": robot,
+                                 "done": done, "episode_id": episode_id});
                 st.broadcast(&self.id, msg);
                 Ok(StepEnd::Planned { done })
             }
@@ -423,6 +553,8 @@ impl Session {
             Err(e) => {
                 st.done = true;
                 st.episode = Some(ep);
+                st.row = row;
+                st.finish_row(app, Some(e.to_string()));
                 Err(ApiError::bad_request(e.to_string()))
             }
         };
@@ -589,18 +721,38 @@ impl Sessions {
                 seq: 0,
                 generation: 0,
                 history: vec![],
+                row: None,
+                episode_id: None,
+                closed: false,
             }),
         });
         map.insert(id, s.clone());
         Ok(s)
     }
 
-    /// Removes a session that no client watches any more (its run, if any, was stopped).
-    pub fn remove_if_empty(&self, id: &str) {
+    /// Removes a session that no client watches any more (its run, if any, was stopped), at
+    /// once or, with a grace, if no client joined it again by then.
+    pub fn remove_if_empty(&self, app: &AppState, id: &str) {
+        let grace = app.limits.session_grace_s;
+        if grace == 0 {
+            self.remove_now(app, id);
+            return;
+        }
+        let (app, id) = (app.clone(), id.to_string());
+        tokio::spawn(async move {
+            tokio::time::sleep(std::time::Duration::from_secs(grace)).await;
+            app.sessions.remove_now(&app, &id);
+        });
+    }
+
+    fn remove_now(&self, app: &AppState, id: &str) {
         let mut map = self.lock();
         if map.get(id).is_some_and(|s| s.clients() == 0) {
             if let Some(s) = map.remove(id) {
                 s.cancel_run();
+                let mut st = s.lock();
+                st.closed = true;
+                st.finish_row(app, None);
             }
         }
     }

@@ -153,7 +153,7 @@ impl Conn {
     fn leave(&mut self, s: &AppState) {
         if let Some(sess) = self.session.take() {
             if sess.leave(self.id) {
-                s.sessions.remove_if_empty(&sess.id);
+                s.sessions.remove_if_empty(s, &sess.id);
             }
         }
     }
@@ -284,7 +284,7 @@ async fn handle(
                     }
                     Some((p, impossible))
                 };
-                sess.reset(prepared, &req)?;
+                sess.reset(s, prepared, &req)?;
             }
             "step" => {
                 body::<Empty>(k, m)?;

@@ -375,7 +375,7 @@ async fn foreign_origins_and_non_json_bodies_are_refused() {
             &s,
             "POST",
             "/api/terrains",
-            &terrain,
+            &terrain.replacen("\"flat\"", &format!("\"flat from {origin}\""), 1),
             &[
                 host,
                 ("origin", origin),

@@ -142,7 +142,8 @@ fn a_killed_server_loses_nothing_finished() {
         );
         std::thread::sleep(Duration::from_millis(50));
     };
-    let (st, v) = http(addr, "POST", "/api/terrains", &demo_text("moderate.json"));
+    let copy = demo_text("moderate.json").replacen("moderate-seed-1", "moderate-copy", 1);
+    let (st, v) = http(addr, "POST", "/api/terrains", &copy);
     assert_eq!(st, 201, "{v}");
     let tid = v["id"].as_i64().unwrap();
     // a finished run
@@ -183,7 +184,7 @@ fn a_killed_server_loses_nothing_finished() {
         assert_eq!(s.interrupted_at_start, 1);
         let (st, v) = call(&s, "GET", &format!("/api/terrains/{tid}"), None).await;
         assert_eq!(st, StatusCode::OK);
-        assert_eq!(v["name"], "moderate-seed-1");
+        assert_eq!(v["name"], "moderate-copy");
         let (_, v) = call(&s, "GET", &format!("/api/episodes/{done_id}"), None).await;
         assert_eq!(v["status"], "done");
         assert_eq!(v["record"]["cycles"].as_array().unwrap().len(), 1);

@@ -63,7 +63,8 @@ async fn demo_terrains_are_seeded() {
 #[tokio::test]
 async fn terrain_crud_round_trip() {
     let s = memory_state();
-    let text = demo_text("moderate.json");
+    // under a name of its own: the seeded demo has the file's
+    let text = demo_text("moderate.json").replacen("moderate-seed-1", "moderate-copy", 1);
     let (st, v) = call(&s, "POST", "/api/terrains", Some(text.clone())).await;
     assert_eq!(st, StatusCode::CREATED, "{v}");
     let id = v["id"].as_i64().expect("the answer carries the id");
@@ -637,4 +638,92 @@ async fn the_anytime_stop_reaches_the_episode_and_its_record() {
     )
     .await;
     assert_eq!(st, StatusCode::BAD_REQUEST, "{v}");
+}
+
+/// Issue 33 item 14: a terrain's name is 1..=80 characters and no other terrain's (400 naming
+/// `name`); the shipped demo terrains are flagged in the list (the UI asks before overwriting).
+#[tokio::test]
+async fn terrain_names_are_bounded_and_unique() {
+    let s = memory_state();
+    let named =
+        |name: &str| demo_text("flat.json").replacen("\"flat\"", &json!(name).to_string(), 1);
+    let long: String = "W".repeat(81);
+    let (st, v) = call(&s, "POST", "/api/terrains", Some(named(&long))).await;
+    assert_eq!(st, StatusCode::BAD_REQUEST, "{v}");
+    assert_eq!(
+        error_of(&v),
+        "name: 81 characters exceed this server's limit of 80"
+    );
+    for bad in ["", "  ", "two\nlines"] {
+        let (st, v) = call(&s, "POST", "/api/terrains", Some(named(bad))).await;
+        assert_eq!(st, StatusCode::BAD_REQUEST, "{bad:?}: {v}");
+        assert!(error_of(&v).starts_with("name: "), "{v}");
+    }
+    let (st, v) = call(&s, "POST", "/api/terrains", Some(named(&long[..80]))).await;
+    assert_eq!(st, StatusCode::CREATED, "{v}");
+    let id = v["id"].as_i64().unwrap();
+    // a name taken: by a demo, by the terrain just saved
+    let (st, v) = call(&s, "POST", "/api/terrains", Some(named("flat"))).await;
+    assert_eq!(st, StatusCode::BAD_REQUEST, "{v}");
+    assert_eq!(
+        error_of(&v),
+        "name: a terrain named `flat` exists already (id 1); choose another name"
+    );
+    let (st, v) = call(&s, "PUT", "/api/terrains/2", Some(named(&long[..80]))).await;
+    assert_eq!(st, StatusCode::BAD_REQUEST, "{v}");
+    assert!(
+        error_of(&v).contains(&format!("exists already (id {id})")),
+        "{v}"
+    );
+    // a terrain keeps its own name when saved again
+    let (st, v) = call(&s, "PUT", "/api/terrains/1", Some(named("flat"))).await;
+    assert_eq!(st, StatusCode::OK, "{v}");
+    // generated: the generator's name, or one given, under the same rules
+    let gen = json!({"kind": "moderate", "seed": 3, "steps": 10});
+    let (st, v) = call(&s, "POST", "/api/terrains/generate", Some(gen.to_string())).await;
+    assert_eq!(st, StatusCode::CREATED, "{v}");
+    let (st, v) = call(&s, "POST", "/api/terrains/generate", Some(gen.to_string())).await;
+    assert_eq!(st, StatusCode::BAD_REQUEST, "{v}");
+    assert!(
+        error_of(&v).starts_with("name: a terrain named `moderate-seed-3` exists already"),
+        "{v}"
+    );
+    let gen = json!({"kind": "flat", "name": long, "save": false});
+    let (st, v) = call(&s, "POST", "/api/terrains/generate", Some(gen.to_string())).await;
+    assert_eq!(st, StatusCode::BAD_REQUEST, "{v}");
+    assert!(error_of(&v).starts_with("name: 81 characters"), "{v}");
+    // the list: the demos flagged, nothing stored by the refused requests
+    let (_, list) = call(&s, "GET", "/api/terrains", None).await;
+    let flags: Vec<(i64, bool)> = list["terrains"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| (t["id"].as_i64().unwrap(), t["demo"].as_bool().unwrap()))
+        .collect();
+    assert_eq!(
+        flags,
+        vec![
+            (1, true),
+            (2, true),
+            (3, true),
+            (4, true),
+            (id, false),
+            (id + 1, false)
+        ]
+    );
+}
+
+/// Issue 33 item 16: `/favicon.ico` is an SVG icon, not a 404, and needs no token.
+#[tokio::test]
+async fn the_favicon_is_served_without_a_token() {
+    let mut cfg = config(":memory:");
+    cfg.token = Some("secret-token-1".into());
+    let s = AppState::open(&cfg).unwrap();
+    let (st, v) = call(&s, "GET", "/favicon.ico", None).await;
+    assert_eq!(st, StatusCode::OK, "{v}");
+    let svg = v.as_str().expect("SVG text");
+    assert!(svg.starts_with("<svg") && svg.ends_with("</svg>"), "{svg}");
+    // the rest still needs the token
+    let (st, _) = call(&s, "GET", "/api/terrains", None).await;
+    assert_eq!(st, StatusCode::UNAUTHORIZED);
 }

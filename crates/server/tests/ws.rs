@@ -94,7 +94,10 @@ impl Client {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_session_watched_by_two_clients() {
-    let s = memory_state();
+    // a session no client watches closes after its grace, here 1 s
+    let mut cfg = config(":memory:");
+    cfg.limits.session_grace_s = 1;
+    let s = AppState::open(&cfg).unwrap();
     let addr = start(s.clone()).await;
     let mut a = Client::connect(addr).await;
     let mut b = Client::connect(addr).await;
@@ -246,7 +249,10 @@ async fn a_session_watched_by_two_clients() {
 /// the connection keeps serving.
 #[tokio::test]
 async fn protocol_errors_over_channels() {
-    let s = memory_state();
+    // no grace: the session closes when its last client leaves
+    let mut cfg = config(":memory:");
+    cfg.limits.session_grace_s = 0;
+    let s = AppState::open(&cfg).unwrap();
     let (in_tx, in_rx) = mpsc::channel::<Incoming>(16);
     let (out_tx, mut out_rx) = mpsc::channel::<Arc<str>>(64);
     let conn = tokio::spawn(connection(
@@ -425,4 +431,96 @@ fn tokio_stream_from(
     mut rx: mpsc::Receiver<Incoming>,
 ) -> impl futures_util::Stream<Item = Incoming> {
     futures_util::stream::poll_fn(move |cx| rx.poll_recv(cx))
+}
+
+/// Issue 33 "Plus": a session's episode is stored like a REST run (`GET /api/episodes`): at its
+/// first cycle, running; with its record once over; a reset stores the episode so far as
+/// cancelled. A session no client watches stays open for its grace, so a reloaded page joins
+/// it again.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn session_episodes_are_stored_and_a_left_session_can_be_joined_again() {
+    let s = memory_state();
+    assert_eq!(s.limits.session_grace_s, 60);
+    let addr = start(s.clone()).await;
+    let mut a = Client::connect(addr).await;
+    a.send(
+        json!({"v": 1, "type": "create", "terrain_id": 1, "method": "lg-rhp",
+                  "cycles": 2, "preset": "data"}),
+    )
+    .await;
+    let sess = a.until("session").await;
+    assert_eq!(
+        sess["episode_id"],
+        Value::Null,
+        "nothing stored before a cycle"
+    );
+    let id = sess["session"].as_str().unwrap().to_string();
+    let (_, list) = call(&s, "GET", "/api/episodes", None).await;
+    assert_eq!(list["episodes"], json!([]));
+
+    a.send(json!({"v": 1, "type": "step"})).await;
+    let c = a.until("cycle").await;
+    let e1 = c["episode_id"]
+        .as_i64()
+        .expect("the episode is stored at its first cycle");
+    let (_, list) = call(&s, "GET", "/api/episodes", None).await;
+    let row = &list["episodes"][0];
+    assert_eq!(row["id"], e1, "{list}");
+    assert_eq!(row["status"], "running", "{row}");
+    assert_eq!(row["terrain_id"], 1);
+    assert_eq!(row["terrain_name"], "flat");
+    assert_eq!(row["progress"]["cycles_done"], 1, "{row}");
+    assert_eq!(row["progress"]["cycles_requested"], 2, "{row}");
+    assert_eq!(row["config"]["viability"], 0.28, "{row}");
+
+    a.send(json!({"v": 1, "type": "step"})).await;
+    let c = a.until("cycle").await;
+    assert_eq!(c["done"], true);
+    assert_eq!(c["episode_id"], e1);
+    let ep = wait_status(&s, e1, "done").await;
+    let cycles = ep["record"]["cycles"].as_array().unwrap();
+    assert_eq!(cycles.len(), 2, "{ep}");
+    assert_eq!(ep["summary"]["cycles_requested"], 2, "{ep}");
+    assert_eq!(ep["progress"]["cycles_done"], 2, "{ep}");
+
+    // a new episode after a reset, stored when its first cycle is planned
+    a.send(json!({"v": 1, "type": "reset"})).await;
+    assert_eq!(a.until("session").await["episode_id"], Value::Null);
+    a.send(json!({"v": 1, "type": "step"})).await;
+    let e2 = a.until("cycle").await["episode_id"].as_i64().unwrap();
+    assert_ne!(e2, e1);
+
+    // A goes (a page reloads): the session waits, B joins it and finds the cycle planned
+    drop(a);
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    assert_eq!(s.sessions.len(), 1, "the session stays for its grace");
+    let mut b = Client::connect(addr).await;
+    b.send(json!({"v": 1, "type": "join", "session": id})).await;
+    let joined = b.until("session").await;
+    assert_eq!(joined["reason"], "joined");
+    assert_eq!(joined["cycles"].as_array().unwrap().len(), 1);
+    assert_eq!(joined["episode_id"], e2);
+    // B resets: the episode so far is stored as cancelled, with its one cycle
+    b.send(json!({"v": 1, "type": "reset"})).await;
+    b.until("session").await;
+    let ep = wait_status(&s, e2, "cancelled").await;
+    assert_eq!(ep["record"]["cycles"].as_array().unwrap().len(), 1, "{ep}");
+    let (_, list) = call(&s, "GET", "/api/episodes", None).await;
+    assert_eq!(list["episodes"].as_array().unwrap().len(), 2, "{list}");
+}
+
+/// The stored episode `id` once its status is `status` (the end is written off the async threads).
+async fn wait_status(s: &AppState, id: i64, status: &str) -> Value {
+    let t0 = std::time::Instant::now();
+    loop {
+        let (_, v) = call(s, "GET", &format!("/api/episodes/{id}"), None).await;
+        if v["status"] == status {
+            return v;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(20),
+            "episode {id} is not {status}: {v}"
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
 }
