@@ -179,6 +179,47 @@ impl Browser {
         .await;
     }
 
+    /// Clicks element `id` from the page's script (`element.click()`: no coordinates needed).
+    async fn press(&mut self, id: &str) {
+        let ok = self
+            .eval(&format!(
+                "(() => {{ const e = document.getElementById('{id}'); if (!e) return false; e.click(); return true; }})()"
+            ))
+            .await;
+        assert_eq!(ok, json!(true), "no element #{id}");
+    }
+
+    /// Sets the value of inputs and selects by id.
+    async fn set(&mut self, fields: &[(&str, &str)]) {
+        let js: String = fields
+            .iter()
+            .map(|(id, v)| format!("document.getElementById('{id}').value = {};", json!(v)))
+            .collect();
+        self.eval(&format!("(() => {{ {js} return true; }})()"))
+            .await;
+    }
+
+    /// Opens `url` in a new tab (1400 × 1100) and makes it the tab the calls go to; the tab
+    /// the calls went to before.
+    async fn open_tab(&mut self, url: &str) -> Option<String> {
+        let before = self.session.take();
+        let t = self.call("Target.createTarget", json!({"url": url})).await;
+        let a = self
+            .call(
+                "Target.attachToTarget",
+                json!({"targetId": t["targetId"], "flatten": true}),
+            )
+            .await;
+        self.session = a["sessionId"].as_str().map(str::to_string);
+        self.call("Page.enable", json!({})).await;
+        self.call(
+            "Emulation.setDeviceMetricsOverride",
+            json!({"width": 1400, "height": 1100, "deviceScaleFactor": 1, "mobile": false}),
+        )
+        .await;
+        before
+    }
+
     async fn screenshot(&mut self, name: &str) -> PathBuf {
         let r = self
             .call("Page.captureScreenshot", json!({"format": "png"}))
@@ -241,32 +282,56 @@ async fn open_ui(profile_name: &str) -> Option<(Browser, PathBuf)> {
     let profile = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
         .join(format!("chromium-{profile_name}-{}", std::process::id()));
     let mut b = Browser::launch(&bin, &profile).await;
-    let t = b
-        .call(
-            "Target.createTarget",
-            json!({"url": format!("http://{addr}/")}),
-        )
-        .await;
-    let a = b
-        .call(
-            "Target.attachToTarget",
-            json!({"targetId": t["targetId"], "flatten": true}),
-        )
-        .await;
-    b.session = a["sessionId"].as_str().map(str::to_string);
-    b.call("Page.enable", json!({})).await;
-    b.call(
-        "Emulation.setDeviceMetricsOverride",
-        json!({"width": 1400, "height": 1100, "deviceScaleFactor": 1, "mobile": false}),
-    )
-    .await;
-    // the page loads, connects and lists the demo terrains
+    b.open_tab(&format!("http://{addr}/")).await;
+    wait_loaded(&mut b).await;
+    Some((b, profile))
+}
+
+/// Waits until the page has loaded, connected and listed the demo terrains.
+async fn wait_loaded(b: &mut Browser) {
     b.wait_for(
-        "document.getElementById('conn').textContent === 'connected' && document.getElementById('terrainSel').options.length === 4",
+        "document.getElementById('conn').textContent === 'connected' && document.getElementById('terrainSel').options.length >= 4",
         Duration::from_secs(60),
     )
     .await;
-    Some((b, profile))
+}
+
+/// Records, in the page, every promise rejection nobody handled (`window.__rejections`), and
+/// answers `confirm` with `window.__confirmAnswer` (recording the questions in `__confirms`).
+const PAGE_PROBES: &str = "(() => { window.__rejections = []; \
+    addEventListener('unhandledrejection', (e) => __rejections.push(String(e.reason && e.reason.message || e.reason))); \
+    window.__confirms = []; window.__confirmAnswer = false; \
+    window.confirm = (m) => { __confirms.push(m); return __confirmAnswer; }; return true; })()";
+
+/// The slope of patch `k` of the session's terrain, in degrees.
+fn slope_js(k: usize) -> String {
+    format!("slope(ui.terrain.patches[{k}]) * 180 / Math.PI")
+}
+
+/// Selects patch `k` and re-tilts it about x by `deg` degrees (through the patch editor), and
+/// waits for the edit to come back.
+async fn tilt(b: &mut Browser, k: usize, deg: f64) {
+    b.eval(&format!(
+        "(() => {{ ui.selected = {k}; updatePatchEditor(); draw(); return true; }})()"
+    ))
+    .await;
+    b.set(&[("tiltKind", "X_positive"), ("tiltDeg", &deg.to_string())])
+        .await;
+    b.press("btnTilt").await;
+    b.wait_for(
+        &format!("Math.abs({} - {deg}) < 1e-6", slope_js(k)),
+        Duration::from_secs(30),
+    )
+    .await;
+}
+
+/// The text of the page's error boxes.
+async fn errors(b: &mut Browser) -> String {
+    b.eval("document.getElementById('errors').innerText")
+        .await
+        .as_str()
+        .unwrap()
+        .to_string()
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -403,5 +468,448 @@ async fn docs_picture_of_a_walk_over_the_large_slope() {
     assert_eq!(converged, true, "the walk did not get over the slope");
     let shot = b.screenshot("ui-large-slope.png").await;
     eprintln!("picture: {}", shot.display());
+    let _ = std::fs::remove_dir_all(&profile);
+}
+
+/// Issue 33 item 11 and "Plus": LG-RHP's check boxes outlive a long-horizon session; a tab that
+/// joins a session shows its settings; the session is in the URL, and a reload joins it again.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_ui_keeps_lg_rhp_settings_and_a_reload_rejoins_the_session() {
+    let Some((mut b, profile)) = open_ui("settings").await else {
+        return;
+    };
+    // tab A: lg-rhp without viability and phase limits, 7 cycles
+    b.set(&[("terrainSel", "1"), ("preset", "data"), ("cycles", "7")])
+        .await;
+    b.eval("(() => { document.getElementById('viability').checked = false; return true; })()")
+        .await;
+    b.open_session().await;
+    let cfg = b
+        .eval("[ui.config.viability ?? null, ui.config.phase_limits ?? false, ui.config.rescue_auto, location.search]")
+        .await;
+    assert_eq!(cfg, json!([null, false, true, "?session=s1"]), "{cfg}");
+
+    // tab B opens the page with ?session=s1 and shows the session's settings
+    let origin = b.eval("location.origin").await;
+    let tab_a = b
+        .open_tab(&format!("{}/?session=s1", origin.as_str().unwrap()))
+        .await;
+    wait_loaded(&mut b).await;
+    b.wait_for("ui.session === 's1'", Duration::from_secs(30))
+        .await;
+    let shown = b
+        .eval("(() => { const v = (id) => document.getElementById(id); \
+                 return [v('method').value, v('viability').checked, v('rescue').checked, v('cycles').value, \
+                         v('preset').value, v('sessinfo').textContent]; })()")
+        .await;
+    assert_eq!(
+        shown,
+        json!([
+            "lg-rhp",
+            false,
+            true,
+            "7",
+            "data",
+            "session s1 · flat · lg-rhp (default, rescue)"
+        ]),
+        "{shown}"
+    );
+
+    // tab A: both boxes on, then a long-horizon session (reset) and back
+    let tab_b = std::mem::replace(&mut b.session, tab_a);
+    b.eval("(() => { document.getElementById('viability').checked = true; \
+              const m = document.getElementById('method'); m.value = 'long'; m.onchange(); return true; })()")
+        .await;
+    b.set(&[("lookahead", "1")]).await;
+    b.press("btnReset").await;
+    b.wait_for("ui.config.method.kind === 'long'", Duration::from_secs(30))
+        .await;
+    let boxes = b
+        .eval("[document.getElementById('viability').checked, document.getElementById('rescue').checked]")
+        .await;
+    assert_eq!(boxes, json!([true, true]), "a long session unchecked them");
+    b.eval("(() => { const m = document.getElementById('method'); m.value = 'lg-rhp'; m.onchange(); return true; })()")
+        .await;
+    b.press("btnReset").await;
+    b.wait_for(
+        "ui.config.method.kind === 'lg-rhp' && ui.config.viability === 0.28 && ui.config.phase_limits === true && ui.config.rescue_auto === true",
+        Duration::from_secs(30),
+    )
+    .await;
+    // tab B follows the reset
+    let tab_a = std::mem::replace(&mut b.session, tab_b);
+    b.wait_for(
+        "document.getElementById('method').value === 'lg-rhp' && document.getElementById('viability').checked && document.getElementById('sessinfo').textContent.includes('viability 0.28 s, phase limits')",
+        Duration::from_secs(30),
+    )
+    .await;
+
+    // tab A steps a cycle and reloads: it joins s1 again and finds the cycle
+    b.session = tab_a;
+    b.press("btnStep").await;
+    b.wait_for(
+        "ui.cycles.length === 1 && !ui.busy",
+        Duration::from_secs(120),
+    )
+    .await;
+    b.call("Page.reload", json!({})).await;
+    tokio::time::sleep(Duration::from_millis(1500)).await;
+    wait_loaded(&mut b).await;
+    b.wait_for(
+        "ui.session === 's1' && ui.cycles.length === 1 && location.search === '?session=s1'",
+        Duration::from_secs(30),
+    )
+    .await;
+    assert_eq!(errors(&mut b).await, "");
+    let _ = std::fs::remove_dir_all(&profile);
+}
+
+/// Issue 33 items 12, 14 and 16: "Save" writes the terrain shown (after "Save as new", the new
+/// one) and asks before overwriting a demo terrain; "Undo edit" takes the last edits back;
+/// names are limited and unique, a long one does not widen the page; a REST error is shown,
+/// never an uncaught promise error; the icon is served.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_ui_saves_the_terrain_shown_and_undoes_edits() {
+    let Some((mut b, profile)) = open_ui("save").await else {
+        return;
+    };
+    b.eval(PAGE_PROBES).await;
+    b.set(&[("terrainSel", "1"), ("preset", "data")]).await;
+    b.open_session().await;
+    let before = |k: usize| format!("JSON.stringify(ui.terrain.patches[{k}])");
+    let patch4 = b.eval(&before(4)).await;
+    tilt(&mut b, 4, 8.0).await;
+
+    // Save over demo terrain 1: asked first; "no" keeps the demo
+    b.press("btnSave").await;
+    b.wait_for("__confirms.length === 1", Duration::from_secs(10))
+        .await;
+    let q = b.eval("__confirms[0]").await;
+    assert!(q.as_str().unwrap().contains("shipped demo"), "{q}");
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let saved = "(async (id, k) => { const t = await (await fetch('/api/terrains/' + id)).json(); \
+                 return Math.round(slope(t.patches[k]) * 180 / Math.PI * 1e6) / 1e6; })";
+    assert_eq!(b.eval(&format!("{saved}(1, 4)")).await, json!(0));
+
+    // Save as new, then Save writes the new terrain, without asking
+    b.eval("(() => { window.prompt = () => 'flat edited in the UI'; return true; })()")
+        .await;
+    b.press("btnSaveAs").await;
+    b.wait_for("ui.saveId === 5", Duration::from_secs(10)).await;
+    let patch6 = b.eval(&before(6)).await;
+    tilt(&mut b, 6, 5.0).await;
+    b.press("btnSave").await;
+    let t0 = Instant::now();
+    while b.eval(&format!("{saved}(5, 6)")).await != json!(5) {
+        assert!(
+            t0.elapsed() < Duration::from_secs(10),
+            "terrain 5 not saved"
+        );
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    }
+    assert_eq!(b.eval("__confirms.length").await, json!(1));
+    // the demo terrains are as shipped
+    assert_eq!(b.eval(&format!("{saved}(1, 6)")).await, json!(0));
+    let demos = b
+        .eval("(async () => (await (await fetch('/api/terrains')).json()).terrains.filter((t) => t.demo).map((t) => [t.id, t.updated_at === t.created_at]))()")
+        .await;
+    assert_eq!(demos, json!([[1, true], [2, true], [3, true], [4, true]]));
+
+    // Undo: the tilt of patch 6, then that of patch 4; then nothing is left to undo
+    b.press("btnUndo").await;
+    b.wait_for(
+        &format!("{} === {}", before(6), json!(patch6.as_str().unwrap())),
+        Duration::from_secs(30),
+    )
+    .await;
+    b.press("btnUndo").await;
+    b.wait_for(
+        &format!("{} === {}", before(4), json!(patch4.as_str().unwrap())),
+        Duration::from_secs(30),
+    )
+    .await;
+    assert_eq!(
+        b.eval("document.getElementById('btnUndo').disabled").await,
+        json!(true)
+    );
+
+    // names: 81 characters refused, 80 kept inside the list's box; a name taken refused
+    b.eval("(() => { window.prompt = () => 'W'.repeat(81); return true; })()")
+        .await;
+    b.press("btnSaveAs").await;
+    b.wait_for(
+        "document.getElementById('errors').innerText.includes(\"name: 81 characters exceed this server's limit of 80\")",
+        Duration::from_secs(10),
+    )
+    .await;
+    b.eval("(() => { window.prompt = () => 'W'.repeat(80); return true; })()")
+        .await;
+    b.press("btnSaveAs").await;
+    b.wait_for(
+        "ui.saveId === 6 && document.getElementById('terrainSel').options.length === 6",
+        Duration::from_secs(10),
+    )
+    .await;
+    let layout = b
+        .eval("(() => { const r = (id) => document.getElementById(id).getBoundingClientRect(); \
+                 return [r('terrainSel').right <= document.querySelector('aside').getBoundingClientRect().right + 0.5, \
+                         document.documentElement.scrollWidth <= innerWidth, r('sessinfo').right <= innerWidth]; })()")
+        .await;
+    assert_eq!(layout, json!([true, true, true]), "the page overflows");
+    b.eval("(() => { window.prompt = () => 'flat'; return true; })()")
+        .await;
+    b.press("btnSaveAs").await;
+    b.wait_for(
+        "document.getElementById('errors').innerText.includes('name: a terrain named `flat` exists already (id 1)')",
+        Duration::from_secs(10),
+    )
+    .await;
+
+    // no REST error above left an uncaught promise error; the icon is there
+    assert_eq!(b.eval("__rejections").await, json!([]));
+    let icon = b
+        .eval("(async () => { const r = await fetch('/favicon.ico'); return [r.status, r.headers.get('content-type')]; })()")
+        .await;
+    assert_eq!(icon, json!([200, "image/svg+xml"]));
+    let _ = std::fs::remove_dir_all(&profile);
+}
+
+/// Issue 33 items 13 and 15: a step shows its elapsed time with Step disabled, Stop shows
+/// "stopping…"; an empty field is an error, not 0; no message repeats its prefix; the patch
+/// editor empties when nothing is selected.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_ui_shows_work_in_progress_and_refuses_empty_fields() {
+    let Some((mut b, profile)) = open_ui("busy").await else {
+        return;
+    };
+    b.eval(PAGE_PROBES).await;
+    // an empty cycles field: an error, no session
+    b.set(&[("terrainSel", "1"), ("preset", "data"), ("cycles", "")])
+        .await;
+    b.press("btnOpen").await;
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let e = errors(&mut b).await;
+    assert!(
+        e.contains("cycles: the field is empty: give a number"),
+        "{e}"
+    );
+    assert!(!e.contains("outside"), "{e}");
+    assert_eq!(b.eval("ui.session").await, Value::Null);
+    b.set(&[("cycles", "10")]).await;
+    b.open_session().await;
+
+    // the patch editor: a patch shown, then nothing once a click misses every patch (behind
+    // the first one)
+    tilt(&mut b, 4, 8.0).await;
+    let verts = b.eval("document.getElementById('verts').value").await;
+    assert!(verts.as_str().unwrap().starts_with("[["), "{verts}");
+    let off = b
+        .eval("(() => { const r = document.getElementById('top').getBoundingClientRect(); \
+                 const x = topXf.x0 + 0.05; \
+                 if (ui.terrain.patches.some((p) => p.some((v) => v[0] <= x))) return null; \
+                 return [r.left + topXf.X(x) / devicePixelRatio, r.top + topXf.Y(0) / devicePixelRatio]; })()")
+        .await;
+    b.click_at(off[0].as_f64().unwrap(), off[1].as_f64().unwrap())
+        .await;
+    b.wait_for("ui.selected === null", Duration::from_secs(10))
+        .await;
+    let editor = b
+        .eval("[document.getElementById('patchIdx').textContent, document.getElementById('verts').value, document.getElementById('tiltDeg').value]")
+        .await;
+    assert_eq!(editor, json!(["(click one)", "", ""]));
+
+    // an empty angle: an error, and the patch keeps its 8°
+    b.eval("(() => { ui.selected = 4; updatePatchEditor(); document.getElementById('tiltDeg').value = ''; return true; })()")
+        .await;
+    b.press("btnTilt").await;
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let e = errors(&mut b).await;
+    assert!(e.contains("angle°: the field is empty"), "{e}");
+    let s4 = b.eval(&slope_js(4)).await.as_f64().unwrap();
+    assert!((s4 - 8.0).abs() < 1e-6, "{s4}");
+    // a server error quoting its request: the prefix once
+    b.eval("(() => { send('edit', { edit: { op: 'spin', patch: 4 } }); return true; })()")
+        .await;
+    b.wait_for(
+        "document.getElementById('errors').innerText.includes('edit: unknown variant')",
+        Duration::from_secs(10),
+    )
+    .await;
+    assert!(!errors(&mut b).await.contains("edit: edit:"));
+
+    // a step: busy at once (Step disabled, the time counting), idle after the cycle
+    let busy = b
+        .eval("(() => { document.getElementById('btnStep').click(); \
+                 return [document.getElementById('btnStep').disabled, document.getElementById('status').textContent]; })()")
+        .await;
+    assert_eq!(busy[0], true, "{busy}");
+    let text = busy[1].as_str().unwrap();
+    assert!(text.contains("planning cycle 0… 0.0 s"), "{text}");
+    b.wait_for(
+        "ui.cycles.length === 1 && !ui.busy",
+        Duration::from_secs(120),
+    )
+    .await;
+    let idle = b
+        .eval("[document.getElementById('btnStep').disabled, document.getElementById('status').textContent]")
+        .await;
+    assert_eq!(idle[0], false, "{idle}");
+    assert!(!idle[1].as_str().unwrap().contains('…'), "{idle}");
+
+    // a run, stopped: "stopping…" until it ends
+    b.set(&[("runN", "8")]).await;
+    let stopping = b
+        .eval("(async () => { document.getElementById('btnRun').click(); \
+                 const t0 = performance.now(); \
+                 while (!ui.running && performance.now() - t0 < 30000) await new Promise((r) => setTimeout(r, 5)); \
+                 document.getElementById('btnStop').click(); \
+                 return [document.getElementById('status').textContent, document.getElementById('btnStop').disabled, document.getElementById('btnStep').disabled]; })()")
+        .await;
+    assert!(
+        stopping[0].as_str().unwrap().contains("stopping…"),
+        "{stopping}"
+    );
+    assert_eq!(stopping[1], true, "{stopping}");
+    assert_eq!(stopping[2], true, "{stopping}");
+    b.wait_for("!ui.running && !ui.busy", Duration::from_secs(120))
+        .await;
+    let after = b
+        .eval("[document.getElementById('status').textContent, ui.cycles.length, document.getElementById('log').textContent.includes('run ended: stopped')]")
+        .await;
+    assert!(!after[0].as_str().unwrap().contains("stopping"), "{after}");
+    assert!(after[1].as_u64().unwrap() < 9, "{after}");
+    assert_eq!(after[2], true, "{after}");
+    assert_eq!(b.eval("__rejections").await, json!([]));
+    let _ = std::fs::remove_dir_all(&profile);
+}
+
+/// Issue 33 items 17 and 18: a failed cycle names its violated constraint and attempts and its
+/// plan is drawn; the 3 m and 5 m windows differ in scale; the side view outlines sideways
+/// patches as convex shapes, both start patches, and names its z scale truthfully; the axes
+/// have ticks in metres. Plus the link to the stored episode.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_ui_explains_a_failed_cycle_and_draws_to_scale() {
+    let Some((mut b, profile)) = open_ui("views").await else {
+        return;
+    };
+    b.set(&[("terrainSel", "1"), ("preset", "data")]).await;
+    b.open_session().await;
+    let scale = |w: &str| {
+        format!(
+            "(() => {{ document.getElementById('follow').checked = false; document.getElementById('win').value = '{w}'; draw(); \
+               return [topXf.s, document.getElementById('top').width, sideXf.ratio, document.getElementById('sideTitle').textContent, \
+                       topXf.ticks.x, topXf.x0, topXf.x1, sideXf.ticks.z]; }})()"
+        )
+    };
+    let w3 = b.eval(&scale("3")).await;
+    let w5 = b.eval(&scale("5")).await;
+    let w14 = b.eval(&scale("14")).await;
+    let f = |v: &Value, i: usize| v[i].as_f64().unwrap();
+    assert!((f(&w3, 0) - f(&w3, 1) / 3.0).abs() < 1e-9, "{w3}");
+    assert!((f(&w5, 0) - f(&w5, 1) / 5.0).abs() < 1e-9, "{w5}");
+    for w in [&w3, &w5, &w14] {
+        // "exaggerated" only when z's scale exceeds x's
+        let title = w[3].as_str().unwrap();
+        assert_eq!(title.contains("exaggerated"), f(w, 2) > 1.02, "{w}");
+        // ticks: a whole step apart, inside the window
+        let xs: Vec<f64> = w[4]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        assert!(xs.len() >= 3, "{w}");
+        let step = xs[1] - xs[0];
+        assert!(
+            [0.25, 0.5, 1.0, 2.0]
+                .iter()
+                .any(|s| (s - step).abs() < 1e-9),
+            "{w}"
+        );
+        assert!(
+            xs.windows(2).all(|p| (p[1] - p[0] - step).abs() < 1e-9),
+            "{w}"
+        );
+        assert!(
+            xs[0] >= f(w, 5) - 1e-9 && *xs.last().unwrap() <= f(w, 6) + 1e-9,
+            "{w}"
+        );
+        assert!(w[7].as_array().unwrap().len() >= 2, "{w}");
+    }
+    assert!(w3[3].as_str().unwrap().contains("compressed"), "{w3}");
+    assert!(w14[3].as_str().unwrap().contains("exaggerated ×"), "{w14}");
+
+    // the sideways demo: every outline convex, the right start patch among them
+    b.set(&[("terrainSel", "4")]).await;
+    b.open_session().await;
+    b.wait_for("ui.terrainId === 4", Duration::from_secs(30))
+        .await;
+    let side = b
+        .eval("(() => { draw(); const convex = (q) => { let sgn = 0; \
+                 for (let i = 0; i < q.length; i++) { const a = q[i], b = q[(i + 1) % q.length], c = q[(i + 2) % q.length]; \
+                   const z = (b[0] - a[0]) * (c[1] - b[1]) - (b[1] - a[1]) * (c[0] - b[0]); \
+                   if (Math.abs(z) < 1e-9) continue; if (sgn && Math.sign(z) !== sgn) return false; sgn = Math.sign(z); } return true; }; \
+               return [sideXf.outlines.length, ui.terrain.patches.length, sideXf.outlines.map((o) => o.what).includes('start right'), \
+                       sideXf.outlines.every((o) => convex(o.points)), \
+                       ui.terrain.patches.filter((p) => Math.abs(normal(p)[1]) > 0.1).length]; })()")
+        .await;
+    let n = side[1].as_u64().unwrap();
+    assert_eq!(side[0].as_u64().unwrap(), n + 2, "{side}");
+    assert_eq!(side[2], true, "{side}");
+    assert_eq!(side[3], true, "a crossed outline: {side}");
+    assert!(side[4].as_u64().unwrap() > 0, "no sideways patch: {side}");
+
+    // a cycle that fails (one SQP iteration): its constraint, its attempts, its plan drawn
+    b.eval("(() => { send('create', { terrain_id: 1, method: 'long', lookahead: 2, cycles: 3, preset: 'data', settings: { max_iterations: 1 } }); return true; })()")
+        .await;
+    b.wait_for(
+        "ui.config && ui.config.settings && ui.config.settings.max_iterations === 1",
+        Duration::from_secs(30),
+    )
+    .await;
+    b.press("btnStep").await;
+    b.wait_for(
+        "ui.cycles.length === 1 && !ui.busy",
+        Duration::from_secs(120),
+    )
+    .await;
+    let failed = b
+        .eval("(() => { const c = ui.cycles[0]; document.getElementById('win').value = '3'; draw(); \
+                 const t = document.getElementById('top'); const d = t.getContext('2d').getImageData(0, 0, t.width, t.height).data; \
+                 let n = 0; for (let i = 0; i < d.length; i += 4) if (d[i] === 0xd8 && d[i + 1] === 0x1b && d[i + 2] === 0x60) n++; \
+                 return { converged: c.converged, worst: c.worst_constraint, attempts: c.attempts.map((a) => a.start), \
+                          errors: document.getElementById('errors').innerText, pixels: n, episode: ui.episodeId, \
+                          link: document.getElementById('recordLink').getAttribute('href') }; })()")
+        .await;
+    assert_eq!(failed["converged"], false, "{failed}");
+    let text = failed["errors"].as_str().unwrap();
+    let worst = failed["worst"]["name"]
+        .as_str()
+        .expect("a failed cycle names its worst constraint");
+    assert!(
+        text.contains(&format!("worst constraint {worst} violated by")),
+        "{failed}"
+    );
+    let attempts = failed["attempts"].as_array().unwrap();
+    assert!(!attempts.is_empty(), "{failed}");
+    for a in attempts {
+        assert!(
+            text.contains(&format!("{}: ", a.as_str().unwrap())),
+            "{failed}"
+        );
+    }
+    assert!(
+        failed["pixels"].as_u64().unwrap() > 20,
+        "the failed plan is not drawn: {failed}"
+    );
+    // the episode is stored, with a link to its record
+    let id = failed["episode"].as_i64().expect("stored as an episode");
+    assert_eq!(failed["link"], json!(format!("/api/episodes/{id}")));
+    let stored = b
+        .eval(&format!("(async () => {{ for (let i = 0; i < 50; i++) {{ const e = await (await fetch('/api/episodes/{id}')).json(); \
+                  if (e.status !== 'running') return [e.status, e.record.cycles.length]; await new Promise((r) => setTimeout(r, 100)); }} return null; }})()"))
+        .await;
+    assert_eq!(stored, json!(["done", 1]), "{stored}");
+    b.screenshot("ui-failed-cycle.png").await;
     let _ = std::fs::remove_dir_all(&profile);
 }
