@@ -6,11 +6,29 @@
 DIR is searched recursively for *.json episode records (e.g. an `lgrhp eval --out` directory).
 The checker defaults to ../shared/tools/check_plan.py beside the checkout, or $LGRHP_SHARED/tools.
 Exit 0 if every converged plan passes, 1 if one does not, 2 for bad input.
+
+The shared checker knows one friction model, the authors' pyramid |f.t_x|, |f.t_y| <= MU f.n with
+MU = 0.3. Each record is checked with the model it was planned with (its config's `friction` and
+`mu`, default pyramid and 0.3) by setting the checker's MU: a pyramid at mu checks with MU = mu,
+the inscribed pyramid with MU = mu/sqrt(2) (both exact); the cone with MU = mu, the pyramid around
+it (a necessary condition only: `lgrhp check` checks the cone itself).
 """
 import importlib.util
 import json
+import math
 import os
 import sys
+
+
+def checker_mu(config):
+    """The shared checker's MU for a record's friction model and coefficient."""
+    friction = config.get("friction", "pyramid")
+    mu = config.get("mu") or 0.3
+    if friction == "inscribed":
+        return mu / math.sqrt(2.0)
+    if friction in ("pyramid", "cone"):
+        return mu
+    raise ValueError(f"unknown friction model {friction!r}")
 
 
 def load_checker(path):
@@ -70,6 +88,11 @@ def main(argv):
         if not isinstance(rec, dict) or "cycles" not in rec or "terrain" not in rec:
             continue  # metrics.json and other files of an eval directory
         n_rec += 1
+        try:
+            cp.MU = checker_mu(rec.get("config", {}))
+        except ValueError as e:
+            print(f"{path}: {e}", file=sys.stderr)
+            return 2
         for c in rec["cycles"]:
             if c["result"]["status"] != "converged":
                 continue

@@ -181,6 +181,8 @@ def test_eval_step_samples_successes_and_counts_an_online_fall(tmp_path):
     (d / "c.json").write_text(json.dumps({"summary": {"completed": True, "over_budget_cycles": 2}}))
     assert [p.name for p in track_eval.sample_records(tmp_path, 10, successes=True)["lg-rhp"]] == ["a.json"]
     assert len(track_eval.sample_records(tmp_path, 10)["lg-rhp"]) == 3
+    done = track_eval.sample_records(tmp_path, 10, only_completed=True)["lg-rhp"]
+    assert [p.name for p in done] == ["a.json", "c.json"]
     row = {"com_rms_m": 0.05, "com_max_m": 0.3, "slip_max_m": 0.04, "torque_saturation": 0.1, "passed": False}
     eps = {
         "a": dict(row, planned=True, fall={"t": 3.0, "cycle": 1}),

@@ -22,9 +22,10 @@ lgrhp: online multi-contact receding-horizon planning for Talos
 
 USAGE:
     lgrhp solve PROBLEM.json [OPTIONS]      solve one planning cycle ('-' reads stdin)
-    lgrhp check PROBLEM.json RESULT.json [--tol 1e-6] [--friction M]
+    lgrhp check PROBLEM.json RESULT.json [--tol 1e-6] [--friction M] [--mu MU]
                                             check a plan against its problem (exit 1 if violated), with
-                                            the friction model of the result's solver.friction unless given
+                                            the friction model and coefficient of the result's
+                                            solver.friction and solver.mu unless given
     lgrhp episode --terrain FILE --lookahead N [--out FILE] ...
                                             one receding-horizon walk (lgrhp episode --help)
     lgrhp eval --terrains DIR|GLOB|MANIFEST --method long:N,... [--out DIR] ...
@@ -47,6 +48,8 @@ SOLVE OPTIONS:
                               friction model (default pyramid: the authors' outer pyramid;
                               inscribed: the pyramid inside the cone, mu/sqrt(2) per axis;
                               cone: the exact cone)
+    --mu MU                   friction coefficient to plan with, in (0, 1] (default 0.3; below it,
+                              a safety margin on the terrain's friction)
     --preset realtime|offline|data
                               solver preset (default realtime; data: no wall-clock limit)
     --settings FILE           solver settings JSON (fields of SqpSettings; missing ones default)
@@ -91,6 +94,7 @@ fn cmd_check(args: &[String]) -> ExitCode {
     let mut files = Vec::new();
     let mut tol = 1e-6;
     let mut friction: Option<FrictionModel> = None;
+    let mut mu: Option<f64> = None;
     let mut i = 0;
     while i < args.len() {
         match args[i].as_str() {
@@ -108,6 +112,14 @@ fn cmd_check(args: &[String]) -> ExitCode {
                 }
                 Some(Err(e)) => return fail(format!("--friction: {e}")),
                 None => return fail("--friction needs a value"),
+            },
+            "--mu" => match args.get(i + 1).map(|v| parse_mu(v)) {
+                Some(Ok(m)) => {
+                    mu = Some(m);
+                    i += 1;
+                }
+                Some(Err(e)) => return fail(e),
+                None => return fail("--mu needs a value"),
             },
             s if s.starts_with("--") => return fail(format!("unknown option {s}")),
             s => files.push(s.to_string()),
@@ -146,7 +158,18 @@ fn cmd_check(args: &[String]) -> ExitCode {
             None => FrictionModel::Pyramid,
         },
     };
-    match lgrhp_ocp::check::check_plan_with(&problem, &plan, friction) {
+    // and its friction coefficient (`solver.mu`; absent: the formulation's), unless given
+    let mu = match mu {
+        Some(m) => m,
+        None => match result.pointer("/solver/mu").and_then(|v| v.as_f64()) {
+            Some(m) => match parse_mu(&m.to_string()) {
+                Ok(m) => m,
+                Err(e) => return fail(format!("{}: solver.{e}", files[1])),
+            },
+            None => lgrhp_ocp::robot::MU,
+        },
+    };
+    match lgrhp_ocp::check::check_plan_with_mu(&problem, &plan, friction, mu) {
         Ok(report) => {
             print!("{}", lgrhp_ocp::check::format_report(&report));
             if report.passes(tol) {
@@ -166,6 +189,7 @@ fn cmd_check(args: &[String]) -> ExitCode {
 fn cmd_solve(args: &[String]) -> ExitCode {
     let mut input = None;
     let mut friction = FrictionModel::Pyramid;
+    let mut mu: Option<f64> = None;
     let mut settings = SqpSettings::realtime();
     let mut out = None;
     let mut compact = false;
@@ -178,6 +202,10 @@ fn cmd_solve(args: &[String]) -> ExitCode {
         match a {
             "--friction" => match value(i).and_then(|v| v.parse::<FrictionModel>()) {
                 Ok(f) => friction = f,
+                Err(e) => return fail(e),
+            },
+            "--mu" => match value(i).and_then(|v| parse_mu(&v)) {
+                Ok(m) => mu = Some(m),
                 Err(e) => return fail(e),
             },
             "--preset" => match value(i) {
@@ -259,6 +287,7 @@ fn cmd_solve(args: &[String]) -> ExitCode {
             settings,
             exact_hessian,
             cancel: None,
+            mu,
         },
     ) {
         Ok(s) => s,
@@ -338,4 +367,12 @@ fn main() -> ExitCode {
         },
         Some(c) => fail(format!("unknown command '{c}' (see lgrhp --help)")),
     }
+}
+
+/// A friction coefficient to plan or check with: a number in (0, 1].
+pub fn parse_mu(v: &str) -> Result<f64, String> {
+    v.parse::<f64>()
+        .ok()
+        .filter(|m| m.is_finite() && *m > 0.0 && *m <= 1.0)
+        .ok_or_else(|| format!("mu: `{v}` is not a friction coefficient in (0, 1]"))
 }

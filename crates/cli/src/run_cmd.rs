@@ -46,6 +46,10 @@ lgrhp episode --terrain FILE --method long --lookahead N [OPTIONS]
     --no-fallback           no cold re-solve when a warm-started cycle fails
     --friction pyramid|inscribed|cone
                             friction model (default pyramid, the authors' outer one)
+    --mu MU                 the friction coefficient to plan with (default 0.3, the
+                            formulation's); below it, a safety margin on the terrain's friction:
+                            e.g. 0.27 keeps every corner within 90 % of what the terrain offers.
+                            Every plan is checked with it; the record's config carries it
     --preset realtime|offline|data
                             solver preset (default realtime)
     --settings FILE         solver settings over the preset: a JSON object of SqpSettings
@@ -78,7 +82,7 @@ lgrhp eval --terrains DIR|GLOB|MANIFEST[#split] --method M[,M...] [OPTIONS]
     --jobs J                worker threads (default: the machine's cores)
     --out DIR               output directory (default eval-out)
     --title T               report title
-    --budget-scale S, --warm W, --no-fallback, --friction F, --preset P, --settings FILE,
+    --budget-scale S, --warm W, --no-fallback, --friction F, --mu MU, --preset P, --settings FILE,
     --authors, --phase-limits, --no-phase-limits, --viability TAU, --rescue N, --deadline:
                             as for `episode` (all but --deadline apply to lg-rhp only)
     --quiet                 no progress bar
@@ -90,6 +94,7 @@ struct Common {
     warm: Option<WarmStart>,
     fallback: bool,
     friction: String,
+    mu: Option<f64>,
     preset: String,
     quiet: bool,
     oracle: Option<String>,
@@ -109,6 +114,7 @@ impl Default for Common {
             warm: None,
             fallback: true,
             friction: "pyramid".into(),
+            mu: None,
             preset: "realtime".into(),
             quiet: false,
             oracle: None,
@@ -140,6 +146,7 @@ fn common_option(args: &[String], i: &mut usize, c: &mut Common) -> Result<bool,
         "--warm" => c.warm = Some(val(i)?.parse().map_err(|e| format!("--warm: {e}"))?),
         "--no-fallback" => c.fallback = false,
         "--friction" => c.friction = val(i)?,
+        "--mu" => c.mu = Some(crate::parse_mu(&val(i)?)?),
         "--preset" => c.preset = val(i)?,
         "--settings" => {
             let path = val(i)?;
@@ -201,6 +208,7 @@ fn config(method: Method, cycles: usize, c: &Common) -> EpisodeConfig {
         budget_scale: c.budget_scale,
         cold_fallback: c.fallback,
         friction: c.friction.clone(),
+        mu: c.mu,
         preset: c.preset.clone(),
         phase_limits: false,
         viability: None,

@@ -350,3 +350,55 @@ fn lg_rhp_is_lgrhps_variant_unless_authors_is_given() {
     assert!(err.contains("--viability: `-1`"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_planning_mu_is_recorded_and_every_checker_uses_it() {
+    let dir = scratch("mu");
+    let rec_path = dir.join("walk.json");
+    let out = run(&[
+        "episode",
+        "--terrain",
+        &demo("moderate.json"),
+        "--lookahead",
+        "2",
+        "--cycles",
+        "3",
+        "--preset",
+        "data",
+        "--friction",
+        "cone",
+        "--mu",
+        "0.27",
+        "--quiet",
+        "--out",
+        rec_path.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    let rec: Value = serde_json::from_str(&std::fs::read_to_string(&rec_path).unwrap()).unwrap();
+    assert_eq!(rec["config"]["mu"], 0.27);
+    assert_eq!(rec["config"]["friction"], "cone");
+    for c in rec["cycles"].as_array().unwrap() {
+        assert_eq!(c["result"]["solver"]["mu"], 0.27);
+        assert_eq!(c["check"]["passes"], true, "cycle {}", c["index"]);
+    }
+    assert_records_pass(&rec_path);
+    // `lgrhp check` reads the model and the coefficient from the result
+    let c = &rec["cycles"][1];
+    let (prob, res) = (dir.join("p.json"), dir.join("r.json"));
+    let mut p = c["problem"].clone();
+    p["warm_start"] = Value::Null;
+    std::fs::write(&prob, p.to_string()).unwrap();
+    std::fs::write(&res, c["result"].to_string()).unwrap();
+    let ok = run(&["check", prob.to_str().unwrap(), res.to_str().unwrap()]);
+    assert_eq!(ok.status.code(), Some(0), "{}", text(&ok.stderr));
+    for bad in ["0", "1.5", "wet"] {
+        let o = run(&["episode", "--terrain", &demo("moderate.json"), "--mu", bad]);
+        assert_eq!(o.status.code(), Some(2), "--mu {bad}");
+        assert!(
+            text(&o.stderr).contains("friction coefficient"),
+            "{}",
+            text(&o.stderr)
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

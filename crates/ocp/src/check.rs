@@ -309,10 +309,10 @@ fn check_finite(problem: &CycleProblemJson, plan: &PlanJson) -> Result<(), Check
 
 /// How far a corner force (tangential components `ft`, `fb`, normal `fnorm`) is outside the
 /// friction model (≤ 0 inside; in N).
-fn friction_violation(friction: FrictionModel, ft: f64, fb: f64, fnorm: f64) -> f64 {
-    let tangential = match friction.pyramid_mu(MU) {
-        Some(mu) => (ft.abs() - mu * fnorm).max(fb.abs() - mu * fnorm),
-        None => ft.hypot(fb) - MU * fnorm,
+fn friction_violation(friction: FrictionModel, mu: f64, ft: f64, fb: f64, fnorm: f64) -> f64 {
+    let tangential = match friction.pyramid_mu(mu) {
+        Some(m) => (ft.abs() - m * fnorm).max(fb.abs() - m * fnorm),
+        None => ft.hypot(fb) - mu * fnorm,
     };
     tangential.max(-fnorm)
 }
@@ -333,6 +333,16 @@ pub fn check_plan_with(
     problem: &CycleProblemJson,
     plan: &PlanJson,
     friction: FrictionModel,
+) -> Result<CheckReport, CheckError> {
+    check_plan_with_mu(problem, plan, friction, MU)
+}
+
+/// [`check_plan_with`] for a plan made with friction coefficient `mu` (`lgrhp episode --mu`).
+pub fn check_plan_with_mu(
+    problem: &CycleProblemJson,
+    plan: &PlanJson,
+    friction: FrictionModel,
+    mu: f64,
 ) -> Result<CheckReport, CheckError> {
     let n = problem.horizon.len();
     if n == 0 {
@@ -527,7 +537,7 @@ pub fn check_plan_with(
                         let fnorm = f.dot(&nn);
                         t.note(
                             "friction_cone",
-                            friction_violation(friction, f.dot(&tx), f.dot(&ty), fnorm),
+                            friction_violation(friction, mu, f.dot(&tx), f.dot(&ty), fnorm),
                             || format!("k{k} {foot} {name}"),
                         );
                         t.note("force_bounds", max_abs(&f) - FORCE_MAX, || {

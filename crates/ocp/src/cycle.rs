@@ -155,6 +155,8 @@ pub struct CycleNlp {
     num_rows: usize,
     exact_hessian: bool,
     friction_margin: Option<f64>,
+    /// the friction coefficient of the friction rows ([`CycleNlp::set_mu`]; default [`MU`])
+    mu: f64,
     /// per variable, its weight in the SQP's proximal term (corner forces: [`FORCE_PROXIMAL_WEIGHT`])
     prox: Vec<f64>,
 }
@@ -209,6 +211,22 @@ impl CycleNlp {
         Ok(())
     }
 
+    /// Plans with friction coefficient `mu` instead of the formulation's [`MU`]: below it, a
+    /// safety margin on the terrain's friction (the plan's corner forces then keep
+    /// `mu / MU` of the friction the terrain offers). Refused unless `0 < mu ≤ 1`.
+    pub fn set_mu(&mut self, mu: f64) -> Result<(), String> {
+        if !(mu.is_finite() && mu > 0.0 && mu <= 1.0) {
+            return Err(format!("mu: {mu} is not a friction coefficient in (0, 1]"));
+        }
+        self.mu = mu;
+        Ok(())
+    }
+
+    /// The friction coefficient the rows use.
+    pub fn mu(&self) -> f64 {
+        self.mu
+    }
+
     /// [`CycleNlp::with_options`] without friction screening.
     pub fn with_hessian_model(spec: CycleSpec, friction: FrictionModel, exact: bool) -> Self {
         Self::with_options(spec, friction, exact, None)
@@ -247,6 +265,7 @@ impl CycleNlp {
             num_rows: 0,
             exact_hessian: exact,
             friction_margin,
+            mu: MU,
             prox: vec![1.0; n],
         };
         nlp.set_force_proximal_weight(FORCE_PROXIMAL_WEIGHT)
@@ -543,7 +562,7 @@ impl CycleNlp {
                 // friction and force bounds per contact
                 for (ct, (f, rot, _, fw)) in kn.contacts.iter().zip(forces.iter()) {
                     let foot = ct.foot.name();
-                    match self.friction.pyramid_mu(MU) {
+                    match self.friction.pyramid_mu(self.mu) {
                         Some(mu) => {
                             let r = rows.block(
                                 &format!("friction_{foot}"),
@@ -581,10 +600,10 @@ impl CycleNlp {
                                     3,
                                     None,
                                 );
-                                rows.set(r, MU * x[o + 2] * FORCE_SCALE);
+                                rows.set(r, self.mu * x[o + 2] * FORCE_SCALE);
                                 rows.set(r + 1, x[o] * FORCE_SCALE);
                                 rows.set(r + 2, x[o + 1] * FORCE_SCALE);
-                                jac.put(r, o + 2, MU * FORCE_SCALE);
+                                jac.put(r, o + 2, self.mu * FORCE_SCALE);
                                 jac.put(r + 1, o, FORCE_SCALE);
                                 jac.put(r + 2, o + 1, FORCE_SCALE);
                             }

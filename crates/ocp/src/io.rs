@@ -129,6 +129,9 @@ pub struct ObjectiveTermsJson {
 pub struct SolverInfoJson {
     pub name: String,
     pub friction: String,
+    /// The friction coefficient planned with, when not the formulation's 0.3.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mu: Option<f64>,
     pub qp_iterations: u64,
     pub qp_vars: usize,
     pub qp_rows: usize,

@@ -24,6 +24,9 @@ pub struct SolveOptions {
     pub exact_hessian: bool,
     /// Set from another thread to stop the solve (status `cancelled`, within an SQP iteration).
     pub cancel: Option<Cancel>,
+    /// The friction coefficient to plan with (`None`: the formulation's [`MU`]); below it, a
+    /// safety margin on the terrain's friction ([`CycleNlp::set_mu`]).
+    pub mu: Option<f64>,
 }
 
 /// A solved cycle with everything the caller may want beyond the JSON result.
@@ -287,12 +290,14 @@ fn build_nlp(problem: &CycleProblemJson, opts: &SolveOptions) -> Result<CycleNlp
         message: e.to_string(),
     })?;
     let margin = problem.warm_start.as_ref().map(|_| WARM_FRICTION_MARGIN);
-    Ok(CycleNlp::with_options(
-        spec,
-        opts.friction,
-        opts.exact_hessian,
-        margin,
-    ))
+    let mut nlp = CycleNlp::with_options(spec, opts.friction, opts.exact_hessian, margin);
+    if let Some(mu) = opts.mu {
+        nlp.set_mu(mu).map_err(|e| ProblemError {
+            field: "mu".into(),
+            message: e,
+        })?;
+    }
+    Ok(nlp)
 }
 
 /// Solves one cycle problem. `Err` only for bad input; every solver outcome is a result.
@@ -400,6 +405,7 @@ fn finish(
         solver: Some(SolverInfoJson {
             name: "lgrhp-sqp/clarabel".into(),
             friction: opts.friction.name().into(),
+            mu: opts.mu,
             qp_iterations: sqp.qp_iterations,
             qp_vars: sqp.qp_vars,
             qp_rows: sqp.qp_rows,

@@ -6,7 +6,7 @@
 
 use std::path::Path;
 
-use lgrhp_ocp::check::{check_plan, check_plan_with};
+use lgrhp_ocp::check::{check_plan, check_plan_with, check_plan_with_mu};
 use lgrhp_ocp::io::{CycleProblemJson, PlanJson};
 use lgrhp_ocp::robot::MU;
 use lgrhp_ocp::{solve_problem, FrictionModel, SolveOptions};
@@ -122,4 +122,62 @@ fn the_checker_tells_the_models_apart() {
         !ok_inscribed && v > 1.0,
         "the outer plan should exceed the inscribed pyramid (violation {v:.3e} N)"
     );
+}
+
+/// The largest tangential-to-normal ratio of any loaded corner force of a plan, in its patch's
+/// frame as the checker computes it (via the cone check at a given μ: the smallest μ it passes).
+fn smallest_passing_mu(p: &CycleProblemJson, plan: &PlanJson) -> f64 {
+    let (mut lo, mut hi) = (0.0, 1.0);
+    for _ in 0..40 {
+        let mid = 0.5 * (lo + hi);
+        let rep = check_plan_with_mu(p, plan, FrictionModel::Cone, mid).unwrap();
+        if rep.passes(1e-6) {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    hi
+}
+
+#[test]
+fn a_planning_mu_below_the_terrains_keeps_every_corner_within_it() {
+    let p = problem("seed0_n2.problem.json");
+    let full = solve(&p, FrictionModel::Cone);
+    let opts = SolveOptions {
+        friction: FrictionModel::Cone,
+        settings: SqpSettings::data(),
+        mu: Some(0.9 * MU),
+        ..SolveOptions::default()
+    };
+    let safe = solve_problem(&p, &opts).expect("a valid problem");
+    assert_eq!(safe.result.status, "converged");
+    assert_eq!(safe.result.solver.as_ref().unwrap().mu, Some(0.9 * MU));
+    // the default plan uses the cone to its limit somewhere; the margin's stays within 0.9 μ
+    let used_full = smallest_passing_mu(&p, &full.result.plan);
+    let used_safe = smallest_passing_mu(&p, &safe.result.plan);
+    assert!(used_full > 0.95 * MU, "default plan uses {used_full:.4}");
+    assert!(
+        used_safe <= 0.9 * MU + 1e-6,
+        "the plan with mu = 0.27 uses {used_safe:.4}"
+    );
+    // so the default plan fails a check at 0.27 and passes at 0.3; the margin's passes both
+    assert!(
+        !check_plan_with_mu(&p, &full.result.plan, FrictionModel::Cone, 0.9 * MU)
+            .unwrap()
+            .passes(1e-6)
+    );
+    assert!(check_plan_with(&p, &safe.result.plan, FrictionModel::Cone)
+        .unwrap()
+        .passes(1e-6));
+    assert!(full.result.objective <= safe.result.objective + 1e-6);
+    // a coefficient that is not one is refused as bad input
+    for bad in [0.0, -0.1, 1.5, f64::NAN] {
+        let opts = SolveOptions {
+            mu: Some(bad),
+            ..SolveOptions::default()
+        };
+        let e = solve_problem(&p, &opts).unwrap_err();
+        assert_eq!(e.field, "mu", "{bad}");
+    }
 }

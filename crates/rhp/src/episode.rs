@@ -3,7 +3,7 @@
 use std::str::FromStr;
 use std::time::Instant;
 
-use lgrhp_ocp::check::check_plan_with;
+use lgrhp_ocp::check::check_plan_with_mu;
 use lgrhp_ocp::io::{CycleProblemJson, CycleResultJson, LocalObjectiveJson, PlanJson};
 use lgrhp_ocp::spec::MAX_HORIZON;
 use lgrhp_ocp::warm::{concat_plans, first_steps, guide_plan, shift_plan, step_of, translate_plan};
@@ -345,6 +345,11 @@ pub struct EpisodeConfig {
     /// `pyramid` (the authors' outer pyramid), `inscribed` (the pyramid inside the cone) or `cone`.
     #[serde(default = "default_friction")]
     pub friction: String,
+    /// The friction coefficient to plan with, below the formulation's 0.3 a safety margin on the
+    /// terrain's (`lgrhp episode --mu`); every plan is checked with it. Omitted from the JSON
+    /// when none (0.3), so older configurations keep their hash.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mu: Option<f64>,
     /// Solver preset: `realtime` or `offline`.
     #[serde(default = "default_preset")]
     pub preset: String,
@@ -410,6 +415,7 @@ impl EpisodeConfig {
             warm_start: WarmStart::TwoBack,
             cold_fallback: true,
             friction: default_friction(),
+            mu: None,
             preset: default_preset(),
             phase_limits: false,
             viability: None,
@@ -445,11 +451,19 @@ impl EpisodeConfig {
                 s
             }
         };
+        if let Some(mu) = self.mu {
+            if !(mu.is_finite() && mu > 0.0 && mu <= 1.0) {
+                return Err(EpisodeError::Config(format!(
+                    "mu: {mu} is not a friction coefficient in (0, 1]"
+                )));
+            }
+        }
         Ok(SolveOptions {
             friction,
             settings,
             exact_hessian: false,
             cancel: None,
+            mu: self.mu,
         })
     }
 
@@ -1200,7 +1214,8 @@ impl Episode {
         let check = converged.then(|| {
             let mut p = problem.clone();
             p.warm_start = None;
-            match check_plan_with(&p, &result.plan, self.opts.friction) {
+            let mu = self.opts.mu.unwrap_or(lgrhp_ocp::robot::MU);
+            match check_plan_with_mu(&p, &result.plan, self.opts.friction, mu) {
                 Ok(rep) => CheckJson {
                     passes: rep.passes(CHECK_TOL),
                     tolerance: CHECK_TOL,

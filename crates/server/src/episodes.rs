@@ -66,6 +66,9 @@ pub struct EpisodeSpec {
     pub warm_start: Option<String>,
     /// `pyramid` (default, the authors' outer pyramid), `inscribed` or `cone`.
     pub friction: Option<String>,
+    /// The friction coefficient to plan with, in (0, 1] (default 0.3, the formulation's; below
+    /// it, a safety margin on the terrain's friction).
+    pub mu: Option<f64>,
     /// `realtime` (default), `offline` or `data`.
     pub preset: Option<String>,
     /// Solver settings over the preset: an object of `SqpSettings` fields (e.g.
@@ -190,6 +193,13 @@ impl EpisodeSpec {
         if let Some(Value::Object(m)) = &self.settings {
             s.limits.solver.check(m)?;
         }
+        if let Some(mu) = self.mu {
+            if !(mu.is_finite() && mu > 0.0 && mu <= 1.0) {
+                return Err(ApiError::bad_request(format!(
+                    "mu: {mu} is not a friction coefficient in (0, 1]"
+                )));
+            }
+        }
         let config = EpisodeConfig {
             method,
             cycles,
@@ -197,6 +207,7 @@ impl EpisodeSpec {
             warm_start,
             cold_fallback: true,
             friction: self.friction.clone().unwrap_or_else(|| "pyramid".into()),
+            mu: self.mu,
             preset: self.preset.clone().unwrap_or_else(|| "realtime".into()),
             phase_limits: false,
             viability: None,

@@ -73,6 +73,7 @@ pub fn document() -> Value {
                     "cycles": {"type": "integer", "minimum": 1}, "budget_scale": {"type": "number", "exclusiveMinimum": 0},
                     "warm_start": {"type": "string", "enum": ["two-back", "shift", "guided", "cold"]},
                     "friction": {"type": "string", "enum": ["pyramid", "inscribed", "cone"]},
+                    "mu": {"type": "number", "exclusiveMinimum": 0, "maximum": 1, "description": "friction coefficient to plan with (default 0.3; below it, a safety margin)"},
                     "preset": {"type": "string", "enum": ["realtime", "offline", "data"]},
                     "rescue": {"type": "integer", "minimum": 0, "maximum": 4, "description": "LG-RHP: solve each next cycle (and, in the time a cycle leaves, the one after) ahead, and plan a cycle whose next one would fail with the long horizon of this many steps (2..4; 0 for none; default 3 on a terrain with a patch steeper than 15 degrees, else 2; none with authors)"},
                     "deadline": {"type": "boolean", "description": "stop a scored cycle's solver at the end of its budget with its best feasible plan (default false)"},
@@ -119,6 +120,7 @@ pub fn document() -> Value {
             "/api/solve": {"post": {"summary": "Solve one planning cycle (the `lgrhp solve` formats)", "operationId": "solve",
                 "parameters": [
                     {"name": "friction", "in": "query", "schema": {"type": "string", "enum": ["pyramid", "inscribed", "cone"]}},
+                    {"name": "mu", "in": "query", "schema": {"type": "number", "exclusiveMinimum": 0, "maximum": 1}},
                     {"name": "preset", "in": "query", "schema": {"type": "string", "enum": ["realtime", "offline", "data"]}}],
                 "requestBody": body(json!({"$ref": "#/components/schemas/CycleProblem"})),
                 "responses": {"200": json_response("the result, whatever the solver's status", json!({"$ref": "#/components/schemas/CycleResult"})),

@@ -243,13 +243,23 @@ pub struct SolveQuery {
     pub friction: Option<String>,
     /// `realtime` (default), `offline` or `data`.
     pub preset: Option<String>,
+    /// The friction coefficient to plan with, in (0, 1] (default 0.3).
+    pub mu: Option<f64>,
 }
 
 /// Solver options of a query, checked.
 pub fn solve_options(
     friction: Option<&str>,
     preset: Option<&str>,
+    mu: Option<f64>,
 ) -> Result<SolveOptions, ApiError> {
+    if let Some(m) = mu {
+        if !(m.is_finite() && m > 0.0 && m <= 1.0) {
+            return Err(ApiError::bad_request(format!(
+                "mu: {m} is not a friction coefficient in (0, 1]"
+            )));
+        }
+    }
     let friction = match friction {
         None => FrictionModel::Pyramid,
         Some(f) => FrictionModel::from_str(f)
@@ -266,6 +276,7 @@ pub fn solve_options(
         settings,
         exact_hessian: false,
         cancel: None,
+        mu,
     })
 }
 
@@ -275,7 +286,7 @@ pub async fn solve(
     TextBody(text): TextBody,
 ) -> Result<Json<Value>, ApiError> {
     let Query(q) = query.map_err(|e| ApiError::bad_request(format!("query: {}", e.body_text())))?;
-    let mut opts = solve_options(q.friction.as_deref(), q.preset.as_deref())?;
+    let mut opts = solve_options(q.friction.as_deref(), q.preset.as_deref(), q.mu)?;
     opts.cancel = Some(s.stopping.clone());
     let problem: CycleProblemJson = parse_json("problem", &text)?;
     let raw: Value = serde_json::from_str(&text).unwrap_or(Value::Null);

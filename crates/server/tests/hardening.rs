@@ -190,6 +190,19 @@ async fn terrains_and_problems_are_bounded_and_strict() {
             "{v}"
         );
     }
+    // the planning friction coefficient, for a run and for one solve
+    for mu in [0.0, 1.5, -0.3] {
+        let body = json!({"terrain_id": 1, "cycles": 1, "mu": mu});
+        let (st, v) = call(&s, "POST", "/api/episodes", Some(body.to_string())).await;
+        assert_eq!(st, StatusCode::BAD_REQUEST, "{v}");
+        assert!(
+            error_of(&v).starts_with(&format!("mu: {mu} is not a friction coefficient")),
+            "{v}"
+        );
+    }
+    let (st, v) = call(&s, "POST", "/api/solve?mu=2", Some(problem.clone())).await;
+    assert_eq!(st, StatusCode::BAD_REQUEST, "{v}");
+    assert!(error_of(&v).starts_with("mu: 2 is not"), "{v}");
     let (_, list) = call(&s, "GET", "/api/terrains", None).await;
     assert_eq!(
         list["terrains"].as_array().unwrap().len(),

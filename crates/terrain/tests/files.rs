@@ -941,7 +941,7 @@ fn a_manifest_names_the_seeds_the_ground_truth_fails_on_and_they_are_checked() {
         .as_ref()
         .expect("the CS2 manifest names them");
     assert_eq!(g.seeds, vec![1004, 1049, 1099]);
-    assert!(g.seeds.iter().all(|s| cs2.test.contains(s)));
+    assert!(g.seeds.iter().all(|s| cs2.validation.contains(s)));
     assert!(g.command.contains("long:3,long:4"), "{}", g.command);
     assert!(read_manifest("cs1").ground_truth_fails.is_none());
 }

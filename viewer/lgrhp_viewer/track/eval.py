@@ -5,7 +5,7 @@
 reads ``EVAL_DIR/records/<method>/<terrain>.json`` (what ``lgrhp eval --out EVAL_DIR`` writes), takes
 for each method the first ``K`` records in name order (the same terrains for every method that has them:
 a deterministic, paired sample; with ``--successes`` only the episodes the planner completed with
-every cycle online), tracks each one (``lgrhp_viewer.track``; the first ``C`` executed
+every cycle online, with ``--completed`` those it completed in whatever time), tracks each one (``lgrhp_viewer.track``; the first ``C`` executed
 cycles, default all) and writes
 
 * ``EVAL_DIR/tracking/<method>/<terrain>/`` — the per-episode report (track.md, track.json, plots);
@@ -36,15 +36,21 @@ def planned_online(summary: dict) -> bool:
     return bool(summary.get("completed")) and summary.get("over_budget_cycles", 0) == 0
 
 
-def sample_records(eval_dir: Path, k: int, successes: bool = False) -> dict[str, list[Path]]:
+def completed(summary: dict) -> bool:
+    """Every requested cycle converged, in whatever time (the ground truth's success)."""
+    return bool(summary.get("completed"))
+
+
+def sample_records(eval_dir: Path, k: int, successes: bool = False, only_completed: bool = False) -> dict[str, list[Path]]:
     root = eval_dir / "records"
     if not root.is_dir():
         raise FileNotFoundError(f"{root} does not exist: not an `lgrhp eval --out` directory")
     out = {}
     for mdir in sorted(p for p in root.iterdir() if p.is_dir()):
         recs = sorted(mdir.glob("*.json"))
-        if successes:
-            recs = [r for r in recs if planned_online(json.loads(r.read_text()).get("summary", {}))]
+        if successes or only_completed:
+            keep = planned_online if successes else completed
+            recs = [r for r in recs if keep(json.loads(r.read_text()).get("summary", {}))]
         if recs:
             out[mdir.name] = recs[:k]
     return out
@@ -75,8 +81,9 @@ def run(
     progress: bool = False,
     plots: bool = True,
     successes: bool = False,
+    only_completed: bool = False,
 ) -> dict:
-    sample = sample_records(eval_dir, k, successes)
+    sample = sample_records(eval_dir, k, successes, only_completed)
     out_root = eval_dir / "tracking"
     rows: dict[str, dict[str, dict]] = {}
     for method, paths in sample.items():
@@ -105,6 +112,7 @@ def run(
         "command": command,
         "sample": k,
         "successes_only": successes,
+        "completed_only": only_completed,
         "cycles": cycles,
         "force_scale": force_scale,
         "summary": summary,
@@ -185,13 +193,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("eval_dir", help="an `lgrhp eval --out` directory (with records/<method>/*.json)")
     ap.add_argument("--sample", type=int, default=2, help="episodes per method (the first K by name; default 2)")
     ap.add_argument("--successes", action="store_true", help="only the episodes the planner completed with every cycle online")
+    ap.add_argument("--completed", action="store_true", help="only the episodes the planner completed, in whatever time (offline planners: the ground truth)")
     ap.add_argument("--cycles", type=int, help="track at most C executed cycles of each episode (default all)")
     ap.add_argument("--force-scale", type=float, default=1.0, help="scale the plans' forces (a sanity check: 0.5 must fail)")
     ap.add_argument("--progress", action="store_true")
     a = ap.parse_args(argv)
     command = "python -m lgrhp_viewer.track.eval " + " ".join(shlex.quote(x) for x in (argv if argv is not None else sys.argv[1:]))
     try:
-        doc = run(Path(a.eval_dir), a.sample, a.cycles, a.force_scale, command, a.progress, successes=a.successes)
+        doc = run(
+            Path(a.eval_dir), a.sample, a.cycles, a.force_scale, command, a.progress,
+            successes=a.successes, only_completed=a.completed,
+        )
     except (FileNotFoundError, rec.RecordError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
