@@ -229,11 +229,25 @@ fn generate(args: &[String]) -> Result<(), String> {
         quiet,
         cancel: None,
     };
+    let started = std::time::Instant::now();
     let parts = run_dataset(&job)?;
     let data = write_dataset(
         &out,
         &parts,
-        serde_json::json!({"source": source, "shard": format!("{}/{}", shard.0, shard.1), "config": config}),
+        serde_json::json!({
+            "source": source,
+            "shard": format!("{}/{}", shard.0, shard.1),
+            "config": config,
+            "command": std::iter::once("lgrhp dataset generate".to_string())
+                .chain(args.iter().cloned())
+                .collect::<Vec<_>>()
+                .join(" "),
+            "commit": crate::provenance::COMMIT,
+            "date": crate::provenance::utc(crate::provenance::now()),
+            "machine": crate::provenance::machine(),
+            // this run's; a resumed run counts only what it rolled out itself
+            "wall_time_s": started.elapsed().as_secs_f64(),
+        }),
     )?;
     eprintln!(
         "dataset: {} points from {}/{} successful episodes -> {}",

@@ -11,6 +11,7 @@ use lgrhp_sqp::SqpSettings;
 mod bench_cmd;
 mod data_cmd;
 mod incremental_cmd;
+mod provenance;
 mod run_cmd;
 mod serve_cmd;
 mod tables_cmd;

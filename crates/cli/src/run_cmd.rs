@@ -505,6 +505,7 @@ pub fn eval(args: &[String]) -> Result<(), String> {
             .collect::<Vec<_>>()
             .join(" "),
         terrains: format!("{spec} ({} terrains)", job.terrains.len()),
+        provenance: crate::provenance::line(),
     };
     let report = write_report(&out, &ctx, &outcome)?;
     // no scored cycle (every episode failed at cycle 0 or 1): no percentage to show

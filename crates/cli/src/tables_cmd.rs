@@ -561,6 +561,7 @@ fn report(
             .map(|(_, m)| m.as_slice())
     };
     let mut s = String::from("# lgrhp: the paper's Tables I–VI\n\n");
+    let _ = writeln!(s, "Run: {}\n", crate::provenance::line());
     let _ = writeln!(
         s,
         "Terrains: the suites' {split} split{}. The paper's budget (motion duration of the previous cycle), cycles 0 and 1 not scored. \

@@ -61,6 +61,15 @@ fn shards_merge_to_the_single_run_and_a_model_guides_an_episode() {
         serde_json::from_str(&std::fs::read_to_string(single.join("manifest.json")).unwrap())
             .unwrap();
     assert_eq!(manifest["episodes"], 3);
+    // where it comes from: the command, the commit, the date, the machine and the time it took
+    assert!(manifest["command"]
+        .as_str()
+        .unwrap()
+        .starts_with("lgrhp dataset generate --kind flat --episodes 3"));
+    assert!(!manifest["commit"].as_str().unwrap().is_empty());
+    assert!(manifest["date"].as_str().unwrap().ends_with(" UTC"));
+    assert!(manifest["machine"].as_str().unwrap().contains("cores"));
+    assert!(manifest["wall_time_s"].as_f64().unwrap() > 0.0);
     let points = manifest["points"].as_u64().unwrap();
     assert_eq!(points, 2 * manifest["episodes_kept"].as_u64().unwrap());
     assert!(points > 0, "no successful episode: {manifest}");

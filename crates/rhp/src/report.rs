@@ -17,6 +17,8 @@ pub struct ReportContext {
     pub command: String,
     /// Where the terrains came from.
     pub terrains: String,
+    /// The commit, date and machine of the run (empty: not printed).
+    pub provenance: String,
 }
 
 fn f1(v: f64) -> String {
@@ -101,6 +103,9 @@ pub fn markdown(
     let mut s = String::new();
     let _ = writeln!(s, "# {}\n", ctx.title);
     let _ = writeln!(s, "Command: `{}`  ", ctx.command);
+    if !ctx.provenance.is_empty() {
+        let _ = writeln!(s, "Run: {}  ", ctx.provenance);
+    }
     let _ = writeln!(s, "Terrains: {}  ", ctx.terrains);
     let eps: Vec<String> = metrics
         .iter()

@@ -309,9 +309,14 @@ fn eval_runs_methods_side_by_side_and_writes_the_report() {
         title: "test".into(),
         command: "lgrhp eval ...".into(),
         terrains: "demo".into(),
+        provenance: "commit abc, 2026-12-22 06:55 UTC, host".into(),
     };
     let report = write_report(&dir, &ctx, &out).unwrap();
     let md = std::fs::read_to_string(report).unwrap();
+    assert!(
+        md.contains("Run: commit abc, 2026-12-22 06:55 UTC, host"),
+        "{md}"
+    );
     for needle in [
         "Tables I and IV",
         "Table II",
