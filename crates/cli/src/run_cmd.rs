@@ -217,6 +217,7 @@ fn config(method: Method, cycles: usize, c: &Common) -> EpisodeConfig {
         rescue_auto: false,
         deadline: c.deadline,
         warm_max_iterations: None,
+        monotone_retry: false,
     };
     // LG-RHP's options (the long horizons plan their own lookahead: theirs stay unset)
     c.variant.apply(&mut cfg);

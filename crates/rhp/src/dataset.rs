@@ -55,6 +55,7 @@ pub fn ground_truth_config(lookahead: usize, cycles: usize) -> EpisodeConfig {
     );
     config.settings = Some(settings);
     config.warm_max_iterations = Some(GROUND_TRUTH_WARM_MAX_ITERATIONS);
+    config.monotone_retry = true;
     config
 }
 

@@ -403,7 +403,19 @@ pub struct EpisodeConfig {
     /// none, so older configurations keep their hash.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub warm_max_iterations: Option<usize>,
+    /// With a nonmonotone line search (`nonmonotone_window` > 1 in `settings`): when every
+    /// attempt of a cycle ends at an iteration limit or a line-search failure, one more cold
+    /// attempt with the monotone line search (start `cold-monotone`). The nonmonotone search
+    /// that unsticks warm starts can wander from a cold guess that the monotone one solves
+    /// (CS2 1019's cycle 0: 100 iterations at a primal violation of 0.3, against converged in
+    /// 11). The ground truth's ([`crate::dataset::ground_truth_config`]). Omitted from the JSON
+    /// when false.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub monotone_retry: bool,
 }
+
+/// The start name of the monotone retry ([`EpisodeConfig::monotone_retry`]).
+pub const COLD_MONOTONE: &str = "cold-monotone";
 
 impl EpisodeConfig {
     /// The defaults for a long-horizon episode.
@@ -424,6 +436,7 @@ impl EpisodeConfig {
             rescue_auto: false,
             deadline: false,
             warm_max_iterations: None,
+            monotone_retry: false,
         }
     }
 
@@ -929,6 +942,30 @@ impl Episode {
             if ok {
                 break;
             }
+        }
+        let retry = self.config.monotone_retry
+            && opts.settings.nonmonotone_window > 1
+            && last.as_ref().is_some_and(|(_, r)| {
+                matches!(r.status.as_str(), "iteration_limit" | "line_search_failure")
+            });
+        if retry {
+            let mut o = opts.clone();
+            o.settings.nonmonotone_window = 1;
+            let mut problem = base.clone();
+            problem.warm_start = None;
+            let sol = solve_problem(&problem, &with_deadline(&o, deadline)).map_err(|e| {
+                EpisodeError::Problem {
+                    cycle: r,
+                    message: e.to_string(),
+                }
+            })?;
+            attempts.push(AttemptJson {
+                start: COLD_MONOTONE.to_string(),
+                status: sol.result.status.clone(),
+                iterations: sol.result.iterations,
+                solve_ms: sol.result.solve_ms,
+            });
+            last = Some((problem, sol.result));
         }
         let (problem, result) = last.expect("at least one attempt");
         Ok(Planned {

@@ -215,6 +215,7 @@ impl EpisodeSpec {
             rescue_auto: false,
             deadline: self.deadline.unwrap_or(false),
             warm_max_iterations: None,
+            monotone_retry: false,
             settings: match &self.settings {
                 None => None,
                 Some(Value::Object(m)) => Some(m.clone()),
