@@ -50,6 +50,17 @@ MOTION_NODES = (
 CAMERA_OFFSET = np.array([0.5, -2.1, 0.55])  # from the look-at point to the camera
 
 
+def aim(cam, target: np.ndarray) -> None:
+    """Moves a client's camera to look at ``target`` from where it was relative to its old look-at
+    point (``CAMERA_OFFSET`` if that is degenerate). Viser's position setter carries ``look_at``
+    along to keep the orientation, so the position is set first and the look-at point after it."""
+    off = np.asarray(cam.position) - np.asarray(cam.look_at)
+    if not 0.3 < np.linalg.norm(off) < 20:
+        off = CAMERA_OFFSET
+    cam.position = np.asarray(target) + off
+    cam.look_at = np.asarray(target)
+
+
 def _safe(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]", "_", name)
 
@@ -417,12 +428,7 @@ class Viewer:
                     self.server.initial_camera.look_at = target
                     self.server.initial_camera.position = target + CAMERA_OFFSET
                     for client in self.server.get_clients().values():
-                        cam = client.camera
-                        off = np.asarray(cam.position) - np.asarray(cam.look_at)
-                        if not 0.3 < np.linalg.norm(off) < 20:
-                            off = CAMERA_OFFSET
-                        cam.look_at = target
-                        cam.position = target + off
+                        aim(client.camera, target)
                 if not from_gui:
                     self.gui_time.value = round(ins.t, 2)
                 self.gui_cycle.value = ins.cycle

@@ -140,3 +140,40 @@ def test_reset_clears_the_motion(talos, record_lg):
         np.testing.assert_allclose(p, ep.terrain.start_feet["left"], atol=1e-3)
     finally:
         server.stop()
+
+
+class _ViserLikeCamera:
+    """A client camera with viser's documented semantics: setting ``position`` carries ``look_at``
+    along by the same offset (viser's ``CameraHandle.position``)."""
+
+    def __init__(self, position, look_at):
+        self._p = np.asarray(position, dtype=float)
+        self.look_at = np.asarray(look_at, dtype=float)
+
+    @property
+    def position(self):
+        return self._p
+
+    @position.setter
+    def position(self, p):
+        p = np.asarray(p, dtype=float)
+        self.look_at = self.look_at + (p - self._p)
+        self._p = p
+
+
+def test_the_follow_camera_looks_at_the_robot_after_a_jump():
+    """After a time jump of 3 m the camera looks at the new target from its old offset; set in the
+    other order, viser would move the look-at point 3 m past the robot."""
+    from lgrhp_viewer.scene import CAMERA_OFFSET, aim
+
+    cam = _ViserLikeCamera(position=[0.5, -2.0, 1.0], look_at=[0.0, 0.0, 0.5])
+    off = cam.position - cam.look_at
+    target = np.array([3.0, 0.1, 0.45])
+    aim(cam, target)
+    assert np.allclose(cam.look_at, target)
+    assert np.allclose(cam.position, target + off)
+    # a degenerate offset (camera on its look-at point) falls back to the default one
+    cam = _ViserLikeCamera(position=[1.0, 1.0, 1.0], look_at=[1.0, 1.0, 1.0])
+    aim(cam, target)
+    assert np.allclose(cam.look_at, target)
+    assert np.allclose(cam.position, target + CAMERA_OFFSET)
