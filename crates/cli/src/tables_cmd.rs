@@ -337,25 +337,11 @@ pub fn run(args: &[String]) -> Result<(), String> {
             None => results.push((name.clone(), m)),
         }
     }
-    let mut tracking = Vec::new();
-    if let Some(py) = &python {
-        for (suite, sample, cycles, successes) in [
-            ("cs1", track, Some(track_cycles), false),
-            ("cs2", usize::MAX, None, true),
-        ] {
-            let dir = out.join(suite);
-            if !runs.iter().any(|r| r.name == suite) {
-                continue;
-            }
-            let json = dir.join("tracking/tracking.json");
-            if rerun || !json.exists() {
-                run_tracking(py, &dir, sample, cycles, successes)?;
-            } else {
-                eprintln!("tables: {suite}: reusing {}", json.display());
-            }
-            tracking.push((suite.to_string(), read_json(&json)?));
-        }
-    }
+    let evaluated: Vec<&str> = runs.iter().map(|r| r.name.as_str()).collect();
+    let tracking = match &python {
+        Some(py) => track_suites(py, &out, &evaluated, track, track_cycles, rerun)?,
+        None => Vec::new(),
+    };
     let mut md = report(
         &results,
         inc1.as_deref(),
@@ -407,6 +393,37 @@ fn viewer_python(given: Option<PathBuf>, root: &Path) -> Result<PathBuf, String>
             py.display()
         ))
     }
+}
+
+/// Tracks each evaluated suite (CS1: the first `track` episodes of each method over
+/// `track_cycles` cycles; CS2: every episode planned online), reusing a suite's tracking unless
+/// `rerun`; the suites' tracking.json.
+fn track_suites(
+    py: &Path,
+    out: &Path,
+    evaluated: &[&str],
+    track: usize,
+    track_cycles: usize,
+    rerun: bool,
+) -> Result<Vec<(String, serde_json::Value)>, String> {
+    let mut tracking = Vec::new();
+    for (suite, sample, cycles, successes) in [
+        ("cs1", track, Some(track_cycles), false),
+        ("cs2", usize::MAX, None, true),
+    ] {
+        if !evaluated.contains(&suite) {
+            continue;
+        }
+        let dir = out.join(suite);
+        let json = dir.join("tracking/tracking.json");
+        if rerun || !json.exists() {
+            run_tracking(py, &dir, sample, cycles, successes)?;
+        } else {
+            eprintln!("tables: {suite}: reusing {}", json.display());
+        }
+        tracking.push((suite.to_string(), read_json(&json)?));
+    }
+    Ok(tracking)
 }
 
 /// `python -m lgrhp_viewer.track.eval DIR ...`: writes DIR/tracking/tracking.{json,md}.

@@ -94,12 +94,8 @@ pub fn population_section(s: &mut String, metrics: &[MethodMetrics], level: &str
     }
 }
 
-/// The Markdown report.
-pub fn markdown(
-    ctx: &ReportContext,
-    metrics: &[MethodMetrics],
-    plots: &[(String, String)],
-) -> String {
+/// Title, command, provenance, terrains and episodes.
+fn header(ctx: &ReportContext, metrics: &[MethodMetrics]) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "# {}\n", ctx.title);
     let _ = writeln!(s, "Command: `{}`  ", ctx.command);
@@ -117,6 +113,16 @@ pub fn markdown(
         })
         .collect();
     let _ = writeln!(s, "Episodes: {}\n", eps.join(", "));
+    s
+}
+
+/// The Markdown report.
+pub fn markdown(
+    ctx: &ReportContext,
+    metrics: &[MethodMetrics],
+    plots: &[(String, String)],
+) -> String {
+    let mut s = header(ctx, metrics);
     let _ = writeln!(
         s,
         "Budget of cycle r = motion duration of cycle r−1 (× the budget scale); cycles 0 and 1 are not \
