@@ -74,8 +74,11 @@ lgrhp eval --terrains DIR|GLOB|MANIFEST[#split] --method M[,M...] [OPTIONS]
     --terrains SPEC         a directory of terrain files, a glob (terrains/demo/*.json), a file, or a
                             suite manifest (its validation split; MANIFEST#train, #validation,
                             #test (the sealed test: only once the choices are frozen) or #all)
-    --method M,...          long:N (long horizon, N steps), long with --lookahead, or lg-rhp
-                            (with --oracle MODEL_DIR and --slack E as for `episode`); repeatable
+    --method M,...          long:N (long horizon, N steps), long with --lookahead, lg-rhp
+                            (with --oracle MODEL_DIR and --slack E as for `episode`), or
+                            ground-truth (the rollouts of `lgrhp dataset generate`: n = 4 with its
+                            warm starts, line search and retry; --friction and --mu apply, it
+                            reports as long-n4); repeatable
     --lookahead N,...       horizons for a plain `long` (default 2)
     --cycles C              cycles per episode (default: the manifest's, else 30; 8 on large slopes)
     --limit K               only the first K terrains
@@ -436,7 +439,12 @@ pub fn eval(args: &[String]) -> Result<(), String> {
     }
     let mut parsed = Vec::new();
     let mut oracle = None;
+    let mut ground_truth = false;
     for m in &methods {
+        if m == "ground-truth" {
+            ground_truth = true;
+            continue;
+        }
         if m == "lg-rhp" {
             let (method, o) = lg_rhp(&c)?;
             parsed.push(method);
@@ -452,10 +460,20 @@ pub fn eval(args: &[String]) -> Result<(), String> {
             }),
             _ => {
                 return Err(format!(
-                    "--method: unknown method `{m}` (long, long:N or lg-rhp)"
+                    "--method: unknown method `{m}` (long, long:N, lg-rhp or ground-truth)"
                 ))
             }
         }
+    }
+    if ground_truth
+        && parsed
+            .iter()
+            .any(|m| matches!(m, Method::Long { lookahead: 4 }))
+    {
+        return Err(
+            "--method: ground-truth and long:4 both report as long-n4; evaluate them separately"
+                .into(),
+        );
     }
     let mut terrains = load_terrains(&spec).map_err(|e| e.to_string())?;
     if let Some(k) = limit {
@@ -477,7 +495,17 @@ pub fn eval(args: &[String]) -> Result<(), String> {
         .or(manifest_cycles)
         .unwrap_or_else(|| terrains.first().map_or(30, |(_, t)| default_cycles(t)));
     let job = EvalJob {
-        methods: parsed.into_iter().map(|m| config(m, cycles, &c)).collect(),
+        methods: parsed
+            .into_iter()
+            .map(|m| config(m, cycles, &c))
+            .chain(ground_truth.then(|| {
+                // the data generator's configuration, with the planning friction of the options
+                let mut g = lgrhp_rhp::dataset::ground_truth_config(4, cycles);
+                g.friction = c.friction.clone();
+                g.mu = c.mu;
+                g
+            }))
+            .collect(),
         terrains,
         jobs,
         out_dir: Some(out.clone()),

@@ -144,6 +144,57 @@ fn eval_on_a_glob_writes_the_report() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+#[test]
+fn eval_ground_truth_runs_the_data_generators_configuration() {
+    let dir = scratch("eval-gt");
+    let flat = demo("flat.json");
+    let out = run(&[
+        "eval",
+        "--terrains",
+        &flat,
+        "--method",
+        "ground-truth",
+        "--cycles",
+        "2",
+        "--jobs",
+        "1",
+        "--quiet",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    assert!(text(&out.stdout).contains("long-n4"));
+    let recs: Vec<_> = std::fs::read_dir(dir.join("records/long-n4"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    assert_eq!(recs.len(), 1);
+    let rec: Value = serde_json::from_str(&std::fs::read_to_string(&recs[0]).unwrap()).unwrap();
+    // what `lgrhp dataset generate` rolls out, not a plain long:4
+    assert_eq!(rec["config"]["preset"], "data");
+    assert_eq!(rec["config"]["monotone_retry"], true);
+    assert_eq!(rec["config"]["warm_max_iterations"], 50);
+    assert_eq!(rec["config"]["method"]["lookahead"], 4);
+    assert_records_pass(&dir.join("records"));
+    // both would report as long-n4
+    let out = run(&[
+        "eval",
+        "--terrains",
+        &flat,
+        "--method",
+        "long:4,ground-truth",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        text(&out.stderr).contains("long-n4"),
+        "{}",
+        text(&out.stderr)
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// Writes an edited copy of the flat demo terrain and asserts `episode` refuses it with one line
 /// containing every needle.
 fn assert_refused(tag: &str, edit: impl Fn(&mut Value), needles: &[&str], extra: &[&str]) {
