@@ -300,26 +300,11 @@ pub fn run(args: &[String]) -> Result<(), String> {
         let records = lg_rhp_rollouts(&terrains, &config, &oracle, &rollouts, o.jobs, o.quiet)?;
         let completed = records.iter().filter(|r| r.summary.completed).count();
         // each member alone, for the seed's spread
-        let mut member_success_pct = Vec::new();
-        if o.score_members {
-            for (m, (mdir, member)) in members.iter().enumerate() {
-                let mut mc = config.clone();
-                mc.method = Method::LgRhp {
-                    oracle: mdir.display().to_string(),
-                    slack: o.slack,
-                };
-                let out = dir.join(format!("rollouts-member-{}", m + 1));
-                let recs = lg_rhp_rollouts(&terrains, &mc, member, &out, o.jobs, o.quiet)?;
-                let done = recs.iter().filter(|r| r.summary.completed).count();
-                let pct = 100.0 * done as f64 / recs.len().max(1) as f64;
-                eprintln!(
-                    "iteration {it}: member {} alone completed {done}/{} ({pct:.1} %)",
-                    m + 1,
-                    recs.len()
-                );
-                member_success_pct.push(pct);
-            }
-        }
+        let member_success_pct = if o.score_members {
+            score_members(&o, it, &members, &config, &terrains, &dir)?
+        } else {
+            Vec::new()
+        };
         let mut row = IterationRow {
             iteration: it,
             points: data.len(),
@@ -343,40 +328,18 @@ pub fn run(args: &[String]) -> Result<(), String> {
 
         // 3. recoveries from the failures, for the next iteration
         if it < o.iterations {
-            let mut states = Vec::new();
-            for r in &records {
-                let seed = seed_of[&r.terrain.name];
-                states.extend(unseen_states(r, seed, &before, start_index)?);
-            }
-            let rec_dir = dir.join("recoveries");
-            let job = RecoveryJob {
-                states: &states,
-                gt: &gt,
-                config: recovery_config.clone(),
-                threshold: o.threshold,
-                stop_at_rejoin: !o.full_recoveries,
-                jobs: o.jobs,
-                dir: rec_dir.clone(),
-                quiet: o.quiet,
-                cancel: None,
+            let failures = Failures {
+                records: &records,
+                seed_of: &seed_of,
+                before: &before,
+                start_index,
             };
-            let recoveries = run_recoveries(&job)?;
-            let set = recovery_dataset(&recoveries);
-            write_recovery_set(&rec_dir, &set, &recoveries, &before)?;
+            let set = recoveries_after(it, &o, &failures, &gt, &recovery_config, &dir, &mut row)?;
             sources.push(serde_json::json!({
-                "dir": rec_dir.display().to_string(),
+                "dir": dir.join("recoveries").display().to_string(),
                 "points": set.len(),
                 "source": format!("recoveries after iteration {it}"),
             }));
-            row.recoveries = Some(recoveries.len());
-            row.recoveries_kept = Some(recoveries.iter().filter(|r| r.completed).count());
-            row.new_points = Some(set.len());
-            eprintln!(
-                "iteration {it}: {} recoveries, {} kept, {} new points",
-                recoveries.len(),
-                row.recoveries_kept.unwrap_or(0),
-                set.len()
-            );
             augmented.push(set);
         }
         rows.push(row);
@@ -392,6 +355,87 @@ pub fn run(args: &[String]) -> Result<(), String> {
         o.out.join("table6.md").display()
     );
     Ok(())
+}
+
+/// Each member of an ensemble alone on the training terrains: its success %.
+fn score_members(
+    o: &Options,
+    it: usize,
+    members: &Members,
+    config: &EpisodeConfig,
+    terrains: &[(u64, TerrainFile)],
+    dir: &Path,
+) -> Result<Vec<f64>, String> {
+    let mut pcts = Vec::new();
+    for (m, (mdir, member)) in members.iter().enumerate() {
+        let mut mc = config.clone();
+        mc.method = Method::LgRhp {
+            oracle: mdir.display().to_string(),
+            slack: o.slack,
+        };
+        let out = dir.join(format!("rollouts-member-{}", m + 1));
+        let recs = lg_rhp_rollouts(terrains, &mc, member, &out, o.jobs, o.quiet)?;
+        let done = recs.iter().filter(|r| r.summary.completed).count();
+        let pct = 100.0 * done as f64 / recs.len().max(1) as f64;
+        eprintln!(
+            "iteration {it}: member {} alone completed {done}/{} ({pct:.1} %)",
+            m + 1,
+            recs.len()
+        );
+        pcts.push(pct);
+    }
+    Ok(pcts)
+}
+
+/// An iteration's LG-RHP rollouts and where their unseen states are taken.
+struct Failures<'a> {
+    records: &'a [EpisodeRecord],
+    seed_of: &'a BTreeMap<String, u64>,
+    before: &'a [usize],
+    start_index: usize,
+}
+
+/// Recoveries (ground-truth rollouts) from the states where iteration `it`'s LG-RHP left the
+/// ground truth, written to `dir/recoveries`; their data points, counted in `row`.
+fn recoveries_after(
+    it: usize,
+    o: &Options,
+    f: &Failures<'_>,
+    gt: &BTreeMap<u64, Part>,
+    recovery_config: &EpisodeConfig,
+    dir: &Path,
+    row: &mut IterationRow,
+) -> Result<Dataset, String> {
+    let mut states = Vec::new();
+    for r in f.records {
+        let seed = f.seed_of[&r.terrain.name];
+        states.extend(unseen_states(r, seed, f.before, f.start_index)?);
+    }
+    let rec_dir = dir.join("recoveries");
+    let job = RecoveryJob {
+        states: &states,
+        gt,
+        config: recovery_config.clone(),
+        threshold: o.threshold,
+        stop_at_rejoin: !o.full_recoveries,
+        jobs: o.jobs,
+        dir: rec_dir.clone(),
+        quiet: o.quiet,
+        cancel: None,
+    };
+    let recoveries = run_recoveries(&job)?;
+    let set = recovery_dataset(&recoveries);
+    write_recovery_set(&rec_dir, &set, &recoveries, f.before)?;
+    row.recoveries = Some(recoveries.len());
+    row.recoveries_kept = Some(recoveries.iter().filter(|r| r.completed).count());
+    row.new_points = Some(set.len());
+    eprintln!(
+        "iteration {it}: {} recoveries, {} kept, {} new points",
+        recoveries.len(),
+        row.recoveries_kept.unwrap_or(0),
+        set.len()
+    );
+    Ok(set)
 }
 
 /// An iteration's oracles: each member's directory and loaded network.

@@ -5,6 +5,7 @@ use std::sync::Arc;
 
 use lgrhp_ocp::robot::{terminal_viability_ok, MAX_TERMINAL_VIABILITY_S};
 use lgrhp_rhp::eval::{run_eval, write_json_compact, EvalJob};
+use lgrhp_rhp::metrics::MethodMetrics;
 use lgrhp_rhp::report::{write_report, ReportContext};
 use lgrhp_rhp::{Episode, EpisodeConfig, LgRhpVariant, Method, Predictor, WarmStart};
 use lgrhp_terrain::file::{load_terrains, Manifest, TerrainFile};
@@ -437,44 +438,7 @@ pub fn eval(args: &[String]) -> Result<(), String> {
     if lookaheads.is_empty() {
         lookaheads.push(2);
     }
-    let mut parsed = Vec::new();
-    let mut oracle = None;
-    let mut ground_truth = false;
-    for m in &methods {
-        if m == "ground-truth" {
-            ground_truth = true;
-            continue;
-        }
-        if m == "lg-rhp" {
-            let (method, o) = lg_rhp(&c)?;
-            parsed.push(method);
-            oracle = Some(o);
-            continue;
-        }
-        match m.split_once(':') {
-            None if m == "long" => {
-                parsed.extend(lookaheads.iter().map(|&n| Method::Long { lookahead: n }))
-            }
-            Some(("long", n)) => parsed.push(Method::Long {
-                lookahead: parse_usize("--method long:N", n)?,
-            }),
-            _ => {
-                return Err(format!(
-                    "--method: unknown method `{m}` (long, long:N, lg-rhp or ground-truth)"
-                ))
-            }
-        }
-    }
-    if ground_truth
-        && parsed
-            .iter()
-            .any(|m| matches!(m, Method::Long { lookahead: 4 }))
-    {
-        return Err(
-            "--method: ground-truth and long:4 both report as long-n4; evaluate them separately"
-                .into(),
-        );
-    }
+    let (parsed, oracle, ground_truth) = eval_methods(&methods, &lookaheads, &c)?;
     let mut terrains = load_terrains(&spec).map_err(|e| e.to_string())?;
     if let Some(k) = limit {
         terrains.truncate(k);
@@ -537,6 +501,63 @@ pub fn eval(args: &[String]) -> Result<(), String> {
         provenance: crate::provenance::line(),
     };
     let report = write_report(&out, &ctx, &outcome)?;
+    print_eval_summary(&outcome.metrics);
+    println!("report: {}", report.display());
+    Ok(())
+}
+
+/// `eval`'s methods, the oracle of `lg-rhp`, and whether the ground truth is asked for.
+type EvalMethods = (Vec<Method>, Option<Arc<dyn Predictor>>, bool);
+
+/// The methods of `--method` (`long` once per `--lookahead`).
+fn eval_methods(
+    methods: &[String],
+    lookaheads: &[usize],
+    c: &Common,
+) -> Result<EvalMethods, String> {
+    let mut parsed = Vec::new();
+    let mut oracle = None;
+    let mut ground_truth = false;
+    for m in methods {
+        if m == "ground-truth" {
+            ground_truth = true;
+            continue;
+        }
+        if m == "lg-rhp" {
+            let (method, o) = lg_rhp(c)?;
+            parsed.push(method);
+            oracle = Some(o);
+            continue;
+        }
+        match m.split_once(':') {
+            None if m == "long" => {
+                parsed.extend(lookaheads.iter().map(|&n| Method::Long { lookahead: n }))
+            }
+            Some(("long", n)) => parsed.push(Method::Long {
+                lookahead: parse_usize("--method long:N", n)?,
+            }),
+            _ => {
+                return Err(format!(
+                    "--method: unknown method `{m}` (long, long:N, lg-rhp or ground-truth)"
+                ))
+            }
+        }
+    }
+    if ground_truth
+        && parsed
+            .iter()
+            .any(|m| matches!(m, Method::Long { lookahead: 4 }))
+    {
+        return Err(
+            "--method: ground-truth and long:4 both report as long-n4; evaluate them separately"
+                .into(),
+        );
+    }
+    Ok((parsed, oracle, ground_truth))
+}
+
+/// One line per method: the cycle-wise rates, convergence, episodes completed, checker failures.
+fn print_eval_summary(metrics: &[MethodMetrics]) {
     // no scored cycle (every episode failed at cycle 0 or 1): no percentage to show
     let pc = |v: f64| {
         if v.is_finite() {
@@ -545,7 +566,7 @@ pub fn eval(args: &[String]) -> Result<(), String> {
             "   n/a  ".to_string()
         }
     };
-    for m in &outcome.metrics {
+    for m in metrics {
         println!(
             "{:10} cycles: offline {}  online {}  time out {}  fail {}  | converged {}/{} | episodes completed {}/{} | checker failures {}",
             m.method,
@@ -560,6 +581,4 @@ pub fn eval(args: &[String]) -> Result<(), String> {
             m.check_failures
         );
     }
-    println!("report: {}", report.display());
-    Ok(())
 }

@@ -79,251 +79,287 @@ struct Suite {
     oracle: Option<String>,
 }
 
-pub fn run(args: &[String]) -> Result<(), String> {
-    if args.is_empty() || args.iter().any(|a| a == "--help" || a == "-h") {
-        print!("{USAGE}");
-        return Ok(());
-    }
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-    let mut cs1 = Suite {
-        name: "cs1",
-        manifest: root
-            .join("terrains/cs1/manifest.json")
-            .display()
-            .to_string(),
-        methods: "long:2,lg-rhp".into(),
-        oracle: None,
-    };
-    let mut cs2 = Suite {
-        name: "cs2",
-        manifest: root
-            .join("terrains/cs2/manifest.json")
-            .display()
-            .to_string(),
-        methods: "long:3,lg-rhp".into(),
-        oracle: None,
-    };
-    let (mut out, mut both, mut inc1, mut inc2) = (None, None, None, None);
-    let (mut jobs, mut limit, mut cycles, mut rerun) = (None, None, None, false);
-    let (mut viability, mut phase_limits) = (None::<String>, false);
-    let (mut rescue, mut rescue_cs2) = (None::<String>, None::<String>);
-    let mut deadline = false;
-    let (mut split, mut track, mut track_cycles, mut viewer_py) =
-        (None::<String>, 10usize, 10usize, None::<PathBuf>);
-    let mut i = 0;
-    while i < args.len() {
-        let a = args[i].as_str();
-        let mut val = || {
-            i += 1;
-            args.get(i)
-                .cloned()
-                .ok_or_else(|| format!("{a} needs a value"))
+/// The options of `lgrhp tables`.
+struct Opts {
+    root: PathBuf,
+    cs1: Suite,
+    cs2: Suite,
+    out: PathBuf,
+    both: Option<String>,
+    inc1: Option<PathBuf>,
+    inc2: Option<PathBuf>,
+    jobs: Option<String>,
+    limit: Option<String>,
+    cycles: Option<String>,
+    rerun: bool,
+    viability: Option<String>,
+    phase_limits: bool,
+    rescue: Option<String>,
+    rescue_cs2: Option<String>,
+    deadline: bool,
+    split: Option<String>,
+    track: usize,
+    track_cycles: usize,
+    viewer_py: Option<PathBuf>,
+}
+
+impl Opts {
+    fn parse(args: &[String]) -> Result<Opts, String> {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+        let suite = |name, methods: &str| Suite {
+            name,
+            manifest: root
+                .join(format!("terrains/{name}/manifest.json"))
+                .display()
+                .to_string(),
+            methods: methods.into(),
+            oracle: None,
         };
-        match a {
-            "--out" => out = Some(PathBuf::from(val()?)),
-            "--cs1" => cs1.manifest = val()?,
-            "--cs2" => cs2.manifest = val()?,
-            "--cs1-methods" => cs1.methods = val()?,
-            "--cs2-methods" => cs2.methods = val()?,
-            "--oracle-cs1" => cs1.oracle = Some(val()?),
-            "--oracle-cs2" => cs2.oracle = Some(val()?),
-            "--oracle-both" => both = Some(val()?),
-            "--incremental-cs1" => inc1 = Some(PathBuf::from(val()?)),
-            "--incremental-cs2" => inc2 = Some(PathBuf::from(val()?)),
-            "--jobs" => jobs = Some(val()?),
-            "--limit" => limit = Some(val()?),
-            "--cycles" => cycles = Some(val()?),
-            "--rerun" => rerun = true,
-            "--viability" => viability = Some(val()?),
-            "--phase-limits" => phase_limits = true,
-            "--rescue" => rescue = Some(val()?),
-            "--rescue-cs2" => rescue_cs2 = Some(val()?),
-            "--deadline" => deadline = true,
-            "--split" => split = Some(val()?),
-            "--track" => track = count("--track", &val()?)?,
-            "--track-cycles" => track_cycles = count("--track-cycles", &val()?)?,
-            "--viewer-python" => viewer_py = Some(PathBuf::from(val()?)),
-            s => {
+        let mut o = Opts {
+            cs1: suite("cs1", "long:2,lg-rhp"),
+            cs2: suite("cs2", "long:3,lg-rhp"),
+            root: root.clone(),
+            out: PathBuf::new(),
+            both: None,
+            inc1: None,
+            inc2: None,
+            jobs: None,
+            limit: None,
+            cycles: None,
+            rerun: false,
+            viability: None,
+            phase_limits: false,
+            rescue: None,
+            rescue_cs2: None,
+            deadline: false,
+            split: None,
+            track: 10,
+            track_cycles: 10,
+            viewer_py: None,
+        };
+        let mut out = None;
+        let mut i = 0;
+        while i < args.len() {
+            let a = args[i].as_str();
+            let mut val = || {
+                i += 1;
+                args.get(i)
+                    .cloned()
+                    .ok_or_else(|| format!("{a} needs a value"))
+            };
+            match a {
+                "--out" => out = Some(PathBuf::from(val()?)),
+                "--cs1" => o.cs1.manifest = val()?,
+                "--cs2" => o.cs2.manifest = val()?,
+                "--cs1-methods" => o.cs1.methods = val()?,
+                "--cs2-methods" => o.cs2.methods = val()?,
+                "--oracle-cs1" => o.cs1.oracle = Some(val()?),
+                "--oracle-cs2" => o.cs2.oracle = Some(val()?),
+                "--oracle-both" => o.both = Some(val()?),
+                "--incremental-cs1" => o.inc1 = Some(PathBuf::from(val()?)),
+                "--incremental-cs2" => o.inc2 = Some(PathBuf::from(val()?)),
+                "--jobs" => o.jobs = Some(val()?),
+                "--limit" => o.limit = Some(val()?),
+                "--cycles" => o.cycles = Some(val()?),
+                "--rerun" => o.rerun = true,
+                "--viability" => o.viability = Some(val()?),
+                "--phase-limits" => o.phase_limits = true,
+                "--rescue" => o.rescue = Some(val()?),
+                "--rescue-cs2" => o.rescue_cs2 = Some(val()?),
+                "--deadline" => o.deadline = true,
+                "--split" => o.split = Some(val()?),
+                "--track" => o.track = count("--track", &val()?)?,
+                "--track-cycles" => o.track_cycles = count("--track-cycles", &val()?)?,
+                "--viewer-python" => o.viewer_py = Some(PathBuf::from(val()?)),
+                s => {
+                    return Err(format!(
+                        "tables: unknown option {s} (see lgrhp tables --help)"
+                    ))
+                }
+            }
+            i += 1;
+        }
+        o.out = out.ok_or("tables needs --out DIR")?;
+        if let Some(sp) = &o.split {
+            sp.parse::<lgrhp_terrain::Split>()
+                .map_err(|e| format!("tables: --split: {e}"))?;
+            for m in [&mut o.cs1.manifest, &mut o.cs2.manifest] {
+                if m != "none" {
+                    *m = format!("{m}#{sp}");
+                }
+            }
+        }
+        if o.viability.is_none() {
+            if o.phase_limits {
+                return Err("tables: --phase-limits goes with --viability TAU".into());
+            }
+            if o.rescue.is_some() || o.rescue_cs2.is_some() {
+                return Err("tables: --rescue goes with --viability TAU".into());
+            }
+            if o.deadline {
+                return Err("tables: --deadline goes with --viability TAU".into());
+            }
+        }
+        for d in [&o.inc1, &o.inc2].into_iter().flatten() {
+            if !d.join("incremental.json").exists() {
                 return Err(format!(
-                    "tables: unknown option {s} (see lgrhp tables --help)"
-                ))
+                    "{}: no incremental.json (an output directory of lgrhp train incremental)",
+                    d.display()
+                ));
             }
         }
-        i += 1;
+        Ok(o)
     }
-    let out = out.ok_or("tables needs --out DIR")?;
-    if let Some(sp) = &split {
-        sp.parse::<lgrhp_terrain::Split>()
-            .map_err(|e| format!("tables: --split: {e}"))?;
-        for m in [&mut cs1.manifest, &mut cs2.manifest] {
-            if m != "none" {
-                *m = format!("{m}#{sp}");
+
+    /// The `lgrhp eval` runs of the report: per suite its methods, the authors' LG-RHP beside
+    /// lgrhp's, the variants asked for and the oracle trained on both suites.
+    fn runs(&self) -> Vec<Run> {
+        let mut runs = Vec::new();
+        for s in [&self.cs1, &self.cs2] {
+            if s.manifest == "none" {
+                continue;
             }
-        }
-    }
-    let split_name = split.clone().unwrap_or_else(|| "validation".into());
-    // fail before hours of evaluation, not after
-    let python = if track > 0 {
-        Some(viewer_python(viewer_py, &root)?)
-    } else {
-        None
-    };
-    if phase_limits && viability.is_none() {
-        return Err("tables: --phase-limits goes with --viability TAU".into());
-    }
-    if (rescue.is_some() || rescue_cs2.is_some()) && viability.is_none() {
-        return Err("tables: --rescue goes with --viability TAU".into());
-    }
-    if deadline && viability.is_none() {
-        return Err("tables: --deadline goes with --viability TAU".into());
-    }
-    for d in [&inc1, &inc2].into_iter().flatten() {
-        if !d.join("incremental.json").exists() {
-            return Err(format!(
-                "{}: no incremental.json (an output directory of lgrhp train incremental)",
-                d.display()
-            ));
-        }
-    }
-    let mut results: Vec<(String, Vec<MethodMetrics>)> = Vec::new();
-    let mut runs: Vec<Run> = Vec::new();
-    for s in [&cs1, &cs2] {
-        if s.manifest != "none" {
-            runs.push(Run {
-                name: s.name.into(),
+            let run = |name: String, methods: &str, extra: Vec<String>, rows_of| Run {
+                name,
                 manifest: s.manifest.clone(),
-                methods: s.methods.clone(),
+                methods: methods.into(),
                 oracle: s.oracle.clone(),
-                extra: Vec::new(),
-                rows_of: None,
-            });
+                extra,
+                rows_of,
+            };
+            runs.push(run(s.name.into(), &s.methods, Vec::new(), None));
             if s.methods.split(',').any(|m| m == "lg-rhp") {
                 // the authors' LG-RHP, as published, beside lgrhp's
-                runs.push(Run {
-                    name: format!("{}-authors", s.name),
-                    manifest: s.manifest.clone(),
-                    methods: "lg-rhp".into(),
-                    oracle: s.oracle.clone(),
-                    extra: vec!["--authors".into()],
-                    rows_of: Some((s.name.to_string(), AUTHORS_ROW.into())),
-                });
+                runs.push(run(
+                    format!("{}-authors", s.name),
+                    "lg-rhp",
+                    vec!["--authors".into()],
+                    Some((s.name.to_string(), AUTHORS_ROW.into())),
+                ));
             }
-            if let Some(tau) = &viability {
-                // variants of the authors' LG-RHP, each naming what it adds
-                let mut extra = vec!["--authors".to_string(), "--viability".into(), tau.clone()];
-                let mut label = format!("{AUTHORS_ROW} + viability {tau} s");
-                if phase_limits {
-                    extra.push("--phase-limits".into());
-                    label.push_str(" + phase limits");
-                }
-                let first = runs.len();
-                runs.push(Run {
-                    name: format!("{}-viability", s.name),
-                    manifest: s.manifest.clone(),
-                    methods: "lg-rhp".into(),
-                    oracle: s.oracle.clone(),
-                    extra: extra.clone(),
-                    rows_of: Some((s.name.to_string(), label.clone())),
-                });
-                let k = match s.name {
-                    "cs2" => rescue_cs2.as_ref().or(rescue.as_ref()),
-                    _ => rescue.as_ref(),
-                };
-                if let Some(k) = k {
-                    let mut extra = extra.clone();
-                    extra.extend(["--rescue".to_string(), k.clone()]);
-                    runs.push(Run {
-                        name: format!("{}-rescue", s.name),
-                        manifest: s.manifest.clone(),
-                        methods: "lg-rhp".into(),
-                        oracle: s.oracle.clone(),
-                        extra,
-                        rows_of: Some((s.name.to_string(), format!("{label} + rescue n{k}"))),
-                    });
-                }
-                if deadline {
-                    // the same variants with the anytime stop at the budget
-                    let variants: Vec<Run> = runs[first..]
-                        .iter()
-                        .map(|r| Run {
-                            name: format!("{}-deadline", r.name),
-                            manifest: r.manifest.clone(),
-                            methods: r.methods.clone(),
-                            oracle: r.oracle.clone(),
-                            extra: r
-                                .extra
-                                .iter()
-                                .cloned()
-                                .chain(["--deadline".into()])
-                                .collect(),
-                            rows_of: r
-                                .rows_of
-                                .as_ref()
-                                .map(|(suite, l)| (suite.clone(), format!("{l} + deadline"))),
-                        })
-                        .collect();
-                    runs.extend(variants);
-                }
+            if let Some(tau) = &self.viability {
+                runs.extend(self.variant_runs(s, tau));
             }
-            if let Some(b) = &both {
+            if let Some(b) = &self.both {
                 runs.push(Run {
-                    name: format!("{}-both", s.name),
-                    manifest: s.manifest.clone(),
-                    methods: "lg-rhp".into(),
                     oracle: Some(b.clone()),
-                    extra: Vec::new(),
-                    rows_of: None,
+                    ..run(format!("{}-both", s.name), "lg-rhp", Vec::new(), None)
                 });
             }
         }
+        runs
     }
-    for Run {
-        name,
-        manifest,
-        methods,
-        oracle,
-        extra,
-        rows_of,
-    } in &runs
-    {
-        let dir = out.join(name);
-        if rerun || !dir.join("metrics.json").exists() {
+
+    /// Variants of the authors' LG-RHP with viability τ, each naming what it adds.
+    fn variant_runs(&self, s: &Suite, tau: &str) -> Vec<Run> {
+        let mut extra = vec!["--authors".to_string(), "--viability".into(), tau.into()];
+        let mut label = format!("{AUTHORS_ROW} + viability {tau} s");
+        if self.phase_limits {
+            extra.push("--phase-limits".into());
+            label.push_str(" + phase limits");
+        }
+        let run = |name: &str, extra: Vec<String>, label: String| Run {
+            name: format!("{}-{name}", s.name),
+            manifest: s.manifest.clone(),
+            methods: "lg-rhp".into(),
+            oracle: s.oracle.clone(),
+            extra,
+            rows_of: Some((s.name.to_string(), label)),
+        };
+        let mut runs = vec![run("viability", extra.clone(), label.clone())];
+        let k = match s.name {
+            "cs2" => self.rescue_cs2.as_ref().or(self.rescue.as_ref()),
+            _ => self.rescue.as_ref(),
+        };
+        if let Some(k) = k {
+            let mut extra = extra.clone();
+            extra.extend(["--rescue".to_string(), k.clone()]);
+            runs.push(run("rescue", extra, format!("{label} + rescue n{k}")));
+        }
+        if self.deadline {
+            // the same variants with the anytime stop at the budget
+            let deadline: Vec<Run> = runs
+                .iter()
+                .map(|r| Run {
+                    name: format!("{}-deadline", r.name),
+                    manifest: r.manifest.clone(),
+                    methods: r.methods.clone(),
+                    oracle: r.oracle.clone(),
+                    extra: r
+                        .extra
+                        .iter()
+                        .cloned()
+                        .chain(["--deadline".into()])
+                        .collect(),
+                    rows_of: r
+                        .rows_of
+                        .as_ref()
+                        .map(|(suite, l)| (suite.clone(), format!("{l} + deadline"))),
+                })
+                .collect();
+            runs.extend(deadline);
+        }
+        runs
+    }
+
+    /// The metrics of one run: evaluated now, or read back from an earlier run unless `--rerun`.
+    fn metrics(&self, r: &Run) -> Result<Vec<MethodMetrics>, String> {
+        let dir = self.out.join(&r.name);
+        if self.rerun || !dir.join("metrics.json").exists() {
             let mut a: Vec<String> = vec![
                 "--terrains".into(),
-                manifest.clone(),
+                r.manifest.clone(),
                 "--method".into(),
-                methods.clone(),
+                r.methods.clone(),
                 "--out".into(),
                 dir.display().to_string(),
                 "--title".into(),
-                format!("lgrhp tables: {name}"),
+                format!("lgrhp tables: {}", r.name),
             ];
-            if let Some(o) = oracle {
-                a.extend(["--oracle".into(), o.clone()]);
+            for (flag, v) in [
+                ("--oracle", &r.oracle),
+                ("--jobs", &self.jobs),
+                ("--limit", &self.limit),
+                ("--cycles", &self.cycles),
+            ] {
+                if let Some(v) = v {
+                    a.extend([flag.to_string(), v.clone()]);
+                }
             }
-            if let Some(j) = &jobs {
-                a.extend(["--jobs".into(), j.clone()]);
-            }
-            if let Some(k) = &limit {
-                a.extend(["--limit".into(), k.clone()]);
-            }
-            if let Some(c) = &cycles {
-                a.extend(["--cycles".into(), c.clone()]);
-            }
-            a.extend(extra.iter().cloned());
-            eprintln!("tables: {name}: lgrhp eval {}", a.join(" "));
+            a.extend(r.extra.iter().cloned());
+            eprintln!("tables: {}: lgrhp eval {}", r.name, a.join(" "));
             crate::run_cmd::eval(&a)?;
         } else {
             eprintln!(
-                "tables: {name}: reusing {}",
+                "tables: {}: reusing {}",
+                r.name,
                 dir.join("metrics.json").display()
             );
         }
         let text = std::fs::read_to_string(dir.join("metrics.json"))
             .map_err(|e| format!("{}: {e}", dir.display()))?;
-        let mut m: Vec<MethodMetrics> = serde_json::from_str(&text)
-            .map_err(|e| format!("{}/metrics.json: {e}", dir.display()))?;
-        match rows_of {
+        serde_json::from_str(&text).map_err(|e| format!("{}/metrics.json: {e}", dir.display()))
+    }
+}
+
+pub fn run(args: &[String]) -> Result<(), String> {
+    if args.is_empty() || args.iter().any(|a| a == "--help" || a == "-h") {
+        print!("{USAGE}");
+        return Ok(());
+    }
+    let o = Opts::parse(args)?;
+    let split_name = o.split.clone().unwrap_or_else(|| "validation".into());
+    // fail before hours of evaluation, not after
+    let python = if o.track > 0 {
+        Some(viewer_python(o.viewer_py.clone(), &o.root)?)
+    } else {
+        None
+    };
+    let runs = o.runs();
+    let mut results: Vec<(String, Vec<MethodMetrics>)> = Vec::new();
+    for r in &runs {
+        let mut m = o.metrics(r)?;
+        match &r.rows_of {
             // a variant of a suite's method: extra rows of that suite's tables
             Some((suite, label)) => {
                 for x in &mut m {
@@ -334,24 +370,25 @@ pub fn run(args: &[String]) -> Result<(), String> {
                     None => results.push((suite.clone(), m)),
                 }
             }
-            None => results.push((name.clone(), m)),
+            None => results.push((r.name.clone(), m)),
         }
     }
+    let out = &o.out;
     let evaluated: Vec<&str> = runs.iter().map(|r| r.name.as_str()).collect();
     let tracking = match &python {
-        Some(py) => track_suites(py, &out, &evaluated, track, track_cycles, rerun)?,
+        Some(py) => track_suites(py, out, &evaluated, o.track, o.track_cycles, o.rerun)?,
         None => Vec::new(),
     };
     let mut md = report(
         &results,
-        inc1.as_deref(),
-        inc2.as_deref(),
-        &both,
+        o.inc1.as_deref(),
+        o.inc2.as_deref(),
+        &o.both,
         &split_name,
     )?;
     tracking_section(&mut md, &tracking);
-    std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
-    for ((kind, _), dir) in PAPER_TABLE6.iter().zip([&inc1, &inc2]) {
+    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    for ((kind, _), dir) in PAPER_TABLE6.iter().zip([&o.inc1, &o.inc2]) {
         if let Some(svg) = dir
             .as_ref()
             .map(|d| d.join("table6.svg"))
@@ -595,86 +632,10 @@ fn report(
          The rows `{AUTHORS_ROW}` are the authors' LG-RHP as the paper describes it (`--method lg-rhp --authors`), and `{AUTHORS_ROW} + ...` add lgrhp's options to it one by one.\n"
     );
     if let Some(ms) = get("cs1") {
-        let _ = writeln!(s, "## Table I: cycle-wise success, CS1 (moderate slopes)\n");
-        cycle_table(&mut s, ms, &PAPER_I);
-        let _ = writeln!(
-            s,
-            "\n## Table II: computation time against budget, online cycles\n"
-        );
-        let _ = writeln!(s, "| suite | method | computation (s) | budget (s) | share of the budget |\n|---|---|---|---|---|");
-        let _ = writeln!(
-            s,
-            "| CS1 | paper: LG-RHP | 0.37 ± 0.19 | 1.97 ± 0.23 | 19 % |"
-        );
-        let _ = writeln!(
-            s,
-            "| CS2 | paper: LG-RHP | 0.36 ± 0.23 | 2.01 ± 0.48 | 18 % |"
-        );
-        for (suite, key) in [("CS1", "cs1"), ("CS2", "cs2")] {
-            for m in get(key).unwrap_or(&[]) {
-                let (c, b) = (&m.online_compute_s, &m.online_budget_s);
-                let _ = writeln!(
-                    s,
-                    "| {suite} | {} | {} ± {} | {} ± {} | {} % |",
-                    m.method,
-                    f(c.mean, 3),
-                    f(c.std, 3),
-                    f(b.mean, 3),
-                    f(b.std, 3),
-                    f(100.0 * c.mean / b.mean, 1)
-                );
-            }
-        }
-        let _ = writeln!(
-            s,
-            "\n## Table III: consecutive online cycles from cycle 2 (95 % CI, max 28), CS1\n"
-        );
-        let _ = writeln!(s, "| method | episodes | mean ± CI |\n|---|---|---|");
-        let _ = writeln!(
-            s,
-            "| paper: LG-RHP | | 23.5 ± 2.0 |\n| paper: Baseline (1-step PH) | | 0.6 ± 0.3 |"
-        );
-        for m in ms {
-            let _ = writeln!(
-                s,
-                "| {} | {} | {} ± {} |",
-                m.method,
-                m.consecutive_online_episodes,
-                f(m.consecutive_online_mean, 2),
-                f(m.consecutive_online_ci95, 2)
-            );
-        }
+        cs1_tables(&mut s, ms, get("cs2").unwrap_or(&[]));
     }
     if let Some(ms) = get("cs2") {
-        let _ = writeln!(s, "\n## Table IV: cycle-wise success, CS2 (large slope)\n");
-        cycle_table(&mut s, ms, &PAPER_IV);
-        let _ = writeln!(s, "\n## Table V: episodic success, CS2\n");
-        let _ = writeln!(
-            s,
-            "| method | episodes | success % | time out % | fail % |\n|---|---|---|---|---|"
-        );
-        for (name, v) in PAPER_V {
-            let _ = writeln!(s, "| paper: {name} | | {} | {} | {} |", v[0], v[1], v[2]);
-        }
-        for m in ms {
-            // no episode counted: n/a, not 0 %
-            let c = if m.episodic_counted == 0 {
-                f64::NAN
-            } else {
-                m.episodic_counted as f64
-            };
-            let _ = writeln!(
-                s,
-                "| {} | {} | {} | {} | {} |",
-                m.method,
-                m.episodic_counted,
-                f(100.0 * m.episodic_success as f64 / c, 1),
-                f(100.0 * m.episodic_time_out as f64 / c, 1),
-                f(100.0 * m.episodic_fail as f64 / c, 1)
-            );
-        }
-    }
-    if let Some(ms) = get("cs2") {
+        cs2_tables(&mut s, ms);
         lgrhp_rhp::report::population_section(&mut s, ms, "###");
     }
     let _ = writeln!(
@@ -691,86 +652,10 @@ fn report(
     let _ = writeln!(s, "Paper: {} (iterations 1–5).\n", papers.join("; "));
     let mut any = false;
     for (&(kind, ref paper), dir) in PAPER_TABLE6.iter().zip([inc1, inc2]) {
-        let Some(dir) = dir else { continue };
-        any = true;
-        let v: serde_json::Value = serde_json::from_str(
-            &std::fs::read_to_string(dir.join("incremental.json"))
-                .map_err(|e| format!("{}: {e}", dir.display()))?,
-        )
-        .map_err(|e| format!("{}/incremental.json: {e}", dir.display()))?;
-        let rows: Vec<&serde_json::Value> =
-            v["iterations"].as_array().into_iter().flatten().collect();
-        let members = rows
-            .iter()
-            .filter_map(|r| r["members"].as_u64())
-            .max()
-            .unwrap_or(1);
-        let scored = rows.iter().any(|r| {
-            r["member_success_pct"]
-                .as_array()
-                .is_some_and(|a| !a.is_empty())
-        });
-        let _ = writeln!(s, "{kind} ({}):\n", dir.display());
-        if members > 1 {
-            let _ = writeln!(
-                s,
-                "Each iteration's oracle is the ensemble of {members} oracles trained on the same points with consecutive seeds.\n"
-            );
+        if let Some(dir) = dir {
+            table6_rows(&mut s, kind, paper, dir)?;
+            any = true;
         }
-        let _ = writeln!(
-            s,
-            "| iteration | training points | episodes completed | success % | paper % |{}\n|---|---|---|---|---|{}",
-            if scored { " members alone: mean % (min–max) |" } else { "" },
-            if scored { "---|" } else { "" }
-        );
-        for r in rows {
-            let paper_pct = r["iteration"]
-                .as_u64()
-                .and_then(|i| paper.get((i as usize).checked_sub(1)?))
-                .map(|x| f(*x, 1))
-                .unwrap_or_default();
-            let spread = if scored {
-                let v: Vec<f64> = r["member_success_pct"]
-                    .as_array()
-                    .into_iter()
-                    .flatten()
-                    .filter_map(|x| x.as_f64())
-                    .collect();
-                if v.is_empty() {
-                    " – |".to_string()
-                } else {
-                    let (lo, hi) = v
-                        .iter()
-                        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
-                            (a.min(*x), b.max(*x))
-                        });
-                    format!(
-                        " {} ({}–{}) |",
-                        f(v.iter().sum::<f64>() / v.len() as f64, 1),
-                        f(lo, 0),
-                        f(hi, 0)
-                    )
-                }
-            } else {
-                String::new()
-            };
-            let _ = writeln!(
-                s,
-                "| {} | {} | {}/{} | {} | {paper_pct} |{spread}",
-                r["iteration"],
-                r["points"],
-                r["completed"],
-                r["episodes"],
-                r["success_pct"]
-                    .as_f64()
-                    .map(|x| f(x, 1))
-                    .unwrap_or_default()
-            );
-        }
-        if dir.join("table6.svg").exists() {
-            let _ = writeln!(s, "\n![Table VI, {kind}]({})", table6_plot(kind));
-        }
-        let _ = writeln!(s);
     }
     if !any {
         let _ = writeln!(
@@ -778,6 +663,182 @@ fn report(
             "(no --incremental-cs1/--incremental-cs2 directory given)"
         );
     }
+    budget_sweep_section(&mut s, results);
+    if let Some(b) = both {
+        both_kinds_section(&mut s, b, get);
+    }
+    Ok(s)
+}
+
+/// Tables I–III: CS1's cycle-wise success, computation time against budget (both suites), CS1's
+/// consecutive online cycles.
+fn cs1_tables(s: &mut String, ms: &[MethodMetrics], cs2: &[MethodMetrics]) {
+    let _ = writeln!(s, "## Table I: cycle-wise success, CS1 (moderate slopes)\n");
+    cycle_table(s, ms, &PAPER_I);
+    let _ = writeln!(
+        s,
+        "\n## Table II: computation time against budget, online cycles\n"
+    );
+    let _ = writeln!(s, "| suite | method | computation (s) | budget (s) | share of the budget |\n|---|---|---|---|---|");
+    let _ = writeln!(
+        s,
+        "| CS1 | paper: LG-RHP | 0.37 ± 0.19 | 1.97 ± 0.23 | 19 % |"
+    );
+    let _ = writeln!(
+        s,
+        "| CS2 | paper: LG-RHP | 0.36 ± 0.23 | 2.01 ± 0.48 | 18 % |"
+    );
+    for (suite, key) in [("CS1", "cs1"), ("CS2", "cs2")] {
+        for m in if key == "cs1" { ms } else { cs2 } {
+            let (c, b) = (&m.online_compute_s, &m.online_budget_s);
+            let _ = writeln!(
+                s,
+                "| {suite} | {} | {} ± {} | {} ± {} | {} % |",
+                m.method,
+                f(c.mean, 3),
+                f(c.std, 3),
+                f(b.mean, 3),
+                f(b.std, 3),
+                f(100.0 * c.mean / b.mean, 1)
+            );
+        }
+    }
+    let _ = writeln!(
+        s,
+        "\n## Table III: consecutive online cycles from cycle 2 (95 % CI, max 28), CS1\n"
+    );
+    let _ = writeln!(s, "| method | episodes | mean ± CI |\n|---|---|---|");
+    let _ = writeln!(
+        s,
+        "| paper: LG-RHP | | 23.5 ± 2.0 |\n| paper: Baseline (1-step PH) | | 0.6 ± 0.3 |"
+    );
+    for m in ms {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} ± {} |",
+            m.method,
+            m.consecutive_online_episodes,
+            f(m.consecutive_online_mean, 2),
+            f(m.consecutive_online_ci95, 2)
+        );
+    }
+}
+
+/// Tables IV and V: CS2's cycle-wise and episodic success.
+fn cs2_tables(s: &mut String, ms: &[MethodMetrics]) {
+    let _ = writeln!(s, "\n## Table IV: cycle-wise success, CS2 (large slope)\n");
+    cycle_table(s, ms, &PAPER_IV);
+    let _ = writeln!(s, "\n## Table V: episodic success, CS2\n");
+    let _ = writeln!(
+        s,
+        "| method | episodes | success % | time out % | fail % |\n|---|---|---|---|---|"
+    );
+    for (name, v) in PAPER_V {
+        let _ = writeln!(s, "| paper: {name} | | {} | {} | {} |", v[0], v[1], v[2]);
+    }
+    for m in ms {
+        // no episode counted: n/a, not 0 %
+        let c = if m.episodic_counted == 0 {
+            f64::NAN
+        } else {
+            m.episodic_counted as f64
+        };
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} | {} |",
+            m.method,
+            m.episodic_counted,
+            f(100.0 * m.episodic_success as f64 / c, 1),
+            f(100.0 * m.episodic_time_out as f64 / c, 1),
+            f(100.0 * m.episodic_fail as f64 / c, 1)
+        );
+    }
+}
+
+/// Table VI of one `lgrhp train incremental` directory.
+fn table6_rows(s: &mut String, kind: &str, paper: &[f64], dir: &Path) -> Result<(), String> {
+    let v: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.join("incremental.json"))
+            .map_err(|e| format!("{}: {e}", dir.display()))?,
+    )
+    .map_err(|e| format!("{}/incremental.json: {e}", dir.display()))?;
+    let rows: Vec<&serde_json::Value> = v["iterations"].as_array().into_iter().flatten().collect();
+    let members = rows
+        .iter()
+        .filter_map(|r| r["members"].as_u64())
+        .max()
+        .unwrap_or(1);
+    let scored = rows.iter().any(|r| {
+        r["member_success_pct"]
+            .as_array()
+            .is_some_and(|a| !a.is_empty())
+    });
+    let _ = writeln!(s, "{kind} ({}):\n", dir.display());
+    if members > 1 {
+        let _ = writeln!(
+            s,
+            "Each iteration's oracle is the ensemble of {members} oracles trained on the same points with consecutive seeds.\n"
+        );
+    }
+    let _ = writeln!(
+        s,
+        "| iteration | training points | episodes completed | success % | paper % |{}\n|---|---|---|---|---|{}",
+        if scored { " members alone: mean % (min–max) |" } else { "" },
+        if scored { "---|" } else { "" }
+    );
+    for r in rows {
+        let paper_pct = r["iteration"]
+            .as_u64()
+            .and_then(|i| paper.get((i as usize).checked_sub(1)?))
+            .map(|x| f(*x, 1))
+            .unwrap_or_default();
+        let spread = if scored {
+            let v: Vec<f64> = r["member_success_pct"]
+                .as_array()
+                .into_iter()
+                .flatten()
+                .filter_map(|x| x.as_f64())
+                .collect();
+            if v.is_empty() {
+                " – |".to_string()
+            } else {
+                let (lo, hi) = v
+                    .iter()
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+                        (a.min(*x), b.max(*x))
+                    });
+                format!(
+                    " {} ({}–{}) |",
+                    f(v.iter().sum::<f64>() / v.len() as f64, 1),
+                    f(lo, 0),
+                    f(hi, 0)
+                )
+            }
+        } else {
+            String::new()
+        };
+        let _ = writeln!(
+            s,
+            "| {} | {} | {}/{} | {} | {paper_pct} |{spread}",
+            r["iteration"],
+            r["points"],
+            r["completed"],
+            r["episodes"],
+            r["success_pct"]
+                .as_f64()
+                .map(|x| f(x, 1))
+                .unwrap_or_default()
+        );
+    }
+    if dir.join("table6.svg").exists() {
+        let _ = writeln!(s, "\n![Table VI, {kind}]({})", table6_plot(kind));
+    }
+    let _ = writeln!(s);
+    Ok(())
+}
+
+/// Online % with every budget scaled.
+fn budget_sweep_section(s: &mut String, results: &[(String, Vec<MethodMetrics>)]) {
     let _ = writeln!(s, "\n## Budget sweep: online % with every budget × s\n");
     let _ = writeln!(s, "| suite | method | smallest s with ≥ 95 % online | online % at s = 1, 0.5, 0.25, 0.2, 0.15, 0.1, 0.05, 0.02 |\n|---|---|---|---|");
     for (key, ms) in results {
@@ -805,29 +866,34 @@ fn report(
         s,
         "\nPlots: [CS1](cs1/budget_sweep.svg), [CS2](cs2/budget_sweep.svg)."
     );
-    if let Some(b) = both {
-        let _ = writeln!(
-            s,
-            "\n## One oracle for both terrain kinds ({b}) against the separate ones (lgrhp's LG-RHP)\n"
-        );
-        let _ = writeln!(
-            s,
-            "| suite | oracle | offline % | online % | episodes completed |\n|---|---|---|---|---|"
-        );
-        for (suite, sep, comb) in [("CS1", "cs1", "cs1-both"), ("CS2", "cs2", "cs2-both")] {
-            for (label, key) in [("separate", sep), ("both kinds", comb)] {
-                if let Some(m) = get(key).and_then(|ms| ms.iter().find(|m| m.method == "lg-rhp")) {
-                    let _ = writeln!(
-                        s,
-                        "| {suite} | {label} | {} | {} | {}/{} |",
-                        f(m.offline_pct, 2),
-                        f(m.online_pct, 2),
-                        m.episodes_completed,
-                        m.episodes
-                    );
-                }
+}
+
+/// One oracle for both terrain kinds against the separate ones.
+fn both_kinds_section<'a>(
+    s: &mut String,
+    b: &str,
+    get: impl Fn(&str) -> Option<&'a [MethodMetrics]>,
+) {
+    let _ = writeln!(
+        s,
+        "\n## One oracle for both terrain kinds ({b}) against the separate ones (lgrhp's LG-RHP)\n"
+    );
+    let _ = writeln!(
+        s,
+        "| suite | oracle | offline % | online % | episodes completed |\n|---|---|---|---|---|"
+    );
+    for (suite, sep, comb) in [("CS1", "cs1", "cs1-both"), ("CS2", "cs2", "cs2-both")] {
+        for (label, key) in [("separate", sep), ("both kinds", comb)] {
+            if let Some(m) = get(key).and_then(|ms| ms.iter().find(|m| m.method == "lg-rhp")) {
+                let _ = writeln!(
+                    s,
+                    "| {suite} | {label} | {} | {} | {}/{} |",
+                    f(m.offline_pct, 2),
+                    f(m.online_pct, 2),
+                    m.episodes_completed,
+                    m.episodes
+                );
             }
         }
     }
-    Ok(s)
 }

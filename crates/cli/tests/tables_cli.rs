@@ -1,5 +1,6 @@
 //! `lgrhp tables` on a small sample: the report carries the paper's rows beside the measured
 //! ones, and the measured ones are those of the suites' metrics.json.
+#![allow(clippy::too_many_lines)] // a run of the command reads top to bottom
 
 use std::path::Path;
 use std::process::Command;

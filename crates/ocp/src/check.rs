@@ -37,7 +37,7 @@ use std::str::FromStr;
 use lgrhp_terrain::{Patch, PatchError};
 use nalgebra::Vector3;
 
-use crate::io::{CycleProblemJson, PlanJson, Vec3};
+use crate::io::{CycleProblemJson, LocalObjectiveJson, PlanJson, Vec3};
 use crate::robot::{
     lg_duration_bounds, Foot, KinematicModel, COM_HEIGHT_MAX, COM_HEIGHT_MIN, COM_VEL_BOUNDS,
     DS_DURATION, FORCE_MAX, GOAL_WEIGHT, GRAVITY, KNOTS_PER_PHASE, LDOT_MAX,
@@ -344,14 +344,53 @@ pub fn check_plan_with_mu(
     friction: FrictionModel,
     mu: f64,
 ) -> Result<CheckReport, CheckError> {
+    let swing0 = check_shapes(problem, plan)?;
+    check_finite(problem, plan)?;
+    let patches = problem_patches(problem)?;
+    let lo = problem.local_objective.as_ref();
+    let mut t = Tracker::new();
+    let sched = check_steps(problem, plan, swing0, &patches, &mut t);
+    check_timing(&plan.durations, lo, &mut t);
+    check_initial_state(problem, plan, &mut t);
+    let knots = KnotCheck {
+        plan,
+        sched: &sched,
+        patches: &patches,
+        terminal_viability: lo.and_then(|lo| lo.terminal_viability),
+        friction,
+        mu,
+    };
+    let running = (0..plan.knots.len())
+        .map(|k| knots.check(k, &mut t))
+        .sum::<f64>();
+    let terminal = terminal_cost(problem, plan);
+
+    let mut violations = BTreeMap::new();
+    let mut locations = BTreeMap::new();
+    for (name, (v, loc)) in t.worst {
+        violations.insert(name.to_string(), v.max(0.0));
+        locations.insert(name.to_string(), loc);
+    }
+    let max_violation = violations.values().fold(0.0_f64, |m, &v| m.max(v));
+    Ok(CheckReport {
+        violations,
+        locations,
+        max_violation,
+        running_cost: running,
+        terminal_cost: terminal,
+        objective: running + terminal,
+    })
+}
+
+/// The plan's sizes against the problem's horizon; returns the first swing foot.
+fn check_shapes(problem: &CycleProblemJson, plan: &PlanJson) -> Result<Foot, CheckError> {
     let n = problem.horizon.len();
     if n == 0 {
         return Err(CheckError::EmptyHorizon);
     }
-    let knots = &plan.knots;
-    if knots.len() != KNOTS_PER_STEP * n + 1 {
+    if plan.knots.len() != KNOTS_PER_STEP * n + 1 {
         return Err(CheckError::KnotCount {
-            got: knots.len(),
+            got: plan.knots.len(),
             expected: KNOTS_PER_STEP * n + 1,
             steps: n,
         });
@@ -371,11 +410,10 @@ pub fn check_plan_with_mu(
     }
     let swing0 = Foot::from_str(&problem.swing)
         .map_err(|_| CheckError::UnknownSwing(problem.swing.clone()))?;
-    let lo = problem.local_objective.as_ref();
-    if lo.is_some() && n != 1 {
+    if problem.local_objective.is_some() && n != 1 {
         return Err(CheckError::LocalObjectiveHorizon { steps: n });
     }
-    for (k, kn) in knots.iter().enumerate() {
+    for (k, kn) in plan.knots.iter().enumerate() {
         for (foot, fl) in [("left", &kn.forces.left), ("right", &kn.forces.right)] {
             if !fl.is_empty() && fl.len() != 4 {
                 return Err(CheckError::CornerCount {
@@ -386,12 +424,12 @@ pub fn check_plan_with_mu(
             }
         }
     }
+    Ok(swing0)
+}
 
-    check_finite(problem, plan)?;
-
-    // Patches: 0 = left_patch, 1 = right_patch, 2 + i = horizon[i].
-    let mut patches = Vec::with_capacity(n + 2);
-    let named = [
+/// The problem's patches: 0 = left_patch, 1 = right_patch, 2 + i = horizon[i].
+fn problem_patches(problem: &CycleProblemJson) -> Result<Vec<Patch>, CheckError> {
+    [
         ("left_patch".to_string(), &problem.left_patch),
         ("right_patch".to_string(), &problem.right_patch),
     ]
@@ -402,20 +440,26 @@ pub fn check_plan_with_mu(
             .iter()
             .enumerate()
             .map(|(i, p)| (format!("horizon[{i}]"), p)),
-    );
-    for (which, verts) in named {
-        patches.push(
-            Patch::from_vecs(verts).map_err(|source| CheckError::BadPatch { which, source })?,
-        );
-    }
+    )
+    .map(|(which, verts)| {
+        Patch::from_vecs(verts).map_err(|source| CheckError::BadPatch { which, source })
+    })
+    .collect()
+}
 
+/// The step constraints (reachability both ways, the landed foot on its patch); returns the
+/// contact schedule per knot (left, right).
+fn check_steps(
+    problem: &CycleProblemJson,
+    plan: &PlanJson,
+    swing0: Foot,
+    patches: &[Patch],
+    t: &mut Tracker,
+) -> Vec<[Option<Contact>; 2]> {
     let model = KinematicModel::talos();
-    let mut t = Tracker::new();
-
-    // Contact schedule per knot, and the step constraints.
-    let mut sched: Vec<[Option<Contact>; 2]> = Vec::with_capacity(knots.len());
+    let mut sched: Vec<[Option<Contact>; 2]> = Vec::with_capacity(plan.knots.len());
     let mut current: [Contact; 2] = [(v3(&problem.feet.left), 0), (v3(&problem.feet.right), 1)];
-    for i in 0..n {
+    for i in 0..problem.horizon.len() {
         let w = if i % 2 == 0 { swing0 } else { swing0.other() };
         let s = w.other();
         let (wi, si) = (foot_index(w), foot_index(s));
@@ -431,7 +475,6 @@ pub fn check_plan_with_mu(
                 _ => after.map(Some),
             });
         }
-        // Relative-foot reachability, both ways.
         let (ps, rs) = (after[si].0, &patches[after[si].1]);
         let (pw, rw) = (after[wi].0, &patches[after[wi].1]);
         let step = i + 1;
@@ -447,7 +490,6 @@ pub fn check_plan_with_mu(
             model.foot_polytope(s, w).violation(&[x.x, x.y, x.z]),
             || format!("step {step} ({s} in {w})"),
         );
-        // The landed foot lies on its patch, in its plane.
         let landing_patch = &patches[2 + i];
         for (c, name) in landing_patch.foot_corners(&pw).iter().zip(CORNER_NAMES) {
             t.note(
@@ -458,13 +500,16 @@ pub fn check_plan_with_mu(
         }
         current = after;
     }
-    // The last knot belongs to the last phase.
+    // the last knot belongs to the last phase
     if let Some(&last) = sched.last() {
         sched.push(last);
     }
+    sched
+}
 
-    // Timing.
-    let d = &plan.durations;
+/// Phase durations within their bounds (the local objective's around its predictions), the first
+/// step within Ts3 and every duration nonnegative.
+fn check_timing(d: &[f64], lo: Option<&LocalObjectiveJson>, t: &mut Tracker) {
     match lo {
         None => {
             for (j, &dj) in d.iter().enumerate() {
@@ -494,9 +539,11 @@ pub fn check_plan_with_mu(
             format!("step {} {} (sign)", j / 3 + 1, PHASE_NAMES[j % 3])
         });
     }
+}
 
-    // Initial state.
-    let k0 = &knots[0];
+/// The first knot's c, ċ and L equal the problem's state.
+fn check_initial_state(problem: &CycleProblemJson, plan: &PlanJson, t: &mut Tracker) {
+    let k0 = &plan.knots[0];
     let st = &problem.state;
     for (name, a, b) in [
         ("com", &k0.com, &st.com),
@@ -509,87 +556,34 @@ pub fn check_plan_with_mu(
             });
         }
     }
+}
 
-    // Knots.
-    let zero4 = [[0.0; 3]; 4];
-    let mut running = 0.0;
-    let last_k = knots.len() - 1;
-    for (k, kn) in knots.iter().enumerate() {
-        let c = v3(&kn.com);
+/// What the per-knot checks read: the plan, its contact schedule and the friction model.
+struct KnotCheck<'a> {
+    plan: &'a PlanJson,
+    sched: &'a [[Option<Contact>; 2]],
+    patches: &'a [Patch],
+    terminal_viability: Option<f64>,
+    friction: FrictionModel,
+    mu: f64,
+}
+
+impl KnotCheck<'_> {
+    /// The contact, bound and dynamics families of knot k; returns its running cost.
+    fn check(&self, k: usize, t: &mut Tracker) -> f64 {
+        let knots = &self.plan.knots;
+        let last_k = knots.len() - 1;
+        let kn = &knots[k];
         let cd = v3(&kn.com_vel);
         let l = v3(&kn.ang_mom);
         let mut ftot = Vector3::zeros();
         let mut ldot = Vector3::zeros();
         for foot in Foot::BOTH {
-            let given = match foot {
-                Foot::Left => &kn.forces.left,
-                Foot::Right => &kn.forces.right,
-            };
-            let fl: &[Vec3] = if given.is_empty() { &zero4 } else { given };
-            match sched[k][foot_index(foot)] {
-                Some((pos, pi)) => {
-                    let patch = &patches[pi];
-                    let (tx, ty, nn) = (patch.tx(), patch.ty(), patch.normal());
-                    for ((corner, f), name) in
-                        patch.foot_corners(&pos).iter().zip(fl).zip(CORNER_NAMES)
-                    {
-                        let f = v3(f);
-                        let fnorm = f.dot(&nn);
-                        t.note(
-                            "friction_cone",
-                            friction_violation(friction, mu, f.dot(&tx), f.dot(&ty), fnorm),
-                            || format!("k{k} {foot} {name}"),
-                        );
-                        t.note("force_bounds", max_abs(&f) - FORCE_MAX, || {
-                            format!("k{k} {foot} {name}")
-                        });
-                        ftot += f;
-                        ldot += (corner - c).cross(&f);
-                    }
-                    let rel = patch.to_local(&(c - pos));
-                    t.note(
-                        "com_kinematics",
-                        model.com_polytope(foot).violation(&[rel.x, rel.y, rel.z]),
-                        || format!("k{k} {foot}"),
-                    );
-                    t.note(
-                        "com_height",
-                        max_of([COM_HEIGHT_MIN - rel.z, rel.z - COM_HEIGHT_MAX]),
-                        || format!("k{k} {foot}"),
-                    );
-                    // LG-RHP's terminal viability: the same sets for c + τ ċ at the last knot
-                    let tau = lo.and_then(|lo| lo.terminal_viability);
-                    if let (true, Some(tau)) = (k == last_k, tau) {
-                        let ahead = patch.to_local(&(c + cd * tau - pos));
-                        t.note(
-                            "terminal_viability",
-                            max_of([
-                                model
-                                    .com_polytope(foot)
-                                    .violation(&[ahead.x, ahead.y, ahead.z]),
-                                COM_HEIGHT_MIN - ahead.z,
-                                ahead.z - COM_HEIGHT_MAX,
-                            ]),
-                            || format!("k{k} {foot} (tau {tau} s)"),
-                        );
-                    }
-                }
-                None => {
-                    let m = max_of(fl.iter().map(|f| max_abs(&v3(f))));
-                    t.note("swing_foot_force", m, || format!("k{k} {foot}"));
-                }
-            }
+            self.check_foot(k, foot, (&mut ftot, &mut ldot), t);
         }
         t.note("angular_momentum_bounds", max_abs(&l) - L_MAX, || {
             format!("k{k}")
         });
-        if k < last_k {
-            t.note(
-                "angular_momentum_rate_bounds",
-                max_abs(&ldot) - LDOT_MAX,
-                || format!("k{k}"),
-            );
-        }
         for ax in 0..3 {
             let (lo_b, hi_b) = COM_VEL_BOUNDS[ax];
             t.note(
@@ -598,30 +592,108 @@ pub fn check_plan_with_mu(
                 || format!("k{k} com_vel.{}", AXES[ax]),
             );
         }
-        if k < last_k {
-            let h = d[k / KNOTS_PER_PHASE] / KNOTS_PER_PHASE as f64;
-            let acc = Vector3::new(ftot.x / MASS, ftot.y / MASS, ftot.z / MASS - GRAVITY);
-            let nx = &knots[k + 1];
-            t.note("dynamics", max_abs(&(v3(&nx.com) - (c + cd * h))), || {
-                format!("k{k} com")
-            });
-            t.note(
-                "dynamics",
-                max_abs(&(v3(&nx.com_vel) - (cd + acc * h))),
-                || format!("k{k} com_vel"),
-            );
-            t.note(
-                "dynamics",
-                max_abs(&(v3(&nx.ang_mom) - (l + ldot * h))),
-                || format!("k{k} ang_mom"),
-            );
-            running += h * (acc.dot(&acc) + l.dot(&l));
+        if k == last_k {
+            return 0.0;
         }
+        t.note(
+            "angular_momentum_rate_bounds",
+            max_abs(&ldot) - LDOT_MAX,
+            || format!("k{k}"),
+        );
+        let c = v3(&kn.com);
+        let h = self.plan.durations[k / KNOTS_PER_PHASE] / KNOTS_PER_PHASE as f64;
+        let acc = Vector3::new(ftot.x / MASS, ftot.y / MASS, ftot.z / MASS - GRAVITY);
+        let nx = &knots[k + 1];
+        t.note("dynamics", max_abs(&(v3(&nx.com) - (c + cd * h))), || {
+            format!("k{k} com")
+        });
+        t.note(
+            "dynamics",
+            max_abs(&(v3(&nx.com_vel) - (cd + acc * h))),
+            || format!("k{k} com_vel"),
+        );
+        t.note(
+            "dynamics",
+            max_abs(&(v3(&nx.ang_mom) - (l + ldot * h))),
+            || format!("k{k} ang_mom"),
+        );
+        h * (acc.dot(&acc) + l.dot(&l))
     }
 
-    let last = &knots[last_k];
+    /// One foot at knot k: friction, force bounds, CoM kinematics and height (and the terminal
+    /// viability at the last knot) in contact, no force in swing. Adds the foot's forces and their
+    /// moments about the CoM to `ftot` and `moment`.
+    fn check_foot(
+        &self,
+        k: usize,
+        foot: Foot,
+        (ftot, moment): (&mut Vector3<f64>, &mut Vector3<f64>),
+        t: &mut Tracker,
+    ) {
+        let model = KinematicModel::talos();
+        let kn = &self.plan.knots[k];
+        let zero4 = [[0.0; 3]; 4];
+        let given = match foot {
+            Foot::Left => &kn.forces.left,
+            Foot::Right => &kn.forces.right,
+        };
+        let fl: &[Vec3] = if given.is_empty() { &zero4 } else { given };
+        let Some((pos, pi)) = self.sched[k][foot_index(foot)] else {
+            let m = max_of(fl.iter().map(|f| max_abs(&v3(f))));
+            t.note("swing_foot_force", m, || format!("k{k} {foot}"));
+            return;
+        };
+        let c = v3(&kn.com);
+        let patch = &self.patches[pi];
+        let (tx, ty, nn) = (patch.tx(), patch.ty(), patch.normal());
+        for ((corner, f), name) in patch.foot_corners(&pos).iter().zip(fl).zip(CORNER_NAMES) {
+            let f = v3(f);
+            let fnorm = f.dot(&nn);
+            t.note(
+                "friction_cone",
+                friction_violation(self.friction, self.mu, f.dot(&tx), f.dot(&ty), fnorm),
+                || format!("k{k} {foot} {name}"),
+            );
+            t.note("force_bounds", max_abs(&f) - FORCE_MAX, || {
+                format!("k{k} {foot} {name}")
+            });
+            *ftot += f;
+            *moment += (corner - c).cross(&f);
+        }
+        let rel = patch.to_local(&(c - pos));
+        t.note(
+            "com_kinematics",
+            model.com_polytope(foot).violation(&[rel.x, rel.y, rel.z]),
+            || format!("k{k} {foot}"),
+        );
+        t.note(
+            "com_height",
+            max_of([COM_HEIGHT_MIN - rel.z, rel.z - COM_HEIGHT_MAX]),
+            || format!("k{k} {foot}"),
+        );
+        // LG-RHP's terminal viability: the same sets for c + τ ċ at the last knot
+        if let (true, Some(tau)) = (k + 1 == self.plan.knots.len(), self.terminal_viability) {
+            let ahead = patch.to_local(&(c + v3(&kn.com_vel) * tau - pos));
+            t.note(
+                "terminal_viability",
+                max_of([
+                    model
+                        .com_polytope(foot)
+                        .violation(&[ahead.x, ahead.y, ahead.z]),
+                    COM_HEIGHT_MIN - ahead.z,
+                    ahead.z - COM_HEIGHT_MAX,
+                ]),
+                || format!("k{k} {foot} (tau {tau} s)"),
+            );
+        }
+    }
+}
+
+/// The terminal cost: the goal distance, or the local objective's weighted squared distances.
+fn terminal_cost(problem: &CycleProblemJson, plan: &PlanJson) -> f64 {
+    let last = &plan.knots[plan.knots.len() - 1];
     let sq = |a: &Vec3, b: &Vec3| -> f64 { (0..3).map(|i| (a[i] - b[i]).powi(2)).sum() };
-    let terminal = match lo {
+    match &problem.local_objective {
         None => {
             let goal = problem.goal.unwrap_or(DEFAULT_GOAL);
             GOAL_WEIGHT * ((last.com[0] - goal[0]).powi(2) + (last.com[1] - goal[1]).powi(2))
@@ -633,23 +705,7 @@ pub fn check_plan_with_mu(
                     + sq(&last.ang_mom, &lo.ang_mom)
                     + sq(&plan.landings[0], &lo.landing))
         }
-    };
-
-    let mut violations = BTreeMap::new();
-    let mut locations = BTreeMap::new();
-    for (name, (v, loc)) in t.worst {
-        violations.insert(name.to_string(), v.max(0.0));
-        locations.insert(name.to_string(), loc);
     }
-    let max_violation = violations.values().fold(0.0_f64, |m, &v| m.max(v));
-    Ok(CheckReport {
-        violations,
-        locations,
-        max_violation,
-        running_cost: running,
-        terminal_cost: terminal,
-        objective: running + terminal,
-    })
 }
 
 /// A human-readable report: one line per family (name, violation, location), then the costs.

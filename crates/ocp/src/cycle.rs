@@ -340,7 +340,6 @@ impl CycleNlp {
         }
     }
 
-    /// Positions of the 4 corners of a contact and the patch rotation.
     /// The CoM-in-polytope and CoM-height rows of one contact at knot `kn`, on the point
     /// `c + τ ċ` of that knot (τ = 0: the knot's CoM itself; τ > 0 also depends on ċ).
     #[allow(clippy::too_many_arguments)]
@@ -406,6 +405,7 @@ impl CycleNlp {
         }
     }
 
+    /// Positions of the 4 corners of a contact and the patch rotation.
     fn corners(&self, c: &Contact, x: &[f64]) -> ([Vector3<f64>; 4], Matrix3<f64>) {
         let patch = self.layout.patch(c);
         let p = self.layout.foot_position(c.pos, x);
@@ -417,7 +417,8 @@ impl CycleNlp {
         rot * v3(x, o) * FORCE_SCALE
     }
 
-    /// Writes all constraint rows at x. Returns the number of rows.
+    /// Writes all constraint rows at x, family by family in the formulation's order. Returns the
+    /// number of rows.
     fn assemble(
         &self,
         x: &[f64],
@@ -426,208 +427,22 @@ impl CycleNlp {
         mut jac: Jac,
     ) -> usize {
         let l = &self.layout;
-        let spec = &self.spec;
-        let kin = KinematicModel::talos();
         let mut rows = Rows {
             blocks,
             values,
             next: 0,
         };
-        let nk = l.num_knots();
-        let g = Vector3::new(0.0, 0.0, GRAVITY);
-
-        // initial state
-        let k0 = &l.knots[0];
-        let r = rows.block("initial_state", "k0", Cone::Zero, 9, None);
-        let init = [spec.com, spec.com_vel, spec.ang_mom];
-        let offs = [k0.com, k0.com_vel, k0.ang_mom];
-        for (q, (&o, target)) in offs.iter().zip(init.iter()).enumerate() {
-            for a in 0..3 {
-                rows.set(r + 3 * q + a, x[o + a] - target[a]);
-                jac.put(r + 3 * q + a, o + a, 1.0);
-            }
-        }
-
+        self.initial_state_rows(&mut rows, &mut jac, x);
         for (k, kn) in l.knots.iter().enumerate() {
             let tag = format!("k{k}");
-            let c = v3(x, kn.com);
-            if k + 1 < nk {
-                let nx = &l.knots[k + 1];
-                let dj = l.duration(l.phase_of_interval(k));
-                let d = x[dj];
-                let h = d / KNOTS_PER_PHASE as f64;
-                let v = v3(x, kn.com_vel);
-                let rate_var = kn.ang_mom_rate.unwrap_or(0);
-                let rate = v3(x, rate_var);
-                let sum_var = kn.force_sum.unwrap_or(0);
-                let sum = v3(x, sum_var); // Σ world forces / FORCE_SCALE
-                let mut forces: Vec<ContactForces> = Vec::new();
-                let mut total = Vector3::zeros();
-                for ct in &kn.contacts {
-                    let (pts, rot) = self.corners(ct, x);
-                    let f = ct.force.unwrap_or(0);
-                    let fw = [0, 1, 2, 3].map(|i| Self::world_force(&rot, x, f + 3 * i));
-                    for w in &fw {
-                        total += w;
-                    }
-                    forces.push((f, rot, pts, fw));
-                }
-                let acc = sum * (FORCE_SCALE / MASS) - g;
-                // ΣF variable = Σ R f
-                let r = rows.block("force_sum", &tag, Cone::Zero, 3, None);
-                for a in 0..3 {
-                    rows.set(r + a, sum[a] - total[a] / FORCE_SCALE);
-                    if jac.on() {
-                        jac.put(r + a, sum_var + a, 1.0);
-                        for (f, rot, _, _) in &forces {
-                            for i in 0..4 {
-                                for b in 0..3 {
-                                    jac.put(r + a, f + 3 * i + b, -rot[(a, b)]);
-                                }
-                            }
-                        }
-                    }
-                }
-                // c_{k+1} = c_k + h ċ_k;  ċ_{k+1} = ċ_k + h (ΣF/m − g);  L_{k+1} = L_k + h L̇_k
-                let step = EulerStep { h, duration: dj, x };
-                step.block(
-                    &mut rows,
-                    &mut jac,
-                    "dynamics_com",
-                    &tag,
-                    (nx.com, kn.com),
-                    (kn.com_vel, 1.0),
-                    &v,
-                );
-                step.block(
-                    &mut rows,
-                    &mut jac,
-                    "dynamics_com_vel",
-                    &tag,
-                    (nx.com_vel, kn.com_vel),
-                    (sum_var, FORCE_SCALE / MASS),
-                    &acc,
-                );
-                step.block(
-                    &mut rows,
-                    &mut jac,
-                    "dynamics_ang_mom",
-                    &tag,
-                    (nx.ang_mom, kn.ang_mom),
-                    (rate_var, 1.0),
-                    &rate,
-                );
-                // L̇_k = Σ P_i × F_i − c_k × ΣF
-                let r = rows.block("ang_mom_rate", &tag, Cone::Zero, 3, None);
-                let sum_w = sum * FORCE_SCALE;
-                let mut moment = -c.cross(&sum_w);
-                for (_, _, pts, fw) in &forces {
-                    for i in 0..4 {
-                        moment += pts[i].cross(&fw[i]);
-                    }
-                }
-                for a in 0..3 {
-                    rows.set(r + a, rate[a] - moment[a]);
-                }
-                if jac.on() {
-                    let dc = -skew(&sum_w); // ∂(c × S)/∂c
-                    let ds = skew(&c) * FORCE_SCALE; // ∂(c × S)/∂S_var
-                    for a in 0..3 {
-                        jac.put(r + a, rate_var + a, 1.0);
-                        for b in 0..3 {
-                            jac.put(r + a, kn.com + b, dc[(a, b)]);
-                            jac.put(r + a, sum_var + b, ds[(a, b)]);
-                        }
-                    }
-                    for (ct, (f, rot, pts, fw)) in kn.contacts.iter().zip(forces.iter()) {
-                        for i in 0..4 {
-                            let m = -skew(&pts[i]) * rot * FORCE_SCALE;
-                            for a in 0..3 {
-                                for b in 0..3 {
-                                    jac.put(r + a, f + 3 * i + b, m[(a, b)]);
-                                }
-                            }
-                        }
-                        if let FootPos::Landing(j) = ct.pos {
-                            let sc: Vector3<f64> = fw.iter().sum();
-                            let m = skew(&sc);
-                            for a in 0..3 {
-                                for b in 0..3 {
-                                    jac.put(r + a, l.landing(j) + b, m[(a, b)]);
-                                }
-                            }
-                        }
-                    }
-                }
-                // friction and force bounds per contact
-                for (ct, (f, rot, _, fw)) in kn.contacts.iter().zip(forces.iter()) {
-                    let foot = ct.foot.name();
-                    match self.friction.pyramid_mu(self.mu) {
-                        Some(mu) => {
-                            let r = rows.block(
-                                &format!("friction_{foot}"),
-                                &tag,
-                                Cone::Nonnegative,
-                                16,
-                                self.friction_margin,
-                            );
-                            for i in 0..4 {
-                                let o = f + 3 * i;
-                                let (ft, fb, fn_) = (x[o], x[o + 1], x[o + 2]);
-                                let vals =
-                                    [mu * fn_ - ft, mu * fn_ + ft, mu * fn_ - fb, mu * fn_ + fb];
-                                let coef = [(-1.0, 0.0), (1.0, 0.0), (0.0, -1.0), (0.0, 1.0)];
-                                for q in 0..4 {
-                                    let row = r + 4 * i + q;
-                                    rows.set(row, vals[q] * FORCE_SCALE);
-                                    if coef[q].0 != 0.0 {
-                                        jac.put(row, o, coef[q].0 * FORCE_SCALE);
-                                    }
-                                    if coef[q].1 != 0.0 {
-                                        jac.put(row, o + 1, coef[q].1 * FORCE_SCALE);
-                                    }
-                                    jac.put(row, o + 2, mu * FORCE_SCALE);
-                                }
-                            }
-                        }
-                        None => {
-                            for i in 0..4 {
-                                let o = f + 3 * i;
-                                let r = rows.block(
-                                    &format!("friction_cone_{foot}"),
-                                    &format!("{tag}c{i}"),
-                                    Cone::SecondOrder,
-                                    3,
-                                    None,
-                                );
-                                rows.set(r, self.mu * x[o + 2] * FORCE_SCALE);
-                                rows.set(r + 1, x[o] * FORCE_SCALE);
-                                rows.set(r + 2, x[o + 1] * FORCE_SCALE);
-                                jac.put(r, o + 2, self.mu * FORCE_SCALE);
-                                jac.put(r + 1, o, FORCE_SCALE);
-                                jac.put(r + 2, o + 1, FORCE_SCALE);
-                            }
-                        }
-                    }
-                    let r = rows.block(
-                        &format!("force_bounds_{foot}"),
-                        &tag,
-                        Cone::Nonnegative,
-                        24,
-                        Some(MARGIN_FORCE),
-                    );
-                    for i in 0..4 {
-                        for a in 0..3 {
-                            let row = r + 6 * i + 2 * a;
-                            rows.set(row, FORCE_MAX - fw[i][a]);
-                            rows.set(row + 1, FORCE_MAX + fw[i][a]);
-                            for b in 0..3 {
-                                let dv = rot[(a, b)] * FORCE_SCALE;
-                                jac.put(row, f + 3 * i + b, -dv);
-                                jac.put(row + 1, f + 3 * i + b, dv);
-                            }
-                        }
-                    }
+            if let Some(next) = l.knots.get(k + 1) {
+                let forces = self.contact_forces(kn, x);
+                self.force_sum_rows(&mut rows, &mut jac, x, kn, &forces, &tag);
+                self.dynamics_rows(&mut rows, &mut jac, x, k, kn, next, &tag);
+                self.ang_mom_rate_rows(&mut rows, &mut jac, x, kn, &forces, &tag);
+                for (ct, cf) in kn.contacts.iter().zip(forces.iter()) {
+                    self.friction_rows(&mut rows, &mut jac, x, ct, cf.0, &tag);
+                    Self::force_bound_rows(&mut rows, &mut jac, ct, cf, &tag);
                 }
             }
             // CoM kinematics and height relative to every foot in contact (every knot)
@@ -639,93 +454,358 @@ impl CycleNlp {
                 self.com_contact_rows(&mut rows, &mut jac, x, kn, ct, names, &tag, 0.0);
             }
         }
+        self.terminal_viability_rows(&mut rows, &mut jac, x);
+        for i in 0..l.steps.len() {
+            self.step_rows(&mut rows, &mut jac, x, i);
+        }
+        self.duration_rows(&mut rows, &mut jac, x);
+        rows.next
+    }
 
-        // LG-RHP's terminal viability: the CoM one interval of the next cycle ahead,
-        // c_N + τ ċ_N, also satisfies the kinematic and height rows of the feet in contact
-        // (the next cycle's first knots are c_N + h ċ_N with h ≤ τ, fixed by the state alone)
-        if let Some(tau) = spec
-            .local_objective
-            .as_ref()
-            .and_then(|lo| lo.terminal_viability)
-        {
-            let kn = &l.knots[nk - 1];
-            let tag = format!("k{}", nk - 1);
-            for ct in &kn.contacts {
-                let names = match ct.foot {
-                    Foot::Left => ("terminal_kinematics_left", "terminal_height_left"),
-                    Foot::Right => ("terminal_kinematics_right", "terminal_height_right"),
-                };
-                self.com_contact_rows(&mut rows, &mut jac, x, kn, ct, names, &tag, tau);
+    /// c, ċ and L at the first knot equal the cycle's initial state.
+    fn initial_state_rows(&self, rows: &mut Rows<'_>, jac: &mut Jac<'_>, x: &[f64]) {
+        let spec = &self.spec;
+        let k0 = &self.layout.knots[0];
+        let r = rows.block("initial_state", "k0", Cone::Zero, 9, None);
+        let init = [spec.com, spec.com_vel, spec.ang_mom];
+        let offs = [k0.com, k0.com_vel, k0.ang_mom];
+        for (q, (&o, target)) in offs.iter().zip(init.iter()).enumerate() {
+            for a in 0..3 {
+                rows.set(r + 3 * q + a, x[o + a] - target[a]);
+                jac.put(r + 3 * q + a, o + a, 1.0);
             }
         }
+    }
 
-        // per step: reachability between the feet, landing inside its patch
-        for (i, st) in l.steps.iter().enumerate() {
-            let tag = format!("s{i}");
-            let pw = l.foot_position(FootPos::Landing(i), x);
-            let ps = l.foot_position(st.stance, x);
-            let rs = l.patches[st.stance_patch].rotation();
-            let rw = l.patches[st.landing_patch].rotation();
-            let (w, s) = (st.swing, st.swing.other());
-            let r = rows.block(
-                "relative_foot",
-                &tag,
-                Cone::Nonnegative,
-                88,
-                Some(MARGIN_LENGTH),
-            );
-            // swing foot in the stance foot's frame, then stance foot in the landed foot's frame
-            let dirs = [
-                (kin.foot_polytope(w, s), rs, pw - ps, 1.0),
-                (kin.foot_polytope(s, w), rw, ps - pw, -1.0),
-            ];
-            let mut row = r;
-            for (poly, rot, rel_w, sign) in dirs.iter() {
-                let rel = rot.transpose() * rel_w;
-                for (a, b) in poly.a.iter().zip(poly.b.iter()) {
-                    let av = Vector3::new(a[0], a[1], a[2]);
-                    rows.set(row, b - av.dot(&rel));
-                    if jac.on() {
-                        let g = rot * av * *sign; // ∂(a·Rᵀ(±(p_w − p_s)))/∂p_w
-                        for d in 0..3 {
-                            jac.put(row, l.landing(i) + d, -g[d]);
-                        }
-                        if let FootPos::Landing(j) = st.stance {
-                            for d in 0..3 {
-                                jac.put(row, l.landing(j) + d, g[d]);
-                            }
+    /// The corners and world corner forces of every contact at knot `kn`.
+    fn contact_forces(&self, kn: &Knot, x: &[f64]) -> Vec<ContactForces> {
+        kn.contacts
+            .iter()
+            .map(|ct| {
+                let (pts, rot) = self.corners(ct, x);
+                let f = ct.force.expect("a contact of an interval knot has forces");
+                let fw = [0, 1, 2, 3].map(|i| Self::world_force(&rot, x, f + 3 * i));
+                (f, rot, pts, fw)
+            })
+            .collect()
+    }
+
+    /// The ΣF variable of knot `kn` equals Σ R f over its contacts' corners.
+    fn force_sum_rows(
+        &self,
+        rows: &mut Rows<'_>,
+        jac: &mut Jac<'_>,
+        x: &[f64],
+        kn: &Knot,
+        forces: &[ContactForces],
+        tag: &str,
+    ) {
+        let sum_var = kn.force_sum.expect("an interval knot has a force sum");
+        let sum = v3(x, sum_var);
+        let total: Vector3<f64> = forces.iter().flat_map(|cf| cf.3.iter()).sum();
+        let r = rows.block("force_sum", tag, Cone::Zero, 3, None);
+        for a in 0..3 {
+            rows.set(r + a, sum[a] - total[a] / FORCE_SCALE);
+            if jac.on() {
+                jac.put(r + a, sum_var + a, 1.0);
+                for (f, rot, _, _) in forces {
+                    for i in 0..4 {
+                        for b in 0..3 {
+                            jac.put(r + a, f + 3 * i + b, -rot[(a, b)]);
                         }
                     }
-                    row += 1;
                 }
             }
-            let patch = &l.patches[st.landing_patch];
-            let r = rows.block(
-                "landing_on_patch",
-                &tag,
-                Cone::Nonnegative,
-                16,
-                Some(MARGIN_LENGTH),
-            );
-            let offs = patch.foot_corner_offsets();
-            let hs = patch.edge_halfspaces();
-            for (ci, o) in offs.iter().enumerate() {
-                for (e, (a, b)) in hs.iter().enumerate() {
-                    let row = r + 4 * ci + e;
-                    rows.set(row, b - a.dot(&(pw + o)));
+        }
+    }
+
+    /// Explicit Euler over interval k: c_{k+1} = c_k + h ċ_k; ċ_{k+1} = ċ_k + h (ΣF/m − g);
+    /// L_{k+1} = L_k + h L̇_k, with h the phase duration over the knots per phase.
+    fn dynamics_rows(
+        &self,
+        rows: &mut Rows<'_>,
+        jac: &mut Jac<'_>,
+        x: &[f64],
+        k: usize,
+        kn: &Knot,
+        next: &Knot,
+        tag: &str,
+    ) {
+        let l = &self.layout;
+        let dj = l.duration(l.phase_of_interval(k));
+        let h = x[dj] / KNOTS_PER_PHASE as f64;
+        let sum_var = kn.force_sum.expect("an interval knot has a force sum");
+        let rate_var = kn
+            .ang_mom_rate
+            .expect("an interval knot has an angular momentum rate");
+        let acc = v3(x, sum_var) * (FORCE_SCALE / MASS) - Vector3::new(0.0, 0.0, GRAVITY);
+        let step = EulerStep { h, duration: dj, x };
+        let families = [
+            (
+                "dynamics_com",
+                (next.com, kn.com),
+                (kn.com_vel, 1.0),
+                v3(x, kn.com_vel),
+            ),
+            (
+                "dynamics_com_vel",
+                (next.com_vel, kn.com_vel),
+                (sum_var, FORCE_SCALE / MASS),
+                acc,
+            ),
+            (
+                "dynamics_ang_mom",
+                (next.ang_mom, kn.ang_mom),
+                (rate_var, 1.0),
+                v3(x, rate_var),
+            ),
+        ];
+        for (name, states, rate, value) in families {
+            step.block(rows, jac, name, tag, states, rate, &value);
+        }
+    }
+
+    /// L̇_k = Σ P_i × F_i − c_k × ΣF over the corners of the contacts at knot `kn`.
+    fn ang_mom_rate_rows(
+        &self,
+        rows: &mut Rows<'_>,
+        jac: &mut Jac<'_>,
+        x: &[f64],
+        kn: &Knot,
+        forces: &[ContactForces],
+        tag: &str,
+    ) {
+        let l = &self.layout;
+        let c = v3(x, kn.com);
+        let sum_var = kn.force_sum.expect("an interval knot has a force sum");
+        let rate_var = kn
+            .ang_mom_rate
+            .expect("an interval knot has an angular momentum rate");
+        let rate = v3(x, rate_var);
+        let r = rows.block("ang_mom_rate", tag, Cone::Zero, 3, None);
+        let sum_w = v3(x, sum_var) * FORCE_SCALE;
+        let mut moment = -c.cross(&sum_w);
+        for (_, _, pts, fw) in forces {
+            for i in 0..4 {
+                moment += pts[i].cross(&fw[i]);
+            }
+        }
+        for a in 0..3 {
+            rows.set(r + a, rate[a] - moment[a]);
+        }
+        if !jac.on() {
+            return;
+        }
+        let dc = -skew(&sum_w); // ∂(c × S)/∂c
+        let ds = skew(&c) * FORCE_SCALE; // ∂(c × S)/∂S_var
+        for a in 0..3 {
+            jac.put(r + a, rate_var + a, 1.0);
+            for b in 0..3 {
+                jac.put(r + a, kn.com + b, dc[(a, b)]);
+                jac.put(r + a, sum_var + b, ds[(a, b)]);
+            }
+        }
+        for (ct, (f, rot, pts, fw)) in kn.contacts.iter().zip(forces.iter()) {
+            for i in 0..4 {
+                let m = -skew(&pts[i]) * rot * FORCE_SCALE;
+                for a in 0..3 {
+                    for b in 0..3 {
+                        jac.put(r + a, f + 3 * i + b, m[(a, b)]);
+                    }
+                }
+            }
+            if let FootPos::Landing(j) = ct.pos {
+                let m = skew(&fw.iter().sum());
+                for a in 0..3 {
+                    for b in 0..3 {
+                        jac.put(r + a, l.landing(j) + b, m[(a, b)]);
+                    }
+                }
+            }
+        }
+    }
+
+    /// Friction of each corner force of one contact (first force variable `f`), in the patch
+    /// frame: the pyramid |f_t|, |f_b| ≤ μ f_n (outer or inscribed) or the cone ‖(f_t, f_b)‖ ≤ μ f_n.
+    fn friction_rows(
+        &self,
+        rows: &mut Rows<'_>,
+        jac: &mut Jac<'_>,
+        x: &[f64],
+        ct: &Contact,
+        f: usize,
+        tag: &str,
+    ) {
+        let foot = ct.foot.name();
+        let Some(mu) = self.friction.pyramid_mu(self.mu) else {
+            for i in 0..4 {
+                let o = f + 3 * i;
+                let r = rows.block(
+                    &format!("friction_cone_{foot}"),
+                    &format!("{tag}c{i}"),
+                    Cone::SecondOrder,
+                    3,
+                    None,
+                );
+                rows.set(r, self.mu * x[o + 2] * FORCE_SCALE);
+                rows.set(r + 1, x[o] * FORCE_SCALE);
+                rows.set(r + 2, x[o + 1] * FORCE_SCALE);
+                jac.put(r, o + 2, self.mu * FORCE_SCALE);
+                jac.put(r + 1, o, FORCE_SCALE);
+                jac.put(r + 2, o + 1, FORCE_SCALE);
+            }
+            return;
+        };
+        let r = rows.block(
+            &format!("friction_{foot}"),
+            tag,
+            Cone::Nonnegative,
+            16,
+            self.friction_margin,
+        );
+        let coef = [(-1.0, 0.0), (1.0, 0.0), (0.0, -1.0), (0.0, 1.0)];
+        for i in 0..4 {
+            let o = f + 3 * i;
+            let (ft, fb, fn_) = (x[o], x[o + 1], x[o + 2]);
+            let vals = [mu * fn_ - ft, mu * fn_ + ft, mu * fn_ - fb, mu * fn_ + fb];
+            for q in 0..4 {
+                let row = r + 4 * i + q;
+                rows.set(row, vals[q] * FORCE_SCALE);
+                if coef[q].0 != 0.0 {
+                    jac.put(row, o, coef[q].0 * FORCE_SCALE);
+                }
+                if coef[q].1 != 0.0 {
+                    jac.put(row, o + 1, coef[q].1 * FORCE_SCALE);
+                }
+                jac.put(row, o + 2, mu * FORCE_SCALE);
+            }
+        }
+    }
+
+    /// |F_a| ≤ FORCE_MAX for every world component of every corner force of one contact.
+    fn force_bound_rows(
+        rows: &mut Rows<'_>,
+        jac: &mut Jac<'_>,
+        ct: &Contact,
+        (f, rot, _, fw): &ContactForces,
+        tag: &str,
+    ) {
+        let r = rows.block(
+            &format!("force_bounds_{}", ct.foot.name()),
+            tag,
+            Cone::Nonnegative,
+            24,
+            Some(MARGIN_FORCE),
+        );
+        for i in 0..4 {
+            for a in 0..3 {
+                let row = r + 6 * i + 2 * a;
+                rows.set(row, FORCE_MAX - fw[i][a]);
+                rows.set(row + 1, FORCE_MAX + fw[i][a]);
+                for b in 0..3 {
+                    let dv = rot[(a, b)] * FORCE_SCALE;
+                    jac.put(row, f + 3 * i + b, -dv);
+                    jac.put(row + 1, f + 3 * i + b, dv);
+                }
+            }
+        }
+    }
+
+    /// LG-RHP's terminal viability: the CoM one interval of the next cycle ahead, c_N + τ ċ_N,
+    /// also satisfies the kinematic and height rows of the feet in contact (the next cycle's first
+    /// knots are c_N + h ċ_N with h ≤ τ, fixed by the state alone).
+    fn terminal_viability_rows(&self, rows: &mut Rows<'_>, jac: &mut Jac<'_>, x: &[f64]) {
+        let lo = self.spec.local_objective.as_ref();
+        let Some(tau) = lo.and_then(|lo| lo.terminal_viability) else {
+            return;
+        };
+        let l = &self.layout;
+        let nk = l.num_knots();
+        let kn = &l.knots[nk - 1];
+        let tag = format!("k{}", nk - 1);
+        for ct in &kn.contacts {
+            let names = match ct.foot {
+                Foot::Left => ("terminal_kinematics_left", "terminal_height_left"),
+                Foot::Right => ("terminal_kinematics_right", "terminal_height_right"),
+            };
+            self.com_contact_rows(rows, jac, x, kn, ct, names, &tag, tau);
+        }
+    }
+
+    /// Step i: reachability between the feet (each in the other's frame), the landing foot's
+    /// corners inside its patch and its sole on the patch plane.
+    fn step_rows(&self, rows: &mut Rows<'_>, jac: &mut Jac<'_>, x: &[f64], i: usize) {
+        let l = &self.layout;
+        let kin = KinematicModel::talos();
+        let st = &l.steps[i];
+        let tag = format!("s{i}");
+        let pw = l.foot_position(FootPos::Landing(i), x);
+        let ps = l.foot_position(st.stance, x);
+        let rs = l.patches[st.stance_patch].rotation();
+        let rw = l.patches[st.landing_patch].rotation();
+        let (w, s) = (st.swing, st.swing.other());
+        let r = rows.block(
+            "relative_foot",
+            &tag,
+            Cone::Nonnegative,
+            88,
+            Some(MARGIN_LENGTH),
+        );
+        // swing foot in the stance foot's frame, then stance foot in the landed foot's frame
+        let dirs = [
+            (kin.foot_polytope(w, s), rs, pw - ps, 1.0),
+            (kin.foot_polytope(s, w), rw, ps - pw, -1.0),
+        ];
+        let mut row = r;
+        for (poly, rot, rel_w, sign) in dirs.iter() {
+            let rel = rot.transpose() * rel_w;
+            for (a, b) in poly.a.iter().zip(poly.b.iter()) {
+                let av = Vector3::new(a[0], a[1], a[2]);
+                rows.set(row, b - av.dot(&rel));
+                if jac.on() {
+                    let g = rot * av * *sign; // ∂(a·Rᵀ(±(p_w − p_s)))/∂p_w
                     for d in 0..3 {
-                        jac.put(row, l.landing(i) + d, -a[d]);
+                        jac.put(row, l.landing(i) + d, -g[d]);
+                    }
+                    if let FootPos::Landing(j) = st.stance {
+                        for d in 0..3 {
+                            jac.put(row, l.landing(j) + d, g[d]);
+                        }
                     }
                 }
-            }
-            let r = rows.block("landing_plane", &tag, Cone::Zero, 1, None);
-            let nrm = patch.normal();
-            rows.set(r, nrm.dot(&pw) - patch.plane_offset());
-            for d in 0..3 {
-                jac.put(r, l.landing(i) + d, nrm[d]);
+                row += 1;
             }
         }
-        // level-1 cycle duration Ts3 ≤ 3.3 s; level-2 total time bound
+        let patch = &l.patches[st.landing_patch];
+        let r = rows.block(
+            "landing_on_patch",
+            &tag,
+            Cone::Nonnegative,
+            16,
+            Some(MARGIN_LENGTH),
+        );
+        let offs = patch.foot_corner_offsets();
+        let hs = patch.edge_halfspaces();
+        for (ci, o) in offs.iter().enumerate() {
+            for (e, (a, b)) in hs.iter().enumerate() {
+                let row = r + 4 * ci + e;
+                rows.set(row, b - a.dot(&(pw + o)));
+                for d in 0..3 {
+                    jac.put(row, l.landing(i) + d, -a[d]);
+                }
+            }
+        }
+        let r = rows.block("landing_plane", &tag, Cone::Zero, 1, None);
+        let nrm = patch.normal();
+        rows.set(r, nrm.dot(&pw) - patch.plane_offset());
+        for d in 0..3 {
+            jac.put(r, l.landing(i) + d, nrm[d]);
+        }
+    }
+
+    /// The level-1 cycle duration Ts3 ≤ 3.3 s and the level-2 total time bound.
+    fn duration_rows(&self, rows: &mut Rows<'_>, jac: &mut Jac<'_>, x: &[f64]) {
+        let l = &self.layout;
         let r = rows.block(
             "cycle_duration",
             "s0",
@@ -754,7 +834,6 @@ impl CycleNlp {
                 jac.put(r, l.duration(j), -1.0);
             }
         }
-        rows.next
     }
 
     /// Objective terms and (optionally) the gradient.

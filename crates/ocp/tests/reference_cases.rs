@@ -2,9 +2,10 @@
 //! options against the IPOPT objectives, the exact friction cone against the pyramid, and a warm
 //! start from a solved plan after a small change of the initial state.
 //!
-//! Every solve is checked by the project's own checker (`lgrhp_ocp::check`) at 1e-6. The solves
-//! run one at a time (see [`serial`]): the realtime preset has a wall-clock limit, and parallel
-//! test threads would compete for the same cores.
+//! Every solve is checked by the project's own checker (`lgrhp_ocp::check`) at 1e-6. The
+//! realtime preset's 10 s wall-clock limit is lifted ([`UNTIMED_S`]): these tests are about
+//! iterations and plans, and a loaded machine must not fail them. The solves run one at a time
+//! (see [`serial`]) so that the printed times mean something.
 
 use std::path::{Path, PathBuf};
 use std::sync::{Mutex, MutexGuard};
@@ -19,6 +20,9 @@ const CHECK_TOL: f64 = 1e-6;
 const OBJECTIVE_REL_TOL: f64 = 1e-9;
 /// How much the cone objective may exceed the pyramid one (relative): "a few per cent".
 const CONE_MAX_EXCESS: f64 = 0.03;
+
+/// The wall-clock limit of every solve here: none in practice.
+const UNTIMED_S: f64 = 3600.0;
 
 /// Held while solving, so that solves do not run concurrently.
 fn serial() -> MutexGuard<'static, ()> {
@@ -84,8 +88,10 @@ fn solve(p: &CycleProblemJson, friction: FrictionModel) -> CycleSolution {
 
 /// One solve with the given options, serialised (see [`serial`]), with a one-line summary.
 fn solve_with(p: &CycleProblemJson, opts: &SolveOptions, tag: &str) -> CycleSolution {
+    let mut opts = opts.clone();
+    opts.settings.time_limit_s = UNTIMED_S;
     let _guard = serial();
-    let sol = solve_problem(p, opts).expect("the problem is valid");
+    let sol = solve_problem(p, &opts).expect("the problem is valid");
     let r = &sol.result;
     println!(
         "{tag}: {} in {} iterations, {:.1} ms, objective {:.9}",

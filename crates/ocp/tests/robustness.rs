@@ -13,6 +13,7 @@
 //! too slow. `LGRHP_ROBUSTNESS_SEEDS` and `LGRHP_ROBUSTNESS_CYCLES` override the size of the run,
 //! `LGRHP_ROBUSTNESS_TIME_LIMIT` the solver's time limit (seconds). Failed problems are written to
 //! `target/robustness_failures/` for `lgrhp solve`.
+#![allow(clippy::too_many_lines)] // a sweep reads top to bottom
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;

@@ -59,131 +59,179 @@ pub fn training_curve_svg(curve: &[EpochLog], best_epoch: usize) -> String {
         y_lo -= 0.5;
         y_hi += 0.5;
     }
-    let x_lo = 1.0f64;
     let x_hi = curve.iter().map(|e| e.epoch).max().unwrap_or(1).max(2) as f64;
-    let plot_w = WIDTH - LEFT - RIGHT;
-    let plot_h = HEIGHT - TOP - BOTTOM;
-    let px = |epoch: f64| LEFT + (epoch - x_lo) / (x_hi - x_lo) * plot_w;
-    let py = |v: f64| TOP + (y_hi - v.log10()) / (y_hi - y_lo) * plot_h;
+    let ax = Axes {
+        x_lo: 1.0,
+        x_hi,
+        y_lo,
+        y_hi,
+        plot_w: WIDTH - LEFT - RIGHT,
+        plot_h: HEIGHT - TOP - BOTTOM,
+    };
+    ax.y_grid(&mut s);
+    ax.x_ticks(&mut s);
+    ax.frame(&mut s, best_epoch);
+    ax.curves(&mut s, curve);
+    legend(&mut s, &ax, best_epoch);
+    s.push_str("</svg>\n");
+    s
+}
 
-    // Grid and y ticks: decades, plus 2× and 5× when the range is short.
-    let few_decades = y_hi - y_lo <= 3.0;
-    let mut d = y_lo.floor() as i32;
-    while d as f64 <= y_hi {
-        for (mult, major) in [(1.0, true), (2.0, false), (5.0, false)] {
-            if !major && !few_decades {
-                continue;
-            }
-            let v = mult * 10f64.powi(d);
-            let lv = v.log10();
-            if lv < y_lo - 1e-9 || lv > y_hi + 1e-9 {
-                continue;
-            }
-            let y = py(v);
-            let (colour, dash) = if major {
-                ("#cccccc", "")
-            } else {
-                ("#eeeeee", r#" stroke-dasharray="3,3""#)
-            };
-            let _ = writeln!(
-                s,
-                r#"<line x1="{LEFT}" y1="{y:.2}" x2="{:.2}" y2="{y:.2}" stroke="{colour}"{dash}/>"#,
-                LEFT + plot_w
-            );
-            let label = if mult == 1.0 {
-                format!("1e{d}")
-            } else {
-                format!("{mult}e{d}")
-            };
-            let _ = writeln!(
-                s,
-                r#"<text x="{:.2}" y="{:.2}" text-anchor="end">{label}</text>"#,
-                LEFT - 6.0,
-                y + 4.0
-            );
-        }
-        d += 1;
+/// The plot area: epochs on x, log10 of the loss on y.
+struct Axes {
+    x_lo: f64,
+    x_hi: f64,
+    y_lo: f64,
+    y_hi: f64,
+    plot_w: f64,
+    plot_h: f64,
+}
+
+impl Axes {
+    fn px(&self, epoch: f64) -> f64 {
+        LEFT + (epoch - self.x_lo) / (self.x_hi - self.x_lo) * self.plot_w
     }
-    // X ticks at a "nice" step.
-    let span = x_hi - x_lo;
-    let raw = span / 8.0;
-    let mag = 10f64.powf(raw.log10().floor());
-    let step = [1.0, 2.0, 5.0, 10.0]
-        .into_iter()
-        .map(|m| m * mag)
-        .find(|&st| st >= raw)
-        .unwrap_or(10.0 * mag)
-        .max(1.0);
-    let mut t = (x_lo / step).ceil() * step;
-    if t > x_lo + 1e-9 {
-        tick_x(&mut s, px(x_lo), x_lo, plot_h);
+
+    fn py(&self, v: f64) -> f64 {
+        TOP + (self.y_hi - v.log10()) / (self.y_hi - self.y_lo) * self.plot_h
     }
-    while t <= x_hi + 1e-9 {
-        tick_x(&mut s, px(t), t, plot_h);
-        t += step;
-    }
-    // Axes and labels.
-    let _ = writeln!(
-        s,
-        r#"<rect x="{LEFT}" y="{TOP}" width="{plot_w}" height="{plot_h}" fill="none" stroke="black"/>"#
-    );
-    let _ = writeln!(
-        s,
-        r#"<text x="{:.2}" y="{:.2}" text-anchor="middle">epoch</text>"#,
-        LEFT + plot_w / 2.0,
-        HEIGHT - 14.0
-    );
-    let _ = writeln!(
-        s,
-        r#"<text x="18" y="{:.2}" text-anchor="middle" transform="rotate(-90 18 {:.2})">MSE (log scale)</text>"#,
-        TOP + plot_h / 2.0,
-        TOP + plot_h / 2.0
-    );
-    // Best epoch.
-    if best_epoch >= 1 && best_epoch as f64 <= x_hi {
-        let x = px(best_epoch as f64);
-        let _ = writeln!(
-            s,
-            r##"<line x1="{x:.2}" y1="{TOP}" x2="{x:.2}" y2="{:.2}" stroke="#2ca02c" stroke-dasharray="6,4"/>"##,
-            TOP + plot_h
-        );
-    }
-    // The two curves.
-    for (colour, pick) in [
-        (
-            TRAIN_COLOUR,
-            (|e: &EpochLog| e.train_loss) as fn(&EpochLog) -> f64,
-        ),
-        (VAL_COLOUR, |e: &EpochLog| e.val_loss),
-    ] {
-        let mut segment = Vec::new();
-        let mut segments = Vec::new();
-        for e in curve {
-            let v = pick(e);
-            if positive(v) {
-                segment.push(format!("{:.2},{:.2}", px(e.epoch as f64), py(v)));
-            } else if !segment.is_empty() {
-                segments.push(std::mem::take(&mut segment));
-            }
-        }
-        if !segment.is_empty() {
-            segments.push(segment);
-        }
-        for seg in segments {
-            if seg.len() == 1 {
-                let (x, y) = seg[0].split_once(',').unwrap_or(("0", "0"));
-                let _ = writeln!(s, r#"<circle cx="{x}" cy="{y}" r="2.5" fill="{colour}"/>"#);
-            } else {
+
+    /// Grid lines and y ticks: decades, plus 2× and 5× when the range is short.
+    fn y_grid(&self, s: &mut String) {
+        let (y_lo, y_hi, plot_w) = (self.y_lo, self.y_hi, self.plot_w);
+        let few_decades = y_hi - y_lo <= 3.0;
+        let mut d = y_lo.floor() as i32;
+        while d as f64 <= y_hi {
+            for (mult, major) in [(1.0, true), (2.0, false), (5.0, false)] {
+                if !major && !few_decades {
+                    continue;
+                }
+                let v = mult * 10f64.powi(d);
+                let lv = v.log10();
+                if lv < y_lo - 1e-9 || lv > y_hi + 1e-9 {
+                    continue;
+                }
+                let y = self.py(v);
+                let (colour, dash) = if major {
+                    ("#cccccc", "")
+                } else {
+                    ("#eeeeee", r#" stroke-dasharray="3,3""#)
+                };
                 let _ = writeln!(
                     s,
-                    r#"<polyline fill="none" stroke="{colour}" stroke-width="1.8" points="{}"/>"#,
-                    seg.join(" ")
+                    r#"<line x1="{LEFT}" y1="{y:.2}" x2="{:.2}" y2="{y:.2}" stroke="{colour}"{dash}/>"#,
+                    LEFT + plot_w
                 );
+                let label = if mult == 1.0 {
+                    format!("1e{d}")
+                } else {
+                    format!("{mult}e{d}")
+                };
+                let _ = writeln!(
+                    s,
+                    r#"<text x="{:.2}" y="{:.2}" text-anchor="end">{label}</text>"#,
+                    LEFT - 6.0,
+                    y + 4.0
+                );
+            }
+            d += 1;
+        }
+    }
+
+    /// X ticks at a "nice" step.
+    fn x_ticks(&self, s: &mut String) {
+        let (x_lo, x_hi, plot_h) = (self.x_lo, self.x_hi, self.plot_h);
+        let span = x_hi - x_lo;
+        let raw = span / 8.0;
+        let mag = 10f64.powf(raw.log10().floor());
+        let step = [1.0, 2.0, 5.0, 10.0]
+            .into_iter()
+            .map(|m| m * mag)
+            .find(|&st| st >= raw)
+            .unwrap_or(10.0 * mag)
+            .max(1.0);
+        let mut t = (x_lo / step).ceil() * step;
+        if t > x_lo + 1e-9 {
+            tick_x(s, self.px(x_lo), x_lo, plot_h);
+        }
+        while t <= x_hi + 1e-9 {
+            tick_x(s, self.px(t), t, plot_h);
+            t += step;
+        }
+    }
+
+    /// The frame, the axis labels and the best epoch's dashed line.
+    fn frame(&self, s: &mut String, best_epoch: usize) {
+        let (x_hi, plot_w, plot_h) = (self.x_hi, self.plot_w, self.plot_h);
+        let _ = writeln!(
+            s,
+            r#"<rect x="{LEFT}" y="{TOP}" width="{plot_w}" height="{plot_h}" fill="none" stroke="black"/>"#
+        );
+        let _ = writeln!(
+            s,
+            r#"<text x="{:.2}" y="{:.2}" text-anchor="middle">epoch</text>"#,
+            LEFT + plot_w / 2.0,
+            HEIGHT - 14.0
+        );
+        let _ = writeln!(
+            s,
+            r#"<text x="18" y="{:.2}" text-anchor="middle" transform="rotate(-90 18 {:.2})">MSE (log scale)</text>"#,
+            TOP + plot_h / 2.0,
+            TOP + plot_h / 2.0
+        );
+        // Best epoch.
+        if best_epoch >= 1 && best_epoch as f64 <= x_hi {
+            let x = self.px(best_epoch as f64);
+            let _ = writeln!(
+                s,
+                r##"<line x1="{x:.2}" y1="{TOP}" x2="{x:.2}" y2="{:.2}" stroke="#2ca02c" stroke-dasharray="6,4"/>"##,
+                TOP + plot_h
+            );
+        }
+    }
+
+    /// The training and validation curves; values that are not positive and finite break them.
+    fn curves(&self, s: &mut String, curve: &[EpochLog]) {
+        let positive = |v: f64| v.is_finite() && v > 0.0;
+        for (colour, pick) in [
+            (
+                TRAIN_COLOUR,
+                (|e: &EpochLog| e.train_loss) as fn(&EpochLog) -> f64,
+            ),
+            (VAL_COLOUR, |e: &EpochLog| e.val_loss),
+        ] {
+            let mut segment = Vec::new();
+            let mut segments = Vec::new();
+            for e in curve {
+                let v = pick(e);
+                if positive(v) {
+                    segment.push(format!("{:.2},{:.2}", self.px(e.epoch as f64), self.py(v)));
+                } else if !segment.is_empty() {
+                    segments.push(std::mem::take(&mut segment));
+                }
+            }
+            if !segment.is_empty() {
+                segments.push(segment);
+            }
+            for seg in segments {
+                if seg.len() == 1 {
+                    let (x, y) = seg[0].split_once(',').unwrap_or(("0", "0"));
+                    let _ = writeln!(s, r#"<circle cx="{x}" cy="{y}" r="2.5" fill="{colour}"/>"#);
+                } else {
+                    let _ = writeln!(
+                        s,
+                        r#"<polyline fill="none" stroke="{colour}" stroke-width="1.8" points="{}"/>"#,
+                        seg.join(" ")
+                    );
+                }
             }
         }
     }
-    // Legend.
-    let lx = LEFT + plot_w - 170.0;
+}
+
+/// The legend box at the top right.
+fn legend(s: &mut String, ax: &Axes, best_epoch: usize) {
+    let lx = LEFT + ax.plot_w - 170.0;
     let ly = TOP + 10.0;
     let _ = writeln!(
         s,
@@ -219,8 +267,6 @@ pub fn training_curve_svg(curve: &[EpochLog], best_epoch: usize) -> String {
             y + 4.0
         );
     }
-    s.push_str("</svg>\n");
-    s
 }
 
 fn tick_x(s: &mut String, x: f64, epoch: f64, plot_h: f64) {

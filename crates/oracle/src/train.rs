@@ -447,41 +447,7 @@ pub fn train(
     let config = ModelConfig::new(cfg);
     let widths = config.widths();
 
-    // The layers, through a VarMap, then our own seeded Glorot weights and zero biases.
-    let mut varmap = VarMap::new();
-    let vb = VarBuilder::from_varmap(&varmap, DType::F32, &device);
-    let mut layers = Vec::with_capacity(widths.len() - 1);
-    let mut init_rng = ChaCha8Rng::seed_from_u64(cfg.seed);
-    init_rng.set_stream(STREAM_INIT);
-    for l in 0..widths.len() - 1 {
-        let (i, o) = (widths[l], widths[l + 1]);
-        let name = format!("layers.{l}");
-        layers.push(candle_nn::linear(i, o, vb.pp(&name))?);
-        let w = Tensor::from_vec(glorot(&mut init_rng, i, o), (o, i), &device)?;
-        varmap.set_one(format!("{name}.weight"), &w)?;
-        varmap.set_one(
-            format!("{name}.bias"),
-            Tensor::zeros(o, DType::F32, &device)?,
-        )?;
-    }
-    // Adam is AdamW without weight decay; Keras' epsilon.
-    let params = ParamsAdamW {
-        lr: cfg.learning_rate,
-        beta1: 0.9,
-        beta2: 0.999,
-        eps: 1e-7,
-        weight_decay: 0.0,
-    };
-    // The VarMap's order is a HashMap's; sort by name so that nothing depends on it.
-    let mut named: Vec<(String, candle_core::Var)> = varmap
-        .data()
-        .lock()
-        .map_err(|_| OracleError::InvalidData("candle VarMap lock poisoned".into()))?
-        .iter()
-        .map(|(k, v)| (k.clone(), v.clone()))
-        .collect();
-    named.sort_by(|a, b| a.0.cmp(&b.0));
-    let mut opt = candle_nn::AdamW::new(named.into_iter().map(|(_, v)| v).collect(), params)?;
+    let (layers, mut opt) = build_model(&widths, cfg, &device)?;
 
     // Per-output weights that turn a standardised squared error into original units.
     let std2: Vec<f32> = norm.output_std.iter().map(|s| (s * s) as f32).collect();
@@ -501,45 +467,21 @@ pub fn train(
     let mut best: Option<(usize, f64, LayerWeights, f64)> = None;
     for epoch in 1..=cfg.max_epochs {
         order.shuffle(&mut shuffle_rng);
-        let mut sum = 0.0f64;
-        let mut nll_sum = 0.0f64;
-        for batch in order.chunks(cfg.batch_size) {
-            xb.clear();
-            yb.clear();
-            for &r in batch {
-                xb.extend_from_slice(&train_set.x[r * INPUT_DIM..(r + 1) * INPUT_DIM]);
-                yb.extend_from_slice(&train_set.y[r * OUTPUT_DIM..(r + 1) * OUTPUT_DIM]);
-            }
-            let m = batch.len();
-            let x = Tensor::from_slice(&xb, (m, INPUT_DIM), &device)?;
-            let y = Tensor::from_slice(&yb, (m, OUTPUT_DIM), &device)?;
-            let pred = forward(&layers, &x)?;
-            if k == 0 {
-                let sq = (pred - y)?.sqr()?;
-                let loss = sq.mean_all()?;
-                opt.backward_step(&loss)?;
-                let reported = if cfg.standardise {
-                    sq.broadcast_mul(&std2)?.mean_all()?
-                } else {
-                    loss
-                };
-                sum += reported.to_scalar::<f32>()? as f64 * m as f64;
-            } else {
-                let loss = mixture_nll(&pred, &y, k, cfg.mixture_sigma)?;
-                opt.backward_step(&loss)?;
-                nll_sum += loss.to_scalar::<f32>()? as f64 * m as f64;
-                let raw: Vec<f32> = batch
-                    .iter()
-                    .flat_map(|&r| {
-                        train_raw[r * OUTPUT_DIM..(r + 1) * OUTPUT_DIM]
-                            .iter()
-                            .copied()
-                    })
-                    .collect();
-                let net = pred.flatten_all()?.to_vec1::<f32>()?;
-                sum += squared_error_sum(&net, &raw, k, &norm) / OUTPUT_DIM as f64;
-            }
-        }
+        let (sum, nll_sum) = train_epoch(
+            &order,
+            &mut Batch {
+                layers: &layers,
+                opt: &mut opt,
+                set: &train_set,
+                raw: &train_raw,
+                norm: &norm,
+                std2: &std2,
+                device: &device,
+                xb: &mut xb,
+                yb: &mut yb,
+            },
+            cfg,
+        )?;
         let train_loss = sum / n_train as f64;
         let train_nll = (k > 0).then(|| nll_sum / n_train as f64);
         if !train_loss.is_finite() {
@@ -599,4 +541,117 @@ pub fn train(
         val_groups: split.val_groups,
     };
     Ok((oracle, report))
+}
+
+/// The layers (our own seeded Glorot weights, zero biases) and their Adam optimiser.
+fn build_model(
+    widths: &[usize],
+    cfg: &TrainConfig,
+    device: &Device,
+) -> Result<(Vec<Linear>, candle_nn::AdamW), OracleError> {
+    // The layers, through a VarMap, then our own seeded Glorot weights and zero biases.
+    let mut varmap = VarMap::new();
+    let vb = VarBuilder::from_varmap(&varmap, DType::F32, device);
+    let mut layers = Vec::with_capacity(widths.len() - 1);
+    let mut init_rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+    init_rng.set_stream(STREAM_INIT);
+    for l in 0..widths.len() - 1 {
+        let (i, o) = (widths[l], widths[l + 1]);
+        let name = format!("layers.{l}");
+        layers.push(candle_nn::linear(i, o, vb.pp(&name))?);
+        let w = Tensor::from_vec(glorot(&mut init_rng, i, o), (o, i), device)?;
+        varmap.set_one(format!("{name}.weight"), &w)?;
+        varmap.set_one(
+            format!("{name}.bias"),
+            Tensor::zeros(o, DType::F32, device)?,
+        )?;
+    }
+    // Adam is AdamW without weight decay; Keras' epsilon.
+    let params = ParamsAdamW {
+        lr: cfg.learning_rate,
+        beta1: 0.9,
+        beta2: 0.999,
+        eps: 1e-7,
+        weight_decay: 0.0,
+    };
+    // The VarMap's order is a HashMap's; sort by name so that nothing depends on it.
+    let mut named: Vec<(String, candle_core::Var)> = varmap
+        .data()
+        .lock()
+        .map_err(|_| OracleError::InvalidData("candle VarMap lock poisoned".into()))?
+        .iter()
+        .map(|(k, v)| (k.clone(), v.clone()))
+        .collect();
+    named.sort_by(|a, b| a.0.cmp(&b.0));
+    let opt = candle_nn::AdamW::new(named.into_iter().map(|(_, v)| v).collect(), params)?;
+    Ok((layers, opt))
+}
+
+/// What one epoch's batches read and update.
+struct Batch<'a> {
+    layers: &'a [Linear],
+    opt: &'a mut candle_nn::AdamW,
+    set: &'a Prepared,
+    /// the training rows' original targets (a mixture head reports the MSE of its mode)
+    raw: &'a [f32],
+    norm: &'a Normalisation,
+    /// per-output weights that turn a standardised squared error into original units
+    std2: &'a Tensor,
+    device: &'a Device,
+    xb: &'a mut Vec<f32>,
+    yb: &'a mut Vec<f32>,
+}
+
+/// One pass over the training rows in `order`, a step per batch; the sums over rows of the
+/// reported squared error and of the mixture's negative log-likelihood.
+fn train_epoch(
+    order: &[usize],
+    b: &mut Batch<'_>,
+    cfg: &TrainConfig,
+) -> Result<(f64, f64), OracleError> {
+    let k = cfg.mixture_components;
+    let (train_set, train_raw, norm, std2, device) = (b.set, b.raw, b.norm, b.std2, b.device);
+    let (xb, yb) = (&mut *b.xb, &mut *b.yb);
+    let layers = b.layers;
+    let opt = &mut *b.opt;
+    let mut sum = 0.0f64;
+    let mut nll_sum = 0.0f64;
+    for batch in order.chunks(cfg.batch_size) {
+        xb.clear();
+        yb.clear();
+        for &r in batch {
+            xb.extend_from_slice(&train_set.x[r * INPUT_DIM..(r + 1) * INPUT_DIM]);
+            yb.extend_from_slice(&train_set.y[r * OUTPUT_DIM..(r + 1) * OUTPUT_DIM]);
+        }
+        let m = batch.len();
+        let x = Tensor::from_slice(xb, (m, INPUT_DIM), device)?;
+        let y = Tensor::from_slice(yb, (m, OUTPUT_DIM), device)?;
+        let pred = forward(layers, &x)?;
+        if k == 0 {
+            let sq = (pred - y)?.sqr()?;
+            let loss = sq.mean_all()?;
+            opt.backward_step(&loss)?;
+            let reported = if cfg.standardise {
+                sq.broadcast_mul(std2)?.mean_all()?
+            } else {
+                loss
+            };
+            sum += reported.to_scalar::<f32>()? as f64 * m as f64;
+        } else {
+            let loss = mixture_nll(&pred, &y, k, cfg.mixture_sigma)?;
+            opt.backward_step(&loss)?;
+            nll_sum += loss.to_scalar::<f32>()? as f64 * m as f64;
+            let raw: Vec<f32> = batch
+                .iter()
+                .flat_map(|&r| {
+                    train_raw[r * OUTPUT_DIM..(r + 1) * OUTPUT_DIM]
+                        .iter()
+                        .copied()
+                })
+                .collect();
+            let net = pred.flatten_all()?.to_vec1::<f32>()?;
+            sum += squared_error_sum(&net, &raw, k, norm) / OUTPUT_DIM as f64;
+        }
+    }
+    Ok((sum, nll_sum))
 }

@@ -96,7 +96,24 @@ impl EpisodeSpec {
     /// The terrain and the configuration, checked against the server's limits; each problem a
     /// 400 (404 for an unknown terrain id) naming the field.
     pub fn prepare(&self, s: &AppState) -> Result<Prepared, ApiError> {
-        let (terrain_id, file) = match (&self.terrain_id, &self.terrain) {
+        let (terrain_id, file) = self.terrain(s)?;
+        validate_terrain(s, &file).map_err(|e| ApiError::bad_request(format!("terrain: {e}")))?;
+        let (method, oracle) = self.method(s)?;
+        let config = self.config(s, method)?;
+        let episode = Episode::with_oracle(file.clone(), config.clone(), oracle.clone())
+            .map_err(|e| ApiError::bad_request(e.to_string()))?;
+        Ok(Prepared {
+            terrain_id,
+            file,
+            config,
+            oracle,
+            episode,
+        })
+    }
+
+    /// The saved terrain named by `terrain_id`, or the terrain file given inline.
+    fn terrain(&self, s: &AppState) -> Result<(Option<i64>, TerrainFile), ApiError> {
+        Ok(match (&self.terrain_id, &self.terrain) {
             (Some(_), Some(_)) => {
                 return Err(ApiError::bad_request(
                     "give either terrain_id or terrain, not both",
@@ -118,9 +135,12 @@ impl EpisodeSpec {
                 crate::validate::terrain_fields(v).map_err(|e| e.prefixed("terrain"))?;
                 (None, f)
             }
-        };
-        validate_terrain(s, &file).map_err(|e| ApiError::bad_request(format!("terrain: {e}")))?;
-        let (method, oracle) = match &self.method {
+        })
+    }
+
+    /// The method and, for LG-RHP, its oracle.
+    fn method(&self, s: &AppState) -> Result<(Method, Option<Arc<dyn Predictor>>), ApiError> {
+        Ok(match &self.method {
             Some(MethodField::Full(Method::LgRhp { oracle, slack })) => (
                 Method::LgRhp {
                     oracle: oracle.clone(),
@@ -157,7 +177,11 @@ impl EpisodeSpec {
                     "method: unknown method `{n}` (long or lg-rhp)"
                 )))
             }
-        };
+        })
+    }
+
+    /// The episode's configuration, every field checked against the server's limits.
+    fn config(&self, s: &AppState, method: Method) -> Result<EpisodeConfig, ApiError> {
         // the server's limits, named in the messages (the planner's own are wider)
         let max_n = s.limits.max_lookahead;
         let n = method.lookahead();
@@ -247,15 +271,7 @@ impl EpisodeSpec {
             rescue: self.rescue,
         }
         .apply(&mut config);
-        let episode = Episode::with_oracle(file.clone(), config.clone(), oracle.clone())
-            .map_err(|e| ApiError::bad_request(e.to_string()))?;
-        Ok(Prepared {
-            terrain_id,
-            file,
-            config,
-            oracle,
-            episode,
-        })
+        Ok(config)
     }
 }
 

@@ -2,6 +2,7 @@
 //! watch, edits, a step with its plan, a run, stop, errors; every message checked against the
 //! protocol's JSON Schema and its `seq` numbers checked for gaps. And the protocol over channels,
 //! no socket.
+#![allow(clippy::too_many_lines)] // a session reads top to bottom
 
 mod common;
 

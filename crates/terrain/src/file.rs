@@ -236,6 +236,14 @@ pub fn kind_of(v: &Value) -> &'static str {
 /// Walks the JSON value along the structure of [`TerrainFile`] and names the first field that serde
 /// could not read (missing, or of the wrong type).
 fn find_shape_error(v: &Value) -> Option<TerrainFileError> {
+    shape::walk(v).err()
+}
+
+/// The walk of [`find_shape_error`], one function per object of the file.
+mod shape {
+    use super::{kind_of, TerrainFileError};
+    use serde_json::Value;
+
     fn obj<'a>(
         v: &'a Value,
         path: &str,
@@ -321,7 +329,8 @@ fn find_shape_error(v: &Value) -> Option<TerrainFileError> {
             ))
         }
     }
-    fn walk(v: &Value) -> Result<(), TerrainFileError> {
+
+    pub(super) fn walk(v: &Value) -> Result<(), TerrainFileError> {
         let top = obj(v, "")?;
         string(
             field(top, "", "name", true)?.unwrap_or(&Value::Null),
@@ -330,10 +339,32 @@ fn find_shape_error(v: &Value) -> Option<TerrainFileError> {
         if let Some(d) = field(top, "", "description", false)? {
             string(d, "description")?;
         }
-        let start = obj(
-            field(top, "", "start", true)?.unwrap_or(&Value::Null),
-            "start",
+        walk_start(field(top, "", "start", true)?.unwrap_or(&Value::Null))?;
+        let patches = field(top, "", "patches", true)?.unwrap_or(&Value::Null);
+        let list = patches.as_array().ok_or_else(|| {
+            TerrainFileError::new(
+                "patches",
+                format!("must be an array of patches, got {}", kind_of(patches)),
+            )
+        })?;
+        for (k, p) in list.iter().enumerate() {
+            patch(p, &format!("patches[{k}]"))?;
+        }
+        numbers(
+            field(top, "", "goal", true)?.unwrap_or(&Value::Null),
+            "goal",
         )?;
+        if let Some(g) = field(top, "", "generator", false)? {
+            walk_generator(g)?;
+        }
+        if let Some(t) = field(top, "", "tilts", false)? {
+            walk_tilts(t)?;
+        }
+        Ok(())
+    }
+
+    fn walk_start(v: &Value) -> Result<(), TerrainFileError> {
+        let start = obj(v, "start")?;
         for key in ["left_patch", "right_patch"] {
             let p = field(start, "start", key, true)?.unwrap_or(&Value::Null);
             patch(p, &join("start", key))?;
@@ -354,62 +385,48 @@ fn find_shape_error(v: &Value) -> Option<TerrainFileError> {
         string(
             field(start, "start", "swing", true)?.unwrap_or(&Value::Null),
             "start.swing",
+        )
+    }
+
+    fn walk_generator(v: &Value) -> Result<(), TerrainFileError> {
+        let g = obj(v, "generator")?;
+        string(
+            field(g, "generator", "kind", true)?.unwrap_or(&Value::Null),
+            "generator.kind",
         )?;
-        let patches = field(top, "", "patches", true)?.unwrap_or(&Value::Null);
-        let list = patches.as_array().ok_or_else(|| {
-            TerrainFileError::new(
-                "patches",
-                format!("must be an array of patches, got {}", kind_of(patches)),
-            )
+        for key in ["seed", "steps"] {
+            unsigned(
+                field(g, "generator", key, true)?.unwrap_or(&Value::Null),
+                &join("generator", key),
+            )?;
+        }
+        if let Some(d) = field(g, "generator", "slope_draw", false)? {
+            unsigned(d, "generator.slope_draw")?;
+        }
+        Ok(())
+    }
+
+    fn walk_tilts(v: &Value) -> Result<(), TerrainFileError> {
+        let list = v.as_array().ok_or_else(|| {
+            TerrainFileError::new("tilts", format!("must be an array, got {}", kind_of(v)))
         })?;
-        for (k, p) in list.iter().enumerate() {
-            patch(p, &format!("patches[{k}]"))?;
-        }
-        numbers(
-            field(top, "", "goal", true)?.unwrap_or(&Value::Null),
-            "goal",
-        )?;
-        if let Some(g) = field(top, "", "generator", false)? {
-            let g = obj(g, "generator")?;
+        for (k, t) in list.iter().enumerate() {
+            let path = format!("tilts[{k}]");
+            let t = obj(t, &path)?;
             string(
-                field(g, "generator", "kind", true)?.unwrap_or(&Value::Null),
-                "generator.kind",
+                field(t, &path, "kind", true)?.unwrap_or(&Value::Null),
+                &join(&path, "kind"),
             )?;
-            unsigned(
-                field(g, "generator", "seed", true)?.unwrap_or(&Value::Null),
-                "generator.seed",
-            )?;
-            unsigned(
-                field(g, "generator", "steps", true)?.unwrap_or(&Value::Null),
-                "generator.steps",
-            )?;
-            if let Some(d) = field(g, "generator", "slope_draw", false)? {
-                unsigned(d, "generator.slope_draw")?;
-            }
-        }
-        if let Some(t) = field(top, "", "tilts", false)? {
-            let list = t.as_array().ok_or_else(|| {
-                TerrainFileError::new("tilts", format!("must be an array, got {}", kind_of(t)))
-            })?;
-            for (k, t) in list.iter().enumerate() {
-                let path = format!("tilts[{k}]");
-                let t = obj(t, &path)?;
-                string(
-                    field(t, &path, "kind", true)?.unwrap_or(&Value::Null),
-                    &join(&path, "kind"),
-                )?;
-                let a = field(t, &path, "angle", true)?.unwrap_or(&Value::Null);
-                if !a.is_number() {
-                    return Err(TerrainFileError::new(
-                        join(&path, "angle"),
-                        format!("must be a number, got {}", kind_of(a)),
-                    ));
-                }
+            let a = field(t, &path, "angle", true)?.unwrap_or(&Value::Null);
+            if !a.is_number() {
+                return Err(TerrainFileError::new(
+                    join(&path, "angle"),
+                    format!("must be a number, got {}", kind_of(a)),
+                ));
             }
         }
         Ok(())
     }
-    walk(v).err()
 }
 
 /// `x` as a 3-vector, or an error naming `field`.
