@@ -225,10 +225,7 @@ fn ground_truth(args: &[String]) -> Result<bool, String> {
         ("all", BenchSummary::of(&cycles)),
     ];
     print_table(&rows);
-    let unsolved: Vec<&BenchCycle> = cycles
-        .iter()
-        .filter(|c| c.status != "converged" && c.status != "near_optimal")
-        .collect();
+    let unsolved: Vec<&BenchCycle> = cycles.iter().filter(|c| !c.status.is_success()).collect();
     for c in &unsolved {
         println!(
             "not solved: {} seed {} cycle {}: {}",

@@ -23,7 +23,7 @@ use std::time::Instant;
 
 use lgrhp_ocp::io::CycleProblemJson;
 use lgrhp_ocp::{solve_problem, SolveOptions};
-use lgrhp_sqp::SqpSettings;
+use lgrhp_sqp::{SqpSettings, SqpStatus};
 
 #[path = "../tests/common/mod.rs"]
 mod common;
@@ -128,7 +128,7 @@ fn run_family(
         cold.warm_start = None;
         let sol = solve_problem(&cold, cold_opts).expect("solvable");
         assert!(
-            sol.result.status == "converged",
+            sol.result.status == SqpStatus::Converged,
             "{} n = {n}, cold: {}",
             family.name,
             sol.result.status
@@ -150,7 +150,7 @@ fn run_family(
                 let s = solve_problem(&warm, opts).expect("solvable");
                 t.push(t0.elapsed().as_secs_f64() * 1e3);
                 assert!(
-                    s.result.status == "converged",
+                    s.result.status == SqpStatus::Converged,
                     "{} n = {n}, {name}: {}",
                     family.name,
                     s.result.status

@@ -3,6 +3,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use lgrhp_sqp::SqpStatus;
+
 pub type Vec3 = [f64; 3];
 
 /// Initial centroidal state, world frame, SI units.
@@ -100,10 +102,69 @@ pub struct WorstConstraintJson {
     pub violation: f64,
 }
 
+/// How a cycle ended: the solver's outcome, or a failure of the planner before any solve.
+/// Serialised as one snake_case string (`"converged"`, `"invalid_prediction"`, ...).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum CycleStatus {
+    Solver(SqpStatus),
+    Planner(PlannerFailure),
+}
+
+/// A cycle that failed before its solve.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PlannerFailure {
+    /// The oracle's prediction is finite but no timing can meet it (a phase duration out of
+    /// reach): LG-RHP fails at this cycle, as the authors' timing rows were infeasible then.
+    InvalidPrediction,
+}
+
+impl CycleStatus {
+    pub const CONVERGED: CycleStatus = CycleStatus::Solver(SqpStatus::Converged);
+
+    /// A usable plan: converged, or near optimal.
+    pub fn is_success(self) -> bool {
+        matches!(self, CycleStatus::Solver(s) if s.is_success())
+    }
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            CycleStatus::Solver(s) => s.as_str(),
+            CycleStatus::Planner(PlannerFailure::InvalidPrediction) => "invalid_prediction",
+        }
+    }
+}
+
+impl From<SqpStatus> for CycleStatus {
+    fn from(s: SqpStatus) -> Self {
+        CycleStatus::Solver(s)
+    }
+}
+
+impl PartialEq<SqpStatus> for CycleStatus {
+    fn eq(&self, other: &SqpStatus) -> bool {
+        *self == CycleStatus::Solver(*other)
+    }
+}
+
+/// Compares with the serialised name, as the JSON contract spells it.
+impl PartialEq<&str> for CycleStatus {
+    fn eq(&self, other: &&str) -> bool {
+        self.as_str() == *other
+    }
+}
+
+impl std::fmt::Display for CycleStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
 /// What `lgrhp solve` prints.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct CycleResultJson {
-    pub status: String,
+    pub status: CycleStatus,
     pub objective: f64,
     pub iterations: usize,
     pub solve_ms: f64,
@@ -145,11 +206,41 @@ impl CycleResultJson {
     /// tolerance, the objective no longer improving: KNITRO's −100, which the authors counted
     /// as a success).
     pub fn succeeded(&self) -> bool {
-        status_succeeded(&self.status)
+        self.status.is_success()
     }
 }
 
-/// See [`CycleResultJson::succeeded`].
-pub fn status_succeeded(status: &str) -> bool {
-    matches!(status, "converged" | "near_optimal")
+#[cfg(test)]
+mod status_tests {
+    use super::*;
+
+    #[test]
+    fn cycle_statuses_serialise_as_the_contracts_strings_and_read_back() {
+        let all = [
+            (CycleStatus::CONVERGED, "converged"),
+            (SqpStatus::NearOptimal.into(), "near_optimal"),
+            (SqpStatus::LocallyInfeasible.into(), "locally_infeasible"),
+            (SqpStatus::IterationLimit.into(), "iteration_limit"),
+            (SqpStatus::TimeLimit.into(), "time_limit"),
+            (SqpStatus::LineSearchFailure.into(), "line_search_failure"),
+            (SqpStatus::QpFailure.into(), "qp_failure"),
+            (SqpStatus::Cancelled.into(), "cancelled"),
+            (
+                CycleStatus::Planner(PlannerFailure::InvalidPrediction),
+                "invalid_prediction",
+            ),
+        ];
+        for (status, name) in all {
+            let json = serde_json::to_string(&status).unwrap();
+            assert_eq!(json, format!("\"{name}\""));
+            assert_eq!(status.to_string(), name);
+            let back: CycleStatus = serde_json::from_str(&json).unwrap();
+            assert_eq!(back, status);
+            assert_eq!(
+                status.is_success(),
+                matches!(name, "converged" | "near_optimal")
+            );
+        }
+        assert!(serde_json::from_str::<CycleStatus>("\"solved\"").is_err());
+    }
 }

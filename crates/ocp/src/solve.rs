@@ -2,7 +2,7 @@
 
 use std::time::Instant;
 
-use lgrhp_sqp::{Cancel, SqpResult, SqpSettings, SqpStatus};
+use lgrhp_sqp::{Cancel, SqpResult, SqpSettings};
 use lgrhp_terrain::{Patch, Vector3, FOOT_HALF_LENGTH, FOOT_HALF_WIDTH};
 
 use crate::cycle::{CycleNlp, ObjectiveTerms};
@@ -378,12 +378,8 @@ fn finish(
     let solve_ms = t0.elapsed().as_secs_f64() * 1e3;
     let terms = nlp.objective(&sqp.x, None);
     let plan = plan_from_x(&nlp.layout, &sqp.x);
-    let status = match sqp.status {
-        SqpStatus::Converged => "converged".to_string(),
-        s => s.as_str().to_string(),
-    };
     let result = CycleResultJson {
-        status,
+        status: sqp.status.into(),
         objective: terms.total(),
         iterations: sqp.iterations,
         solve_ms,

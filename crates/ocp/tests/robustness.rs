@@ -131,7 +131,7 @@ struct Outcome {
     cycle: usize,
     n: usize,
     warm: bool,
-    status: String,
+    status: lgrhp_ocp::io::CycleStatus,
     iterations: usize,
     solve_ms: f64,
     worst: Option<(String, f64)>,
@@ -143,7 +143,7 @@ struct Outcome {
 
 impl Outcome {
     fn converged(&self) -> bool {
-        lgrhp_ocp::io::status_succeeded(&self.status)
+        self.status.is_success()
     }
 
     fn describe(&self) -> String {
@@ -178,7 +178,7 @@ fn solve(
         cycle,
         n,
         warm,
-        status: r.status.clone(),
+        status: r.status,
         iterations: r.iterations,
         solve_ms: r.solve_ms,
         worst: r.worst_constraint.map(|w| (w.name, w.violation)),

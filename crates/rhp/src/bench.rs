@@ -9,6 +9,8 @@
 
 use serde::Serialize;
 
+use lgrhp_ocp::io::CycleStatus;
+use lgrhp_sqp::SqpStatus;
 use lgrhp_terrain::file::TerrainFile;
 
 pub use crate::dataset::ground_truth_config;
@@ -22,7 +24,7 @@ pub struct BenchCycle {
     pub suite: String,
     pub seed: u64,
     pub cycle: usize,
-    pub status: String,
+    pub status: CycleStatus,
     /// Wall time of the cycle: every attempt, set-up and solve (s).
     pub compute_s: f64,
     /// SQP iterations of the final attempt.
@@ -42,7 +44,7 @@ impl BenchCycle {
             suite: suite.to_string(),
             seed,
             cycle: c.index,
-            status: c.result.status.clone(),
+            status: c.result.status,
             compute_s: c.compute_s,
             sqp_iterations: c.result.iterations,
             qp_iterations: c.result.solver.as_ref().map_or(0, |s| s.qp_iterations),
@@ -89,9 +91,9 @@ impl BenchSummary {
         let sqp: Vec<f64> = cs.iter().map(|c| c.sqp_iterations as f64).collect();
         let qp: Vec<f64> = cs.iter().map(|c| c.qp_iterations as f64).collect();
         let total: f64 = times.iter().sum();
-        let count = |s: &str| cs.iter().filter(|c| c.status == s).count();
-        let converged = count("converged");
-        let near_optimal = count("near_optimal");
+        let count = |s: SqpStatus| cs.iter().filter(|c| c.status == s).count();
+        let converged = count(SqpStatus::Converged);
+        let near_optimal = count(SqpStatus::NearOptimal);
         Some(BenchSummary {
             cycles: cs.len(),
             succeeded: converged + near_optimal,
@@ -165,7 +167,7 @@ pub fn run_ground_truth(
 mod tests {
     use super::*;
 
-    fn cycle(status: &str, s: f64, it: usize, check: Option<bool>) -> BenchCycle {
+    fn cycle(status: SqpStatus, s: f64, it: usize, check: Option<bool>) -> BenchCycle {
         BenchCycle {
             suite: "cs1".into(),
             seed: 1,
@@ -183,10 +185,10 @@ mod tests {
     #[test]
     fn summary_counts_and_quantiles() {
         let cs = [
-            cycle("converged", 1.0, 5, Some(true)),
-            cycle("converged", 2.0, 7, Some(true)),
-            cycle("near_optimal", 3.0, 40, Some(false)),
-            cycle("locally_infeasible", 4.0, 9, None),
+            cycle(SqpStatus::Converged, 1.0, 5, Some(true)),
+            cycle(SqpStatus::Converged, 2.0, 7, Some(true)),
+            cycle(SqpStatus::NearOptimal, 3.0, 40, Some(false)),
+            cycle(SqpStatus::LocallyInfeasible, 4.0, 9, None),
         ];
         let s = BenchSummary::of(&cs).unwrap();
         assert_eq!(

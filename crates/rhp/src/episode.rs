@@ -4,7 +4,9 @@ use std::str::FromStr;
 use std::time::Instant;
 
 use lgrhp_ocp::check::check_plan_with_mu;
-use lgrhp_ocp::io::{CycleProblemJson, CycleResultJson, LocalObjectiveJson, PlanJson};
+use lgrhp_ocp::io::{
+    CycleProblemJson, CycleResultJson, CycleStatus, LocalObjectiveJson, PlanJson, PlannerFailure,
+};
 use lgrhp_ocp::spec::MAX_HORIZON;
 use lgrhp_ocp::warm::{concat_plans, first_steps, guide_plan, shift_plan, step_of, translate_plan};
 use lgrhp_ocp::{resume_problem, solve_problem, FrictionModel, SolveOptions};
@@ -638,7 +640,7 @@ enum RescueEnd {
 enum CycleProblem {
     Ready(CycleProblemJson, Option<f64>),
     /// The problem, the status, why, the prediction's time.
-    Fails(CycleProblemJson, &'static str, String, Option<f64>),
+    Fails(CycleProblemJson, PlannerFailure, String, Option<f64>),
 }
 
 impl Episode {
@@ -852,7 +854,7 @@ impl Episode {
             Err(e @ PredictionError::Duration { .. }) => {
                 return Ok(CycleProblem::Fails(
                     base,
-                    "invalid_prediction",
+                    PlannerFailure::InvalidPrediction,
                     e.to_string(),
                     Some(tp.elapsed().as_secs_f64()),
                 ));
@@ -933,7 +935,7 @@ impl Episode {
             })?;
             attempts.push(AttemptJson {
                 start: name.to_string(),
-                status: sol.result.status.clone(),
+                status: sol.result.status,
                 iterations: sol.result.iterations,
                 solve_ms: sol.result.solve_ms,
             });
@@ -946,7 +948,10 @@ impl Episode {
         let retry = self.config.monotone_retry
             && opts.settings.nonmonotone_window > 1
             && last.as_ref().is_some_and(|(_, r)| {
-                matches!(r.status.as_str(), "iteration_limit" | "line_search_failure")
+                matches!(
+                    r.status,
+                    CycleStatus::Solver(SqpStatus::IterationLimit | SqpStatus::LineSearchFailure)
+                )
             });
         if retry {
             let mut o = opts.clone();
@@ -961,7 +966,7 @@ impl Episode {
             })?;
             attempts.push(AttemptJson {
                 start: COLD_MONOTONE.to_string(),
-                status: sol.result.status.clone(),
+                status: sol.result.status,
                 iterations: sol.result.iterations,
                 solve_ms: sol.result.solve_ms,
             });
@@ -1166,7 +1171,7 @@ impl Episode {
             if after.result.succeeded() {
                 return Ok((Some(after), true, None));
             }
-            if cut_short && after.result.status == SqpStatus::TimeLimit.as_str() {
+            if cut_short && after.result.status == SqpStatus::TimeLimit {
                 return Ok((Some(after), false, None));
             }
             let Some(run) = ep.rescue_run(k, next_plan) else {
@@ -1385,7 +1390,7 @@ impl Episode {
             let resumed = if used.is_some() { ", resumed" } else { "" };
             run.attempts.push(AttemptJson {
                 start: format!("{label}: long-n{k}, {name}{resumed}"),
-                status: sol.result.status.clone(),
+                status: sol.result.status,
                 iterations: sol.result.iterations,
                 solve_ms: sol.result.solve_ms,
             });
@@ -1456,7 +1461,7 @@ impl Episode {
     fn fail_cycle(
         &mut self,
         problem: CycleProblemJson,
-        status: &str,
+        status: PlannerFailure,
         why: String,
         compute_s: f64,
         predict_s: Option<f64>,
@@ -1482,9 +1487,9 @@ impl Episode {
     }
 
     /// The result of a cycle that failed before any solve (`status`, `why`).
-    fn failed_result(&self, status: &str, why: String) -> CycleResultJson {
+    fn failed_result(&self, status: PlannerFailure, why: String) -> CycleResultJson {
         CycleResultJson {
-            status: status.to_string(),
+            status: CycleStatus::Planner(status),
             // finite values: records must read back (JSON has no NaN)
             objective: 0.0,
             iterations: 0,
@@ -1551,11 +1556,11 @@ impl Episode {
             converged_cycles: converged,
             near_optimal_cycles: cycles
                 .iter()
-                .filter(|c| c.result.status == "near_optimal")
+                .filter(|c| c.result.status == SqpStatus::NearOptimal)
                 .count(),
             completed: converged == self.config.cycles,
             failed_at: failed.map(|c| c.index),
-            failure_status: failed.map(|c| c.result.status.clone()),
+            failure_status: failed.map(|c| c.result.status),
             online_cycles: cycles.iter().filter(|c| c.online == Some(true)).count(),
             over_budget_cycles: cycles.iter().filter(|c| c.online == Some(false)).count(),
             cold_fallbacks: cycles.iter().filter(|c| c.fell_back()).count(),
@@ -1601,7 +1606,7 @@ fn note_look_ahead(attempts: &mut Vec<AttemptJson>, label: &str, next: &Planned,
         let by = if known { ", by the last cycle" } else { "" };
         attempts.push(AttemptJson {
             start: format!("{label}{by}"),
-            status: next.result.status.clone(),
+            status: next.result.status,
             iterations: 0,
             solve_ms: 0.0,
         });
@@ -1673,7 +1678,7 @@ mod tests {
         let stopped = paused.paused.as_ref().expect("a solve under way");
         assert!(stopped.sqp.iterations < whole.result.iterations);
         assert_eq!(paused.attempts.len(), 1);
-        assert_eq!(paused.attempts[0].status, "time_limit");
+        assert_eq!(paused.attempts[0].status, SqpStatus::TimeLimit);
         let RescueEnd::Converged(done) = ep.run_rescue(paused, 2, None, None, "x").unwrap() else {
             panic!("the continued rescue did not converge")
         };

@@ -17,6 +17,7 @@
 //! episodic success (every cycle converged, no budget), the checker's verdicts, and quantiles of the
 //! computation time.
 
+use lgrhp_sqp::SqpStatus;
 use serde::{Deserialize, Serialize};
 
 use crate::record::EpisodeRecord;
@@ -254,7 +255,7 @@ pub fn method_metrics(method: &str, records: &[&EpisodeRecord]) -> MethodMetrics
             if c.fell_back() {
                 m.cold_fallbacks += 1;
             }
-            if c.result.status == "near_optimal" {
+            if c.result.status == SqpStatus::NearOptimal {
                 m.near_optimal += 1;
             }
             if let Some(k) = &c.check {
@@ -265,7 +266,7 @@ pub fn method_metrics(method: &str, records: &[&EpisodeRecord]) -> MethodMetrics
             }
             if !c.converged() {
                 *m.failure_statuses
-                    .entry(c.result.status.clone())
+                    .entry(c.result.status.to_string())
                     .or_default() += 1;
             }
         }

@@ -1,7 +1,7 @@
 //! The episode record: one walk, self-contained (terrain, configuration, every cycle's problem and
 //! result in the `lgrhp solve` formats), so that any cycle can be fed back to the solver.
 
-use lgrhp_ocp::io::{CycleProblemJson, CycleResultJson};
+use lgrhp_ocp::io::{CycleProblemJson, CycleResultJson, CycleStatus};
 use lgrhp_terrain::file::TerrainFile;
 use serde::{Deserialize, Serialize};
 
@@ -15,7 +15,7 @@ pub const RECORD_VERSION: u32 = 1;
 pub struct AttemptJson {
     /// `two-back`, `shift` or `cold`.
     pub start: String,
-    pub status: String,
+    pub status: CycleStatus,
     pub iterations: usize,
     pub solve_ms: f64,
 }
@@ -97,7 +97,7 @@ pub struct EpisodeSummary {
     /// Index of the cycle that did not converge.
     pub failed_at: Option<usize>,
     /// Status of that cycle.
-    pub failure_status: Option<String>,
+    pub failure_status: Option<CycleStatus>,
     /// Scored cycles within / over their budget.
     pub online_cycles: usize,
     pub over_budget_cycles: usize,

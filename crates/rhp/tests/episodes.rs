@@ -152,7 +152,7 @@ fn metrics_follow_the_paper_on_edited_records() {
     let mut late = rec.clone();
     late.cycles[3].compute_s = 1e3;
     late.cycles[3].online = Some(false);
-    late.cycles[5].result.status = "iteration_limit".into();
+    late.cycles[5].result.status = lgrhp_sqp::SqpStatus::IterationLimit.into();
     late.summary.completed = false;
     let m2 = method_metrics("x", &[&late]);
     assert_eq!(
@@ -192,7 +192,7 @@ fn the_papers_population_leaves_out_the_terrains_the_ground_truth_fails_on() {
     };
     seed(&mut rec, 7);
     let mut failed = rec.clone();
-    failed.cycles[4].result.status = "iteration_limit".into();
+    failed.cycles[4].result.status = lgrhp_sqp::SqpStatus::IterationLimit.into();
     failed.cycles.truncate(5);
     failed.summary.completed = false;
     seed(&mut failed, 11);

@@ -159,7 +159,7 @@ fn an_unusable_prediction_is_a_failed_cycle_not_an_aborted_episode() {
         assert!(!rec.summary.completed);
         assert_eq!(rec.summary.failed_at, Some(0));
         assert_eq!(
-            rec.summary.failure_status.as_deref(),
+            rec.summary.failure_status.map(|s| s.as_str()),
             Some("invalid_prediction")
         );
         // the record reads back

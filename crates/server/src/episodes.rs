@@ -11,6 +11,7 @@ use axum::extract::{Query, State};
 use axum::http::{header, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::Json;
+use lgrhp_ocp::io::CycleStatus;
 use lgrhp_ocp::robot::{terminal_viability_ok, MAX_TERMINAL_VIABILITY_S};
 use lgrhp_rhp::{Episode, EpisodeConfig, LgRhpVariant, Method, Predictor, WarmStart};
 use lgrhp_terrain::file::TerrainFile;
@@ -281,7 +282,7 @@ pub struct Job {
     pub cancel: lgrhp_sqp::Cancel,
     pub cycles_done: AtomicUsize,
     /// Status of the last cycle planned.
-    pub last_status: Mutex<Option<String>>,
+    pub last_status: Mutex<Option<CycleStatus>>,
 }
 
 /// The runs in progress, by id.
@@ -421,7 +422,7 @@ async fn run(s: AppState, id: i64, job: Arc<Job>, episode: Episode) {
         let out = s
             .pool
             .run(move || {
-                let r = e.step().map(|c| c.map(|c| c.result.status.clone()));
+                let r = e.step().map(|c| c.map(|c| c.result.status));
                 (e, r)
             })
             .await;

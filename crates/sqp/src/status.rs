@@ -1,11 +1,12 @@
 //! How a solve ended, and what it returns.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::{SqpSettingsError, SqpState};
 
-/// How a solve ended. Every variant is an outcome, not an error.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+/// How a solve ended. Every variant is an outcome, not an error. Serialised (results, records,
+/// server messages) as its snake_case name, [`SqpStatus::as_str`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum SqpStatus {
     /// KKT residuals within the tolerances.
@@ -44,6 +45,12 @@ impl SqpStatus {
             SqpStatus::QpFailure => "qp_failure",
             SqpStatus::Cancelled => "cancelled",
         }
+    }
+}
+
+impl std::fmt::Display for SqpStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
     }
 }
 
