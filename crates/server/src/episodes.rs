@@ -344,11 +344,7 @@ fn row_json(s: &AppState, row: &EpisodeRow) -> Value {
         "updated_at": row.updated_at,
     });
     if let Some(j) = &job {
-        let last = j
-            .last_status
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .clone();
+        let last = *j.last_status.lock().unwrap_or_else(|e| e.into_inner());
         v["progress"]["last_status"] = json!(last);
         v["cancel_requested"] = json!(j.cancel.is_set());
     }
