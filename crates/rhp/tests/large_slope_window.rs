@@ -1,13 +1,16 @@
 //! LG-RHP's nonmonotone line-search window on large slopes (`LG_RHP_WINDOW_LARGE_SLOPE`, chosen
 //! on the CS2 training terrains, docs/solver.md "Known limits"): it applies to LG-RHP's own 1-step
 //! solves on a terrain steeper than 15° unless the settings give a window; the long horizons
-//! (method long, LG-RHP's rescues) keep the preset's. On the CS2 test terrain 1059 it is what lets
-//! cycle 6 converge: with the preset's window that cycle's solve stalls on its dual residual
+//! (method long, LG-RHP's rescues) keep the preset's. On a cycle of CS2 terrain 1059 it is what
+//! lets the solve converge: with the preset's window it stalls on its dual residual
 //! (`examples/lg-rhp-cs2-1059-cycle6.problem.json`, 100 iterations, near optimal).
 //!
 //! Iterations, not the wall clock, end every solve (the `data` preset and a budget 1000× the
 //! motion): the same on any machine.
 
+use lgrhp_ocp::check::check_plan;
+use lgrhp_ocp::io::CycleProblemJson;
+use lgrhp_ocp::solve_problem;
 use lgrhp_rhp::{load_default_oracle, Episode, EpisodeConfig, Method, LG_RHP_WINDOW_LARGE_SLOPE};
 use lgrhp_sqp::SqpSettings;
 use lgrhp_terrain::file::TerrainFile;
@@ -56,37 +59,33 @@ fn the_window_is_lg_rhps_on_large_slopes_only() {
     assert_eq!(windows(&episode(CS2, given)), (2, 2));
 }
 
+/// The state where the window mattered: cycle 6 of LG-RHP on CS2 terrain 1059 with the
+/// large-slope oracle shipped until 2026-12-22 (`examples/lg-rhp-cs2-1059-cycle6.problem.json`,
+/// its warm start included), solved with the episode's own options. A fixed problem, so that the
+/// test does not depend on which oracle ships.
 #[test]
-fn on_the_cs2_test_terrain_1059_cycle_6_converges_with_it() {
-    let run = |cfg: EpisodeConfig| {
-        let mut ep = episode(CS2, cfg);
-        ep.run(None, |_| {}).expect("no malformed cycle");
-        ep.record()
-    };
-    let rec = run(lg_rhp(7));
-    assert_eq!(rec.cycles.len(), 7, "{:?}", rec.summary);
-    let c6 = &rec.cycles[6];
-    assert_eq!(c6.result.status, "converged", "{:?}", c6.attempts);
-    assert!(c6.check.as_ref().expect("checked").passes);
+fn on_the_cs2_terrain_1059_cycle_6_the_window_converges_where_the_presets_stalls() {
+    let text = std::fs::read_to_string(repo().join("examples/lg-rhp-cs2-1059-cycle6.problem.json"))
+        .unwrap();
+    let p: CycleProblemJson = serde_json::from_str(&text).unwrap();
+    let ep = episode(CS2, lg_rhp(7));
+    let (own, preset) = ep.solve_options();
+    assert_eq!(own.settings.nonmonotone_window, LG_RHP_WINDOW_LARGE_SLOPE);
+    let sol = solve_problem(&p, own).unwrap();
+    assert_eq!(sol.result.status, "converged");
     assert!(
-        c6.result.iterations < 50,
+        sol.result.iterations < 50,
         "{} iterations",
-        c6.result.iterations
+        sol.result.iterations
     );
+    let report = check_plan(&p, &sol.result.plan).unwrap();
+    assert!(report.passes(1e-6), "{report:?}");
     // with the preset's window the same cycle stalls
-    let mut monotone = lg_rhp(7);
-    let mut s = serde_json::Map::new();
-    s.insert(
-        "nonmonotone_window".into(),
-        SqpSettings::data().nonmonotone_window.into(),
-    );
-    monotone.settings = Some(s);
-    let rec1 = run(monotone);
-    let c6 = &rec1.cycles[6];
+    let stalled = solve_problem(&p, preset).unwrap();
     assert!(
-        c6.result.status != "converged" || c6.result.iterations >= 50,
+        stalled.result.status != "converged" || stalled.result.iterations >= 50,
         "{} in {} iterations",
-        c6.result.status,
-        c6.result.iterations
+        stalled.result.status,
+        stalled.result.iterations
     );
 }
