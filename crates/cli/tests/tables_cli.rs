@@ -158,7 +158,8 @@ fn tables_put_measured_rows_beside_the_papers() {
     // a second run reuses the evaluations (no episode is run again); with a `train incremental`
     // directory (the committed one of docs/journal/eval) Table VI has its rows beside the paper's and
     // its plot
-    let inc = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/journal/eval/incremental-cs1-shard0");
+    let inc = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../docs/journal/eval/incremental-cs1-shard0");
     let again = rerun(&out, "--incremental-cs1", &inc);
     assert!(again.contains("reusing"), "{again}");
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
