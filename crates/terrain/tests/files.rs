@@ -940,8 +940,14 @@ fn a_manifest_names_the_seeds_the_ground_truth_fails_on_and_they_are_checked() {
         .ground_truth_fails
         .as_ref()
         .expect("the CS2 manifest names them");
-    assert_eq!(g.seeds, vec![1004, 1049, 1099]);
-    assert!(g.seeds.iter().all(|s| cs2.validation.contains(s)));
+    // three validation terrains no horizon crosses, and the test terrains the ground truth's
+    // one run on the sealed test did not complete
+    let (val, test): (Vec<u64>, Vec<u64>) =
+        g.seeds.iter().partition(|s| cs2.validation.contains(s));
+    assert_eq!(val, vec![1004, 1049, 1099]);
+    assert_eq!(test.len(), 21);
+    assert!(test.iter().all(|s| cs2.test.contains(s)), "{test:?}");
     assert!(g.command.contains("long:3,long:4"), "{}", g.command);
+    assert!(g.command.contains("--method ground-truth"), "{}", g.command);
     assert!(read_manifest("cs1").ground_truth_fails.is_none());
 }
