@@ -63,8 +63,15 @@ pub const LARGE_SLOPE_THRESHOLD: f64 = 0.2618;
 
 /// LG-RHP's nonmonotone line-search window ([`lgrhp_sqp::SqpSettings::nonmonotone_window`]) on a
 /// large-slope terrain (the rule of [`default_slack`]), unless the episode's settings give one:
-/// chosen on the CS2 training terrains (docs/solver.md, "Known limits"). The long horizons (method long, and LG-RHP's rescues) keep the preset's.
+/// chosen on the CS2 training terrains (docs/solver.md, "Known limits"). Method long keeps the
+/// preset's.
 pub const LG_RHP_WINDOW_LARGE_SLOPE: usize = 8;
+
+/// The nonmonotone window of LG-RHP's rescues (long n-step solves) on every terrain, unless the
+/// episode's settings give one: with the monotone merit, rescues on CS1 training terrains
+/// stalled near feasibility (`near_optimal` after 23–33 iterations); with 8, as for the ground
+/// truth ([`crate::dataset::GROUND_TRUTH_WINDOW`]), they converge (journal 2026-12-22-tail).
+pub const LG_RHP_RESCUE_WINDOW: usize = 8;
 
 /// Largest `warm_max_iterations` accepted.
 pub const MAX_WARM_ITERATIONS: usize = 1000;
@@ -688,17 +695,17 @@ impl Episode {
         terrain
             .require_patches(start.cycle + config.cycles, config.method.lookahead())
             .map_err(|e| EpisodeError::Terrain(e.to_string()))?;
-        let rescue_opts = config.solve_options()?;
+        let mut rescue_opts = config.solve_options()?;
         let mut opts = rescue_opts.clone();
         let window_given = config
             .settings
             .as_ref()
             .is_some_and(|s| s.contains_key("nonmonotone_window"));
-        if matches!(config.method, Method::LgRhp { .. })
-            && terrain.max_slope() > LARGE_SLOPE_THRESHOLD
-            && !window_given
-        {
-            opts.settings.nonmonotone_window = LG_RHP_WINDOW_LARGE_SLOPE;
+        if matches!(config.method, Method::LgRhp { .. }) && !window_given {
+            rescue_opts.settings.nonmonotone_window = LG_RHP_RESCUE_WINDOW;
+            if terrain.max_slope() > LARGE_SLOPE_THRESHOLD {
+                opts.settings.nonmonotone_window = LG_RHP_WINDOW_LARGE_SLOPE;
+            }
         }
         let first_cycle = start.cycle;
         let state = start;
@@ -727,7 +734,8 @@ impl Episode {
         &self.config
     }
     /// The solver options of the method's own solves (LG-RHP's defaults on a large slope
-    /// applied, [`LG_RHP_WINDOW_LARGE_SLOPE`]), and those of LG-RHP's rescues.
+    /// applied, [`LG_RHP_WINDOW_LARGE_SLOPE`]), and those of LG-RHP's rescues
+    /// ([`LG_RHP_RESCUE_WINDOW`]).
     pub fn solve_options(&self) -> (&SolveOptions, &SolveOptions) {
         (&self.opts, &self.rescue_opts)
     }

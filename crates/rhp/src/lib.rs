@@ -32,6 +32,6 @@ pub mod svg;
 pub use episode::{
     default_rescue, load_default_oracle, BySlope, Ensemble, Episode, EpisodeConfig, EpisodeError,
     LgRhpVariant, Method, Predictor, WarmStart, DEFAULT_VIABILITY_S, LARGE_SLOPE_ORACLE,
-    LG_RHP_WINDOW_LARGE_SLOPE, MODERATE_COMPANION_ORACLE, RESCUE_STEP,
+    LG_RHP_RESCUE_WINDOW, LG_RHP_WINDOW_LARGE_SLOPE, MODERATE_COMPANION_ORACLE, RESCUE_STEP,
 };
 pub use record::{CycleRecord, EpisodeRecord};

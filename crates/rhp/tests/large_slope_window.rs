@@ -1,7 +1,7 @@
 //! LG-RHP's nonmonotone line-search window on large slopes (`LG_RHP_WINDOW_LARGE_SLOPE`, chosen
 //! on the CS2 training terrains, docs/solver.md "Known limits"): it applies to LG-RHP's own 1-step
-//! solves on a terrain steeper than 15° unless the settings give a window; the long horizons
-//! (method long, LG-RHP's rescues) keep the preset's. On a cycle of CS2 terrain 1059 it is what
+//! solves on a terrain steeper than 15° unless the settings give a window; LG-RHP's rescues have
+//! their own (`LG_RHP_RESCUE_WINDOW`, every terrain) and method long keeps the preset's. On a cycle of CS2 terrain 1059 it is what
 //! lets the solve converge: with the preset's window it stalls on its dual residual
 //! (`examples/lg-rhp-cs2-1059-cycle6.problem.json`, 100 iterations, near optimal).
 //!
@@ -11,7 +11,10 @@
 use lgrhp_ocp::check::check_plan;
 use lgrhp_ocp::io::CycleProblemJson;
 use lgrhp_ocp::solve_problem;
-use lgrhp_rhp::{load_default_oracle, Episode, EpisodeConfig, Method, LG_RHP_WINDOW_LARGE_SLOPE};
+use lgrhp_rhp::{
+    load_default_oracle, Episode, EpisodeConfig, Method, LG_RHP_RESCUE_WINDOW,
+    LG_RHP_WINDOW_LARGE_SLOPE,
+};
 use lgrhp_sqp::SqpSettings;
 use lgrhp_terrain::file::TerrainFile;
 
@@ -45,9 +48,12 @@ fn the_window_is_lg_rhps_on_large_slopes_only() {
     };
     assert_eq!(
         windows(&episode(CS2, lg_rhp(8))),
-        (LG_RHP_WINDOW_LARGE_SLOPE, preset)
+        (LG_RHP_WINDOW_LARGE_SLOPE, LG_RHP_RESCUE_WINDOW)
     );
-    assert_eq!(windows(&episode(CS1, lg_rhp(8))), (preset, preset));
+    assert_eq!(
+        windows(&episode(CS1, lg_rhp(8))),
+        (preset, LG_RHP_RESCUE_WINDOW)
+    );
     let mut long = EpisodeConfig::long(3, 8);
     long.preset = "data".into();
     assert_eq!(windows(&episode(CS2, long)), (preset, preset));
@@ -69,8 +75,10 @@ fn on_the_cs2_terrain_1059_cycle_6_the_window_converges_where_the_presets_stalls
         .unwrap();
     let p: CycleProblemJson = serde_json::from_str(&text).unwrap();
     let ep = episode(CS2, lg_rhp(7));
-    let (own, preset) = ep.solve_options();
+    let (own, _) = ep.solve_options();
     assert_eq!(own.settings.nonmonotone_window, LG_RHP_WINDOW_LARGE_SLOPE);
+    let mut preset = own.clone();
+    preset.settings.nonmonotone_window = SqpSettings::data().nonmonotone_window;
     let sol = solve_problem(&p, own).unwrap();
     assert_eq!(sol.result.status, "converged");
     assert!(
@@ -81,7 +89,7 @@ fn on_the_cs2_terrain_1059_cycle_6_the_window_converges_where_the_presets_stalls
     let report = check_plan(&p, &sol.result.plan).unwrap();
     assert!(report.passes(1e-6), "{report:?}");
     // with the preset's window the same cycle stalls
-    let stalled = solve_problem(&p, preset).unwrap();
+    let stalled = solve_problem(&p, &preset).unwrap();
     assert!(
         stalled.result.status != "converged" || stalled.result.iterations >= 50,
         "{} in {} iterations",

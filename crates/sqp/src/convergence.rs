@@ -93,8 +93,10 @@ pub(crate) fn elastic_stalled(thetas: &[f64], elastic_run: usize, tol_primal: f6
 
 /// The near-optimal stop: over the last `near_optimal_window` iterations the best feasible
 /// objective (`best_history`, one entry per iteration) fell by less than
-/// `near_optimal_decrease · max(1, |f|)` and the dual residual did not improve tenfold either
-/// (a solve converging normally gets there through a few iterations of flat objective).
+/// `near_optimal_decrease · max(1, |f|)` and the dual residual did not improve tenfold either,
+/// nor fast enough to reach `tol_dual` within one more window at the same rate (a solve
+/// converging normally, or linearly at a fair rate, gets there through iterations of flat
+/// objective).
 pub(crate) fn objective_stalled(
     best_history: &[f64],
     dual_history: &[f64],
@@ -108,7 +110,13 @@ pub(crate) fn objective_stalled(
     let f_then = best_history[h - 1 - w];
     let f_now = best_history[h - 1];
     let min_dual = |r: &[f64]| r.iter().fold(f64::INFINITY, |a, &v| a.min(v));
-    let dual_stalled = min_dual(&dual_history[h - w..]) >= 0.1 * min_dual(&dual_history[..h - w]);
+    let (recent, before) = (
+        min_dual(&dual_history[h - w..]),
+        min_dual(&dual_history[..h - w]),
+    );
+    // stalled: not tenfold better over the window, and at that rate not within the tolerance
+    // after one more window either (a linear rate of 0.8 per iteration is progress, not a stall)
+    let dual_stalled = recent >= 0.1 * before && recent * (recent / before) > settings.tol_dual;
     f_then.is_finite()
         && f_then - f_now <= settings.near_optimal_decrease * f_now.abs().max(1.0)
         && dual_stalled

@@ -48,7 +48,8 @@
 //!
 //! When the iterates are feasible but the objective has stopped improving (the best feasible
 //! objective fell by less than `near_optimal_decrease · max(1, |f|)` over
-//! `near_optimal_window` iterations while the dual residual did not improve tenfold), or a
+//! `near_optimal_window` iterations while the dual residual did not improve tenfold, nor fast
+//! enough to reach its tolerance within another window), or a
 //! solve runs out of iterations or time after passing through feasible points, the solver
 //! returns the best feasible iterate as [`SqpStatus::NearOptimal`]: the equivalent of KNITRO's
 //! return code −100 ("primal feasible solution estimate cannot be improved"), which the

@@ -16,6 +16,9 @@ pub(crate) struct LineSearch {
     pub alpha: f64,
     /// The accepted point (or the last trial).
     pub xt: Vec<f64>,
+    /// Accepted with a merit above the current point's (only the nonmonotone reference allows
+    /// that).
+    pub merit_up: bool,
 }
 
 /// The merit `f + ν θ` at `pt` (its rows evaluated into `ev`, their violations into `viol`),
@@ -92,6 +95,7 @@ impl<P: Nlp> Solver<'_, P> {
             alpha: 1.0,
         };
         let mut xt = vec![0.0; n];
+        let mut merit_up = false;
         let accepted = loop {
             let alpha = test.alpha;
             for j in 0..n {
@@ -113,6 +117,7 @@ impl<P: Nlp> Solver<'_, P> {
                 theta_t <= tiny && self.trial.objective <= objective + settings.armijo * alpha * gd
             };
             if test.accepts(phi) || ftype {
+                merit_up = !ftype && phi > phi_now;
                 break true;
             }
             if alpha == 1.0 && self.rescue_full_step(step, &mut xt, &test, ineq_t, theta, qp_tol) {
@@ -128,6 +133,7 @@ impl<P: Nlp> Solver<'_, P> {
             accepted,
             alpha: test.alpha,
             xt,
+            merit_up,
         }
     }
 

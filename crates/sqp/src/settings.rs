@@ -21,8 +21,21 @@ pub struct SqpSettings {
     pub hessian_regularisation: f64,
     /// Multiply the proximal term by 10 after an iteration whose step was cut below 1/2
     /// (the model missed curvature: the next QP then stays closer), halve it after a full
-    /// step, never below `hessian_regularisation`.
+    /// step, never below `hessian_regularisation` (at feasible iterates: see
+    /// `feasible_proximal_floor`).
     pub adaptive_proximal: bool,
+    /// When the iterates crawl (a full step at a feasible iterate, primal ≤ `tol_primal`,
+    /// nearly the same as the full step before it), the adaptive proximal term shrinks tenfold
+    /// per iteration down to `feasible_proximal_floor · hessian_regularisation` instead of
+    /// halving down to `hessian_regularisation`. Along directions the model holds by the
+    /// proximal term alone (the corner forces' twist), a step is the gradient divided by the
+    /// proximal weight, so the floor sets the pace of such a crawl. 1 keeps the floor where it
+    /// starts.
+    pub feasible_proximal_floor: f64,
+    /// With a nonmonotone line search, a full step accepted although the merit rose multiplies
+    /// the proximal term by 3 (as a step cut below 1 does): without it, full steps could cycle
+    /// between two points with the proximal term at its floor until the iteration limit.
+    pub nonmonotone_damping: bool,
     /// Try the problem's correction ([`crate::Nlp::correct`]) of every trial point.
     pub corrections: bool,
     /// After a rejected full step, try one second-order correction (Fletcher): re-solve the
@@ -54,7 +67,8 @@ pub struct SqpSettings {
     pub safeguards_from: usize,
     /// Near-optimal stop: when the best feasible iterate (primal ≤ `tol_primal`) improved by at
     /// most `near_optimal_decrease · max(1, |f|)` over this many iterations while the dual
-    /// residual did not improve tenfold (checked from iteration 2 × window on), stop with
+    /// residual did not improve tenfold, nor fast enough to reach `tol_dual` within one more
+    /// window at that rate (checked from iteration 2 × window on), stop with
     /// `NearOptimal` at that iterate; a solve that hits a limit after passing
     /// through feasible points also returns the best of them as `NearOptimal`. 0 disables both.
     pub near_optimal_window: usize,
@@ -169,6 +183,8 @@ impl SqpSettings {
             tol_comp: 1e-5,
             hessian_regularisation: 1e-4,
             adaptive_proximal: true,
+            feasible_proximal_floor: 1e-2,
+            nonmonotone_damping: true,
             corrections: true,
             second_order_correction: true,
             active_set_corrections: true,
@@ -277,6 +293,13 @@ impl SqpSettings {
         positive("tol_comp", self.tol_comp)?;
         positive("qp_tol", self.qp_tol)?;
         positive("near_optimal_decrease", self.near_optimal_decrease)?;
+        if !(self.feasible_proximal_floor > 0.0 && self.feasible_proximal_floor <= 1.0) {
+            return Err(SqpSettingsError {
+                field: "feasible_proximal_floor",
+                value: self.feasible_proximal_floor.to_string(),
+                reason: "must lie in (0, 1]",
+            });
+        }
         if !(self.hessian_regularisation.is_finite() && self.hessian_regularisation >= 0.0) {
             return Err(SqpSettingsError {
                 field: "hessian_regularisation",

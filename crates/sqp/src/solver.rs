@@ -7,6 +7,7 @@ use std::time::Instant;
 use crate::active_set::{predicted_step, ActiveSet};
 use crate::convergence::{elastic_stalled, kkt, objective_stalled, optimal, Kkt};
 use crate::hessian::HessianModel;
+use crate::line_search::LineSearch;
 use crate::qp::EqualityOrdering;
 use crate::qp_step::{solve_qp, QpContext, QpRequest, QpResult, QpStep, WorkingSet};
 use crate::structure::{
@@ -32,6 +33,8 @@ pub struct SqpState {
     /// the adaptive proximal term: grows when the line search has to cut the step (the model
     /// underestimates the curvature), shrinks back after full steps
     pub(crate) prox: f64,
+    /// the last accepted full step (the crawl test of the proximal term)
+    pub(crate) last_full_step: Vec<f64>,
     pub(crate) trust: TrustRegion,
     /// consecutive elastic iterations, and the ℓ1 violation at each
     pub(crate) elastic_run: usize,
@@ -74,6 +77,7 @@ impl SqpState {
             zb: vec![0.0; n],
             penalty: 0.0,
             prox: settings.hessian_regularisation,
+            last_full_step: Vec::new(),
             trust: TrustRegion::default(),
             elastic_run: 0,
             elastic_thetas: Vec::new(),
@@ -503,7 +507,7 @@ impl<'a, P: Nlp> Solver<'a, P> {
         self.trace_step(&step);
         let ls = self.line_search(&step, theta, qp_tol);
         self.s.iterations += 1;
-        self.update_safeguards(&step, &ls.xt, ls.alpha, ls.accepted);
+        self.update_safeguards(&step, &ls, ls.alpha, ls.accepted);
         self.record(&step, step_norm, ls.alpha, ls.accepted, step_in_trust);
         if !ls.accepted {
             if !step.elastic && self.kres.primal > settings.tol_primal && !self.s.elastic_mode {
@@ -675,11 +679,29 @@ impl<'a, P: Nlp> Solver<'a, P> {
     }
 
     /// The adaptive proximal term and the trust region after the line search.
-    fn update_safeguards(&mut self, step: &QpStep, xt: &[f64], alpha: f64, accepted: bool) {
+    fn update_safeguards(&mut self, step: &QpStep, ls: &LineSearch, alpha: f64, accepted: bool) {
         let settings = self.settings;
+        let xt = &ls.xt;
         if settings.adaptive_proximal {
             let (prox, reg) = (self.s.prox, settings.hessian_regularisation);
-            self.s.prox = if accepted && alpha >= 1.0 {
+            let full = accepted && alpha >= 1.0;
+            let crawl = full
+                && settings.feasible_proximal_floor < 1.0
+                && self.kres.primal <= settings.tol_primal
+                && is_crawl(&self.s.last_full_step, &step.dx);
+            if full {
+                self.s.last_full_step.clone_from(&step.dx);
+            } else {
+                self.s.last_full_step.clear();
+            }
+            // a full step the merit rose on, accepted by the nonmonotone reference only, counts
+            // as a cut one: left alone, such steps can cycle with the proximal term at its floor
+            let merit_up = ls.merit_up && settings.nonmonotone_damping;
+            self.s.prox = if accepted && alpha >= 1.0 && merit_up {
+                (prox * 3.0).min(reg * 1e2)
+            } else if crawl {
+                (prox * 0.1).max(reg * settings.feasible_proximal_floor)
+            } else if accepted && alpha >= 1.0 {
                 (prox * 0.5).max(reg)
             } else if accepted && alpha >= 0.5 {
                 (prox * 3.0).min(reg * 1e2)
@@ -884,4 +906,20 @@ impl<'a, P: Nlp> Solver<'a, P> {
             state,
         }
     }
+}
+
+/// Two consecutive full steps at feasible points that are nearly the same (cosine ≥ 0.9, the
+/// second at least 0.8 of the first, ∞-norm): the iterates crawl along a direction the model
+/// holds by the proximal term alone, each step the gradient over the proximal weight.
+fn is_crawl(prev: &[f64], dx: &[f64]) -> bool {
+    if prev.len() != dx.len() || dx.is_empty() {
+        return false;
+    }
+    let dot: f64 = prev.iter().zip(dx).map(|(a, b)| a * b).sum();
+    let (n0, n1) = (
+        prev.iter().map(|v| v * v).sum::<f64>().sqrt(),
+        dx.iter().map(|v| v * v).sum::<f64>().sqrt(),
+    );
+    let (i0, i1) = (inf_norm(prev), inf_norm(dx));
+    n0 > 0.0 && n1 > 0.0 && dot >= 0.9 * n0 * n1 && i1 >= 0.8 * i0
 }
