@@ -63,14 +63,16 @@ pub const LARGE_SLOPE_THRESHOLD: f64 = 0.2618;
 
 /// LG-RHP's nonmonotone line-search window ([`lgrhp_sqp::SqpSettings::nonmonotone_window`]) on a
 /// large-slope terrain (the rule of [`default_slack`]), unless the episode's settings give one:
-/// chosen on the CS2 training terrains (docs/solver.md, "Known limits"). Method long keeps the
-/// preset's.
+/// chosen on the CS2 training terrains (docs/solver.md, "Known limits"). Method long and the
+/// rescues on large slopes keep the preset's.
 pub const LG_RHP_WINDOW_LARGE_SLOPE: usize = 8;
 
-/// The nonmonotone window of LG-RHP's rescues (long n-step solves) on every terrain, unless the
-/// episode's settings give one: with the monotone merit, rescues on CS1 training terrains
+/// The nonmonotone window of LG-RHP's rescues (long n-step solves) on moderate terrain, unless
+/// the episode's settings give one: with the monotone merit, rescues on CS1 training terrains
 /// stalled near feasibility (`near_optimal` after 23–33 iterations); with 8, as for the ground
-/// truth ([`crate::dataset::GROUND_TRUTH_WINDOW`]), they converge (journal 2026-12-22-tail).
+/// truth ([`crate::dataset::GROUND_TRUTH_WINDOW`]), they converge. On large slopes the cold
+/// n = 3 rescues keep the preset's (one took 24 iterations instead of 21 and ran out of time;
+/// journal 2026-12-22-tail).
 pub const LG_RHP_RESCUE_WINDOW: usize = 8;
 
 /// Largest `warm_max_iterations` accepted.
@@ -702,9 +704,10 @@ impl Episode {
             .as_ref()
             .is_some_and(|s| s.contains_key("nonmonotone_window"));
         if matches!(config.method, Method::LgRhp { .. }) && !window_given {
-            rescue_opts.settings.nonmonotone_window = LG_RHP_RESCUE_WINDOW;
             if terrain.max_slope() > LARGE_SLOPE_THRESHOLD {
                 opts.settings.nonmonotone_window = LG_RHP_WINDOW_LARGE_SLOPE;
+            } else {
+                rescue_opts.settings.nonmonotone_window = LG_RHP_RESCUE_WINDOW;
             }
         }
         let first_cycle = start.cycle;

@@ -1,7 +1,8 @@
 //! LG-RHP's nonmonotone line-search window on large slopes (`LG_RHP_WINDOW_LARGE_SLOPE`, chosen
 //! on the CS2 training terrains, docs/solver.md "Known limits"): it applies to LG-RHP's own 1-step
-//! solves on a terrain steeper than 15° unless the settings give a window; LG-RHP's rescues have
-//! their own (`LG_RHP_RESCUE_WINDOW`, every terrain) and method long keeps the preset's. On a cycle of CS2 terrain 1059 it is what
+//! solves on a terrain steeper than 15° unless the settings give a window; LG-RHP's rescues on
+//! moderate terrain have their own (`LG_RHP_RESCUE_WINDOW`), those on large slopes and method
+//! long keep the preset's. On a cycle of CS2 terrain 1059 it is what
 //! lets the solve converge: with the preset's window it stalls on its dual residual
 //! (`examples/lg-rhp-cs2-1059-cycle6.problem.json`, 100 iterations, near optimal).
 //!
@@ -48,7 +49,7 @@ fn the_window_is_lg_rhps_on_large_slopes_only() {
     };
     assert_eq!(
         windows(&episode(CS2, lg_rhp(8))),
-        (LG_RHP_WINDOW_LARGE_SLOPE, LG_RHP_RESCUE_WINDOW)
+        (LG_RHP_WINDOW_LARGE_SLOPE, preset)
     );
     assert_eq!(
         windows(&episode(CS1, lg_rhp(8))),

@@ -3,8 +3,8 @@
 //! --limit 10 --method lg-rhp`, warm starts included) and solved with the episode's own options:
 //!
 //! - a 1-step solve crawling along a direction the Gauss–Newton model holds by the proximal term
-//!   alone (each step the dual residual over the proximal weight, 0.03 per iteration): the
-//!   proximal term's floor at feasible iterates (`feasible_proximal_floor`) lets it converge;
+//!   alone (each step the dual residual over the proximal weight, 0.03 per iteration): taking
+//!   such a step several times longer when the merit allows (`crawl_expansion`) lets it converge;
 //! - a rescue (long n = 2) cut by the monotone merit near feasibility (the Maratos effect): the
 //!   rescue's nonmonotone window (`LG_RHP_RESCUE_WINDOW`) lets it converge;
 //! - a rescue whose full steps, accepted by that nonmonotone reference, cycle between two points
@@ -54,14 +54,14 @@ fn converges(p: &CycleProblemJson, o: &SolveOptions, max_iterations: usize) {
 }
 
 #[test]
-fn a_one_step_crawl_converges_with_the_feasible_proximal_floor() {
+fn a_one_step_crawl_converges_with_the_crawl_expansion() {
     let p = problem("lg-rhp-cs1-2-cycle3.problem.json");
     let (own, _) = cs1_options();
-    assert!(own.settings.feasible_proximal_floor < 1.0);
-    converges(&p, &own, 16);
-    // without the lower floor the same solve crawls until the near-optimal test stops it
+    assert!(own.settings.crawl_expansion > 1.0);
+    converges(&p, &own, 19);
+    // without it the same solve crawls until the near-optimal test stops it
     let mut flat = own.clone();
-    flat.settings.feasible_proximal_floor = 1.0;
+    flat.settings.crawl_expansion = 1.0;
     let stalled = solve_problem(&p, &flat).unwrap();
     assert_eq!(stalled.result.status, "near_optimal");
 }

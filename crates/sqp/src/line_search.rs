@@ -96,6 +96,7 @@ impl<P: Nlp> Solver<'_, P> {
         };
         let mut xt = vec![0.0; n];
         let mut merit_up = false;
+        let mut phi_accepted = f64::INFINITY;
         let accepted = loop {
             let alpha = test.alpha;
             for j in 0..n {
@@ -118,6 +119,7 @@ impl<P: Nlp> Solver<'_, P> {
             };
             if test.accepts(phi) || ftype {
                 merit_up = !ftype && phi > phi_now;
+                phi_accepted = phi;
                 break true;
             }
             if alpha == 1.0 && self.rescue_full_step(step, &mut xt, &test, ineq_t, theta, qp_tol) {
@@ -128,12 +130,60 @@ impl<P: Nlp> Solver<'_, P> {
                 break false;
             }
         };
+        if accepted && test.alpha >= 1.0 && phi_accepted.is_finite() && self.crawling(step) {
+            self.expand_crawl(step, &mut xt, phi_accepted);
+        }
         tracing::trace!(accepted, alpha = test.alpha, "line search done");
         LineSearch {
             accepted,
             alpha: test.alpha,
             xt,
             merit_up,
+        }
+    }
+
+    /// Whether this full step continues a crawl: the iterate feasible, its dual residual within
+    /// 10 × `tol_dual`, the step nearly the last full step ([`crate::solver::is_crawl`]).
+    fn crawling(&self, step: &QpStep) -> bool {
+        let settings = self.settings;
+        settings.crawl_expansion > 1.0
+            && !step.elastic
+            && self.kres.primal <= settings.tol_primal
+            && self.kres.dual <= 10.0 * settings.tol_dual
+            && crate::solver::is_crawl(&self.s.last_full_step, &step.dx)
+    }
+
+    /// A crawl's step taken `crawl_expansion` times (then its square root) instead of once, if
+    /// that lowers the merit below the full step's (`phi1`) and keeps the violation as small:
+    /// along a direction the model holds by the proximal term alone each QP step is the
+    /// gradient over the proximal weight, and the QP would propose the same step again.
+    fn expand_crawl(&mut self, step: &QpStep, xt: &mut [f64], phi1: f64) {
+        let (p, settings, penalty) = (self.p, self.settings, self.s.penalty);
+        let (lo, hi) = p.bounds();
+        let m = self.st.m as f64;
+        let tiny = m * settings.tol_primal * 1e-2;
+        let theta = |phi: f64, f: f64| {
+            if penalty > 0.0 {
+                (phi - f) / penalty
+            } else {
+                0.0
+            }
+        };
+        let theta1 = {
+            let (phi, _) = merit(p, &self.st, penalty, xt, &mut self.trial, &mut self.viol);
+            theta(phi, self.trial.objective)
+        };
+        for factor in [settings.crawl_expansion, settings.crawl_expansion.sqrt()] {
+            let xe: Vec<f64> = (0..xt.len())
+                .map(|j| (self.s.x[j] + factor * step.dx[j]).clamp(lo[j], hi[j]))
+                .collect();
+            let (phi, ineq) = merit(p, &self.st, penalty, &xe, &mut self.trial, &mut self.viol);
+            let th = theta(phi, self.trial.objective);
+            if phi < phi1 && th <= theta1.max(tiny) && ineq <= settings.tol_primal {
+                tracing::trace!(factor, "crawl step expanded");
+                xt.copy_from_slice(&xe);
+                return;
+            }
         }
     }
 

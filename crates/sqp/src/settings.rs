@@ -21,21 +21,17 @@ pub struct SqpSettings {
     pub hessian_regularisation: f64,
     /// Multiply the proximal term by 10 after an iteration whose step was cut below 1/2
     /// (the model missed curvature: the next QP then stays closer), halve it after a full
-    /// step, never below `hessian_regularisation` (at feasible iterates: see
-    /// `feasible_proximal_floor`).
+    /// step, never below `hessian_regularisation`.
     pub adaptive_proximal: bool,
-    /// When the iterates crawl (a full step at a feasible iterate, primal ≤ `tol_primal`,
-    /// nearly the same as the full step before it), the adaptive proximal term shrinks tenfold
-    /// per iteration down to `feasible_proximal_floor · hessian_regularisation` instead of
-    /// halving down to `hessian_regularisation`. Along directions the model holds by the
-    /// proximal term alone (the corner forces' twist), a step is the gradient divided by the
-    /// proximal weight, so the floor sets the pace of such a crawl. 1 keeps the floor where it
-    /// starts.
-    pub feasible_proximal_floor: f64,
     /// With a nonmonotone line search, a full step accepted although the merit rose multiplies
     /// the proximal term by 3 (as a step cut below 1 does): without it, full steps could cycle
     /// between two points with the proximal term at its floor until the iteration limit.
     pub nonmonotone_damping: bool,
+    /// When the iterates crawl (a full step at a feasible iterate, dual residual within 10 ×
+    /// `tol_dual`, nearly the same as the full step before it), the step is also tried this many
+    /// times longer, then the square root of that, and taken if the merit is lower and the
+    /// violation no larger. 1 disables it.
+    pub crawl_expansion: f64,
     /// Try the problem's correction ([`crate::Nlp::correct`]) of every trial point.
     pub corrections: bool,
     /// After a rejected full step, try one second-order correction (Fletcher): re-solve the
@@ -183,8 +179,8 @@ impl SqpSettings {
             tol_comp: 1e-5,
             hessian_regularisation: 1e-4,
             adaptive_proximal: true,
-            feasible_proximal_floor: 1e-2,
             nonmonotone_damping: true,
+            crawl_expansion: 16.0,
             corrections: true,
             second_order_correction: true,
             active_set_corrections: true,
@@ -293,11 +289,11 @@ impl SqpSettings {
         positive("tol_comp", self.tol_comp)?;
         positive("qp_tol", self.qp_tol)?;
         positive("near_optimal_decrease", self.near_optimal_decrease)?;
-        if !(self.feasible_proximal_floor > 0.0 && self.feasible_proximal_floor <= 1.0) {
+        if !(self.crawl_expansion.is_finite() && self.crawl_expansion >= 1.0) {
             return Err(SqpSettingsError {
-                field: "feasible_proximal_floor",
-                value: self.feasible_proximal_floor.to_string(),
-                reason: "must lie in (0, 1]",
+                field: "crawl_expansion",
+                value: self.crawl_expansion.to_string(),
+                reason: "must be a finite number of at least 1",
             });
         }
         if !(self.hessian_regularisation.is_finite() && self.hessian_regularisation >= 0.0) {

@@ -33,7 +33,7 @@ pub struct SqpState {
     /// the adaptive proximal term: grows when the line search has to cut the step (the model
     /// underestimates the curvature), shrinks back after full steps
     pub(crate) prox: f64,
-    /// the last accepted full step (the crawl test of the proximal term)
+    /// the last accepted full step (the crawl test of the line search)
     pub(crate) last_full_step: Vec<f64>,
     pub(crate) trust: TrustRegion,
     /// consecutive elastic iterations, and the ℓ1 violation at each
@@ -682,25 +682,18 @@ impl<'a, P: Nlp> Solver<'a, P> {
     fn update_safeguards(&mut self, step: &QpStep, ls: &LineSearch, alpha: f64, accepted: bool) {
         let settings = self.settings;
         let xt = &ls.xt;
+        if accepted && alpha >= 1.0 {
+            self.s.last_full_step.clone_from(&step.dx);
+        } else {
+            self.s.last_full_step.clear();
+        }
         if settings.adaptive_proximal {
             let (prox, reg) = (self.s.prox, settings.hessian_regularisation);
-            let full = accepted && alpha >= 1.0;
-            let crawl = full
-                && settings.feasible_proximal_floor < 1.0
-                && self.kres.primal <= settings.tol_primal
-                && is_crawl(&self.s.last_full_step, &step.dx);
-            if full {
-                self.s.last_full_step.clone_from(&step.dx);
-            } else {
-                self.s.last_full_step.clear();
-            }
             // a full step the merit rose on, accepted by the nonmonotone reference only, counts
             // as a cut one: left alone, such steps can cycle with the proximal term at its floor
             let merit_up = ls.merit_up && settings.nonmonotone_damping;
             self.s.prox = if accepted && alpha >= 1.0 && merit_up {
                 (prox * 3.0).min(reg * 1e2)
-            } else if crawl {
-                (prox * 0.1).max(reg * settings.feasible_proximal_floor)
             } else if accepted && alpha >= 1.0 {
                 (prox * 0.5).max(reg)
             } else if accepted && alpha >= 0.5 {
@@ -911,7 +904,7 @@ impl<'a, P: Nlp> Solver<'a, P> {
 /// Two consecutive full steps at feasible points that are nearly the same (cosine ≥ 0.9, the
 /// second at least 0.8 of the first, ∞-norm): the iterates crawl along a direction the model
 /// holds by the proximal term alone, each step the gradient over the proximal weight.
-fn is_crawl(prev: &[f64], dx: &[f64]) -> bool {
+pub(crate) fn is_crawl(prev: &[f64], dx: &[f64]) -> bool {
     if prev.len() != dx.len() || dx.is_empty() {
         return false;
     }
