@@ -150,7 +150,7 @@ fn common_option(args: &[String], i: &mut usize, c: &mut Common) -> Result<bool,
         "--warm" => c.warm = Some(val(i)?.parse().map_err(|e| format!("--warm: {e}"))?),
         "--no-fallback" => c.fallback = false,
         "--friction" => c.friction = val(i)?,
-        "--mu" => c.mu = Some(crate::parse_mu(&val(i)?)?),
+        "--mu" => c.mu = Some(crate::parse::mu(&val(i)?).map_err(|e| format!("--mu: {e}"))?),
         "--preset" => c.preset = val(i)?,
         "--settings" => {
             let path = val(i)?;
