@@ -39,12 +39,8 @@ struct Cli {
 enum Command {
     Solve(solve_cmd::SolveArgs),
     Check(solve_cmd::CheckArgs),
-    /// One receding-horizon walk (see lgrhp episode --help).
-    #[command(disable_help_flag = true)]
-    Episode(Raw),
-    /// Episodes in parallel, the paper's tables (see lgrhp eval --help).
-    #[command(disable_help_flag = true)]
-    Eval(Raw),
+    Episode(run_cmd::EpisodeArgs),
+    Eval(run_cmd::EvalArgs),
     /// Terrain files: generate, validate, stances, suite.
     #[command(disable_help_flag = true)]
     Terrain(Raw),
@@ -54,9 +50,7 @@ enum Command {
     /// Train an oracle with candle; `train incremental`: Table VI.
     #[command(disable_help_flag = true)]
     Train(Raw),
-    /// The paper's Tables I-VI in one report.
-    #[command(disable_help_flag = true)]
-    Tables(Raw),
+    Tables(tables_cmd::TablesArgs),
     /// What the data generator's n = 4 cycles cost: bench ground-truth.
     #[command(disable_help_flag = true)]
     Bench(Raw),
@@ -168,6 +162,14 @@ fn one_line(rendered: &str) -> String {
         .to_string()
 }
 
+/// The command line as typed, for the reports and manifests that record it.
+fn command_line() -> String {
+    std::iter::once("lgrhp".to_string())
+        .chain(std::env::args().skip(1))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
 /// 0 on success; a failed command's one line and exit status 2.
 fn status(r: Result<(), String>) -> ExitCode {
     match r {
@@ -195,12 +197,12 @@ fn main() -> ExitCode {
     match cli.command {
         Command::Solve(a) => status(solve_cmd::solve(&a)),
         Command::Check(a) => verdict(solve_cmd::check(&a)),
-        Command::Episode(r) => status(run_cmd::episode(&r.args)),
-        Command::Eval(r) => status(run_cmd::eval(&r.args)),
+        Command::Episode(a) => status(run_cmd::episode(&a)),
+        Command::Eval(a) => status(run_cmd::eval(&a, command_line())),
         Command::Terrain(r) => status(terrain_cmd::run(&r.args)),
         Command::Dataset(r) => status(data_cmd::run(&r.args)),
         Command::Train(r) => status(train_cmd::run(&r.args)),
-        Command::Tables(r) => status(tables_cmd::run(&r.args)),
+        Command::Tables(a) => status(tables_cmd::run(a)),
         Command::Bench(r) => verdict(bench_cmd::run(&r.args)),
         Command::Serve(r) => status(serve_cmd::run(&r.args)),
     }

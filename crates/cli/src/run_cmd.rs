@@ -3,220 +3,148 @@
 use std::path::PathBuf;
 use std::sync::Arc;
 
-use lgrhp_ocp::robot::{terminal_viability_ok, MAX_TERMINAL_VIABILITY_S};
+use clap::{Args, Parser, ValueEnum};
 use lgrhp_rhp::eval::{run_eval, write_json_compact, EvalJob};
 use lgrhp_rhp::metrics::MethodMetrics;
 use lgrhp_rhp::report::{write_report, ReportContext};
 use lgrhp_rhp::{Episode, EpisodeConfig, LgRhpVariant, Method, Predictor, WarmStart};
 use lgrhp_terrain::file::{load_terrains, Manifest, TerrainFile};
 
-pub const EPISODE_USAGE: &str = "\
-lgrhp episode --terrain FILE --method long --lookahead N [OPTIONS]
-    one receding-horizon walk: a line per cycle on stderr, a summary on stdout
+use crate::parse;
 
-    --terrain FILE          terrain file (see terrains/README.md)
-    --method long|lg-rhp    the long-horizon planner (n-step TO with the goal cost), or LG-RHP
-                            (a 1-step TO guided by the oracle's local objective)
-    --oracle MODEL_DIR      LG-RHP's oracle (default: the shipped oracles/default); DIR1,DIR2,...
-                            averages the predictions of several oracles (an ensemble)
-    --slack E               LG-RHP timing slack: durations within (1 +- E) x predicted
-                            (default 0.6 on moderate terrain, 0.15 with a patch steeper than 15 deg)
-    --authors               LG-RHP as the authors published it: none of --phase-limits,
-                            --viability and --rescue unless given. Without it, `--method
-                            lg-rhp` is lgrhp's LG-RHP: terminal viability 0.28 s, the phase
-                            limits and the rescue (n = 3 on a terrain with a patch steeper than
-                            15 deg, else 2), each beyond the authors and each measured to help
-                            (docs/oracle.md)
-    --phase-limits, --no-phase-limits
-                            LG-RHP: keep every phase within the long horizon's limits (double
-                            support 0.05-0.5 s, swing 0.7-1.2 s), or not (the authors dropped them)
-    --viability TAU         LG-RHP: the last knot's CoM moved on by TAU s at its velocity must also
-                            satisfy the CoM kinematic and height limits, so that the next cycle
-                            can start from it (0.28 ~ 1/omega, the capture-point time constant,
-                            measured best; 0: none)
-    --lookahead N           steps per cycle, 1..8 (default 2)
-    --cycles C              cycles to plan (default 30; 8 on large-slope terrains)
-    --out FILE              write the episode record there
-    --budget-scale S        budget of cycle r = S x motion duration of cycle r-1 (default 1)
-    --warm two-back|shift|guided|cold
-                            warm start: two-back (the authors', the long horizons' default)
-                            uses cycle r-2's plan; guided (LG-RHP's default) bends that plan
-                            to start at the state and end at the local objective, with the
-                            predicted landing and durations; shift (n >= 2) advances cycle
-                            r-1's plan; cold starts from the deterministic guess
-    --no-fallback           no cold re-solve when a warm-started cycle fails
-    --friction pyramid|inscribed|cone
-                            friction model (default pyramid, the authors' outer one)
-    --mu MU                 the friction coefficient to plan with (default 0.3, the
-                            formulation's); below it, a safety margin on the terrain's friction:
-                            e.g. 0.27 keeps every corner within 90 % of what the terrain offers.
-                            Every plan is checked with it; the record's config carries it
-    --preset realtime|offline|data
-                            solver preset (default realtime)
-    --settings FILE         solver settings over the preset: a JSON object of SqpSettings
-                            fields (docs/solver.md), e.g. {\"max_iterations\": 50}; kept in the
-                            record's config. LG-RHP on a patch steeper than 15 deg uses a
-                            nonmonotone line search (nonmonotone_window 8) unless this sets one
-    --rescue N              LG-RHP: solve each next cycle ahead, and where it fails (a dead end),
-                            plan the cycle again with the long horizon of N steps and execute its
-                            first step; with N >= 3 the next cycle then follows the rescue's second
-                            step (docs/oracle.md); 0: none
-    --deadline              beyond the authors: an anytime stop at the budget; a scored cycle's
-                            solver still iterating when its budget runs out returns its best
-                            feasible point (near_optimal) instead of a better one late
-    --quiet                 no per-cycle lines
-";
-
-pub const EVAL_USAGE: &str = "\
-lgrhp eval --terrains DIR|GLOB|MANIFEST[#split] --method M[,M...] [OPTIONS]
-    episodes of every method on every terrain, in parallel; metrics.json, report.md
-    (the paper's tables) and SVG plots in --out
-
-    --terrains SPEC         a directory of terrain files, a glob (terrains/demo/*.json), a file, or a
-                            suite manifest (its validation split; MANIFEST#train, #validation,
-                            #test (the sealed test: only once the choices are frozen) or #all)
-    --method M,...          long:N (long horizon, N steps), long with --lookahead, lg-rhp
-                            (with --oracle MODEL_DIR and --slack E as for `episode`), or
-                            ground-truth (the rollouts of `lgrhp dataset generate`: n = 4 with its
-                            warm starts, line search and retry; --friction and --mu apply, it
-                            reports as long-n4); repeatable
-    --lookahead N,...       horizons for a plain `long` (default 2)
-    --cycles C              cycles per episode (default: the manifest's, else 30; 8 on large slopes)
-    --limit K               only the first K terrains
-    --jobs J                worker threads (default: the machine's cores)
-    --out DIR               output directory (default eval-out)
-    --title T               report title
-    --budget-scale S, --warm W, --no-fallback, --friction F, --mu MU, --preset P, --settings FILE,
-    --authors, --phase-limits, --no-phase-limits, --viability TAU, --rescue N, --deadline:
-                            as for `episode` (all but --deadline apply to lg-rhp only)
-    --quiet                 no progress bar
-";
-
-struct Common {
-    budget_scale: f64,
-    /// None: [`WarmStart::default_for`] the method.
-    warm: Option<WarmStart>,
-    fallback: bool,
-    friction: String,
-    mu: Option<f64>,
-    preset: String,
-    quiet: bool,
-    oracle: Option<String>,
-    slack: Option<f64>,
-    /// `--authors`, `--phase-limits`, `--no-phase-limits`, `--viability`, `--rescue`: which LG-RHP
-    variant: LgRhpVariant,
-    /// `--settings FILE`: solver settings over the preset
-    settings: Option<serde_json::Map<String, serde_json::Value>>,
-    /// `--deadline`: the anytime stop at the budget
-    deadline: bool,
+/// The options `episode`, `eval` and `tables`' evaluations share: the budget, the warm start, the
+/// solver, and LG-RHP's oracle and variant.
+#[derive(Args, Clone, Debug)]
+pub struct Common {
+    /// Budget of cycle r = S x the motion duration of cycle r-1.
+    #[arg(long, value_name = "S", default_value_t = 1.0, value_parser = parse::positive)]
+    pub budget_scale: f64,
+    /// Warm start: two-back (the authors', the long horizons' default) uses cycle r-2's plan;
+    /// guided (LG-RHP's default) bends that plan to start at the state and end at the local
+    /// objective, with the predicted landing and durations; shift (n >= 2) advances cycle r-1's
+    /// plan; cold starts from the deterministic guess.
+    #[arg(long, value_name = "WARM", value_parser = parse::warm)]
+    pub warm: Option<WarmStart>,
+    /// No cold re-solve when a warm-started cycle fails.
+    #[arg(long)]
+    pub no_fallback: bool,
+    /// Friction model: pyramid (the authors' outer one), inscribed or cone.
+    #[arg(long, value_name = "MODEL", default_value = "pyramid", value_parser = parse::friction_name)]
+    pub friction: String,
+    /// The friction coefficient to plan with, in (0, 1] (default 0.3, the formulation's); below
+    /// it, a safety margin on the terrain's friction: e.g. 0.27 keeps every corner within 90 % of
+    /// what the terrain offers. Every plan is checked with it; the record's config carries it.
+    #[arg(long, value_parser = parse::mu)]
+    pub mu: Option<f64>,
+    /// Solver preset: realtime, offline or data.
+    #[arg(long, default_value = "realtime", value_parser = parse::preset_name)]
+    pub preset: String,
+    /// Solver settings over the preset: a JSON object of SqpSettings fields (docs/solver.md),
+    /// e.g. {"max_iterations": 50}; kept in the record's config. LG-RHP on a patch steeper than
+    /// 15 deg uses a nonmonotone line search (nonmonotone_window 8) unless this sets one.
+    #[arg(long, value_name = "FILE")]
+    pub settings: Option<PathBuf>,
+    /// No per-cycle lines (episode) or progress bar (eval).
+    #[arg(long)]
+    pub quiet: bool,
+    /// LG-RHP's oracle (default: the shipped oracles/default, with oracles/large-slope on large
+    /// slopes); DIR1,DIR2,... averages the predictions of several oracles (an ensemble).
+    #[arg(long, value_name = "MODEL_DIR")]
+    pub oracle: Option<String>,
+    /// LG-RHP timing slack: durations within (1 +- E) x predicted (default 0.6 on moderate
+    /// terrain, 0.15 with a patch steeper than 15 deg).
+    #[arg(long, value_name = "E", value_parser = parse::slack)]
+    pub slack: Option<f64>,
+    /// LG-RHP as the authors published it: none of --phase-limits, --viability and --rescue
+    /// unless given. Without it, `--method lg-rhp` is lgrhp's LG-RHP: terminal viability 0.28 s,
+    /// the phase limits and the rescue (n = 3 on a terrain with a patch steeper than 15 deg, else
+    /// 2), each beyond the authors and each measured to help (docs/oracle.md).
+    #[arg(long)]
+    pub authors: bool,
+    /// LG-RHP: keep every phase within the long horizon's limits (double support 0.05-0.5 s,
+    /// swing 0.7-1.2 s).
+    #[arg(long, overrides_with = "no_phase_limits")]
+    pub phase_limits: bool,
+    /// LG-RHP: drop the phase limits (as the authors did).
+    #[arg(long, overrides_with = "phase_limits")]
+    pub no_phase_limits: bool,
+    /// LG-RHP: the last knot's CoM moved on by TAU s at its velocity must also satisfy the CoM
+    /// kinematic and height limits, so that the next cycle can start from it (0.28 ~ 1/omega, the
+    /// capture-point time constant, measured best; 0: none).
+    #[arg(long, value_name = "TAU", value_parser = parse::viability)]
+    pub viability: Option<f64>,
+    /// LG-RHP: solve each next cycle ahead, and where it fails (a dead end), plan the cycle again
+    /// with the long horizon of N steps and execute its first step; with N >= 3 the next cycle
+    /// then follows the rescue's second step (docs/oracle.md); 0: none.
+    #[arg(long, value_name = "N", value_parser = parse::rescue)]
+    pub rescue: Option<usize>,
+    /// Beyond the authors: an anytime stop at the budget; a scored cycle's solver still iterating
+    /// when its budget runs out returns its best feasible point (near_optimal) instead of a
+    /// better one late.
+    #[arg(long)]
+    pub deadline: bool,
 }
 
 impl Default for Common {
+    /// The options' defaults, as the command line has them.
     fn default() -> Self {
-        Common {
-            budget_scale: 1.0,
-            warm: None,
-            fallback: true,
-            friction: "pyramid".into(),
-            mu: None,
-            preset: "realtime".into(),
-            quiet: false,
-            oracle: None,
-            slack: None,
-            variant: LgRhpVariant::default(),
-            settings: None,
-            deadline: false,
-        }
+        CommonOnly::parse_from(["common"]).common
     }
 }
 
-/// Parses an option shared by both commands; `Ok(true)` if it consumed `args[*i]` (and its value).
-fn common_option(args: &[String], i: &mut usize, c: &mut Common) -> Result<bool, String> {
-    let val = |i: &mut usize| -> Result<String, String> {
-        *i += 1;
-        args.get(*i)
-            .cloned()
-            .ok_or_else(|| format!("{} needs a value", args[*i - 1]))
-    };
-    match args[*i].as_str() {
-        "--budget-scale" => {
-            let v = val(i)?;
-            c.budget_scale = v
-                .parse::<f64>()
-                .ok()
-                .filter(|s| s.is_finite() && *s > 0.0)
-                .ok_or_else(|| format!("--budget-scale: `{v}` is not a positive number"))?;
+impl Common {
+    /// Which LG-RHP: `--authors`, `--phase-limits`, `--no-phase-limits`, `--viability`, `--rescue`.
+    fn variant(&self) -> LgRhpVariant {
+        LgRhpVariant {
+            authors: self.authors,
+            phase_limits: match (self.phase_limits, self.no_phase_limits) {
+                (true, _) => Some(true),
+                (_, true) => Some(false),
+                _ => None,
+            },
+            viability: self.viability,
+            rescue: self.rescue,
         }
-        "--warm" => c.warm = Some(val(i)?.parse().map_err(|e| format!("--warm: {e}"))?),
-        "--no-fallback" => c.fallback = false,
-        "--friction" => c.friction = val(i)?,
-        "--mu" => c.mu = Some(crate::parse::mu(&val(i)?).map_err(|e| format!("--mu: {e}"))?),
-        "--preset" => c.preset = val(i)?,
-        "--settings" => {
-            let path = val(i)?;
-            let text = std::fs::read_to_string(&path)
-                .map_err(|e| format!("--settings: cannot read {path}: {e}"))?;
-            let map: serde_json::Map<String, serde_json::Value> = serde_json::from_str(&text)
-                .map_err(|e| {
-                    format!("--settings: {path}: not a JSON object of solver settings: {e}")
-                })?;
-            // the fields and values are checked with the preset they go over, by the
-            // episode's configuration check (before any cycle runs)
-            c.settings = Some(map);
-        }
-        "--quiet" => c.quiet = true,
-        "--oracle" => c.oracle = Some(val(i)?),
-        "--authors" => c.variant.authors = true,
-        "--phase-limits" => c.variant.phase_limits = Some(true),
-        "--no-phase-limits" => c.variant.phase_limits = Some(false),
-        "--deadline" => c.deadline = true,
-        "--rescue" => {
-            let v = val(i)?;
-            c.variant.rescue = Some(
-                v.parse::<usize>()
-                    .map_err(|_| format!("--rescue: `{v}` is not a number of steps (0: none)"))?,
-            );
-        }
-        "--viability" => {
-            let v = val(i)?;
-            c.variant.viability = Some(
-                v.parse::<f64>()
-                    .ok()
-                    .filter(|&s| s == 0.0 || terminal_viability_ok(s))
-                    .ok_or_else(|| {
-                        format!(
-                            "--viability: `{v}` is not a time in (0, {MAX_TERMINAL_VIABILITY_S}] s (0: none)"
-                        )
-                    })?,
-            );
-        }
-        "--slack" => {
-            let v = val(i)?;
-            c.slack = Some(
-                v.parse::<f64>()
-                    .ok()
-                    .filter(|s| s.is_finite() && *s > 0.0 && *s < 1.0)
-                    .ok_or_else(|| format!("--slack: `{v}` is not a number in (0, 1)"))?,
-            );
-        }
-        _ => return Ok(false),
     }
-    Ok(true)
+
+    /// `--settings FILE`: solver settings over the preset. The fields and values are checked with
+    /// the preset they go over, by the episode's configuration check (before any cycle runs).
+    fn settings(&self) -> Result<Option<serde_json::Map<String, serde_json::Value>>, String> {
+        let Some(path) = &self.settings else {
+            return Ok(None);
+        };
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| format!("--settings: cannot read {}: {e}", path.display()))?;
+        serde_json::from_str(&text).map(Some).map_err(|e| {
+            format!(
+                "--settings: {}: not a JSON object of solver settings: {e}",
+                path.display()
+            )
+        })
+    }
 }
 
-fn config(method: Method, cycles: usize, c: &Common) -> EpisodeConfig {
+/// `Common` alone, for its defaults.
+#[derive(Parser)]
+struct CommonOnly {
+    #[command(flatten)]
+    common: Common,
+}
+
+/// The episode configuration of `method` with the options; `settings` is `c.settings()`.
+fn config(method: Method, cycles: usize, c: &Common, settings: &Settings) -> EpisodeConfig {
     let mut cfg = EpisodeConfig {
         warm_start: c.warm.unwrap_or_else(|| WarmStart::default_for(&method)),
         method,
         cycles,
         budget_scale: c.budget_scale,
-        cold_fallback: c.fallback,
+        cold_fallback: !c.no_fallback,
         friction: c.friction.clone(),
         mu: c.mu,
         preset: c.preset.clone(),
         phase_limits: false,
         viability: None,
-        settings: c.settings.clone(),
+        settings: settings.clone(),
         rescue: None,
         rescue_auto: false,
         deadline: c.deadline,
@@ -224,17 +152,24 @@ fn config(method: Method, cycles: usize, c: &Common) -> EpisodeConfig {
         monotone_retry: false,
     };
     // LG-RHP's options (the long horizons plan their own lookahead: theirs stay unset)
-    c.variant.apply(&mut cfg);
+    c.variant().apply(&mut cfg);
     cfg
 }
 
+/// Solver settings of `--settings`.
+type Settings = Option<serde_json::Map<String, serde_json::Value>>;
+
 /// The shipped default oracle: `$LGRHP_ORACLE_DIR`, else `oracles/default` of this source tree.
+/// (`serve --oracle` reads the variable through clap.)
 pub fn default_oracle_dir() -> PathBuf {
     std::env::var_os("LGRHP_ORACLE_DIR")
         .map(PathBuf::from)
-        .unwrap_or_else(|| {
-            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../oracles/default")
-        })
+        .unwrap_or_else(shipped_oracle_dir)
+}
+
+/// `oracles/default` of this source tree.
+pub fn shipped_oracle_dir() -> PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../oracles/default")
 }
 
 /// The `lg-rhp` method of the options, with its oracle loaded once.
@@ -273,11 +208,6 @@ fn lg_rhp(c: &Common) -> Result<(Method, Arc<dyn Predictor>), String> {
     ))
 }
 
-fn parse_usize(opt: &str, v: &str) -> Result<usize, String> {
-    v.parse::<usize>()
-        .map_err(|_| format!("{opt}: `{v}` is not a non-negative integer"))
-}
-
 /// Default episode length of a terrain: 8 cycles on large slopes (the paper's CS2), else 30.
 fn default_cycles(t: &TerrainFile) -> usize {
     match &t.generator {
@@ -286,61 +216,64 @@ fn default_cycles(t: &TerrainFile) -> usize {
     }
 }
 
-pub fn episode(args: &[String]) -> Result<(), String> {
-    if args.iter().any(|a| a == "--help" || a == "-h") {
-        print!("{EPISODE_USAGE}");
-        return Ok(());
-    }
-    let mut c = Common::default();
-    let (mut terrain, mut out, mut cycles) = (None, None, None);
-    let mut method = None;
-    let mut lookahead = 2;
-    let mut i = 0;
-    while i < args.len() {
-        if common_option(args, &mut i, &mut c)? {
-            i += 1;
-            continue;
-        }
-        let a = args[i].as_str();
-        let mut val = || {
-            i += 1;
-            args.get(i)
-                .cloned()
-                .ok_or_else(|| format!("{a} needs a value"))
-        };
-        match a {
-            "--terrain" => terrain = Some(val()?),
-            "--out" => out = Some(PathBuf::from(val()?)),
-            "--cycles" => cycles = Some(parse_usize("--cycles", &val()?)?),
-            "--lookahead" => lookahead = parse_usize("--lookahead", &val()?)?,
-            "--method" => method = Some(val()?),
-            s => {
-                return Err(format!(
-                    "episode: unknown option {s} (see lgrhp episode --help)"
-                ))
-            }
-        }
-        i += 1;
-    }
-    let terrain = terrain.ok_or("episode needs --terrain FILE")?;
-    let (method, oracle) = match method.as_deref() {
-        None | Some("long") => (Method::Long { lookahead }, None),
-        Some("lg-rhp") => {
-            let (m, o) = lg_rhp(&c)?;
+/// One receding-horizon walk: a line per cycle on stderr, a summary on stdout.
+#[derive(Args)]
+#[command(allow_negative_numbers = true)]
+pub struct EpisodeArgs {
+    /// Terrain file (see terrains/README.md).
+    #[arg(long, value_name = "FILE")]
+    terrain: String,
+    /// The planner.
+    #[arg(long, value_enum, default_value_t = EpisodeMethod::Long)]
+    method: EpisodeMethod,
+    /// Steps per cycle of the long horizon, 1..8.
+    #[arg(long, value_name = "N", default_value_t = 2, value_parser = parse::non_negative)]
+    lookahead: usize,
+    /// Cycles to plan (default 30; 8 on large-slope terrains).
+    #[arg(long, value_name = "C", value_parser = parse::non_negative)]
+    cycles: Option<usize>,
+    /// Write the episode record there.
+    #[arg(long, value_name = "FILE")]
+    out: Option<PathBuf>,
+    #[command(flatten, next_help_heading = "Planning options")]
+    common: Common,
+}
+
+/// The planner of one episode.
+#[derive(Clone, Copy, ValueEnum)]
+enum EpisodeMethod {
+    /// The long-horizon planner: n-step TO with the goal cost, n = --lookahead.
+    Long,
+    /// LG-RHP: a 1-step TO guided by the oracle's local objective.
+    LgRhp,
+}
+
+pub fn episode(a: &EpisodeArgs) -> Result<(), String> {
+    let c = &a.common;
+    let settings = c.settings()?;
+    let terrain = &a.terrain;
+    let (method, oracle) = match a.method {
+        EpisodeMethod::Long => (
+            Method::Long {
+                lookahead: a.lookahead,
+            },
+            None,
+        ),
+        EpisodeMethod::LgRhp => {
+            let (m, o) = lg_rhp(c)?;
             (m, Some(o))
         }
-        Some(m) => return Err(format!("--method: unknown method `{m}` (long or lg-rhp)")),
     };
-    if c.variant.rescue.is_some_and(|k| k > 0) && !matches!(method, Method::LgRhp { .. }) {
+    if c.rescue.is_some_and(|k| k > 0) && !matches!(method, Method::LgRhp { .. }) {
         // (eval drops it for its long-horizon methods; one episode says so instead)
         return Err(
             "--rescue: only LG-RHP looks ahead and rescues (method long plans its own horizon)"
                 .into(),
         );
     }
-    let file = TerrainFile::read(std::path::Path::new(&terrain)).map_err(|e| e.to_string())?;
-    let cycles = cycles.unwrap_or_else(|| default_cycles(&file));
-    let cfg = config(method, cycles, &c);
+    let file = TerrainFile::read(std::path::Path::new(terrain)).map_err(|e| e.to_string())?;
+    let cycles = a.cycles.unwrap_or_else(|| default_cycles(&file));
+    let cfg = config(method, cycles, c, &settings);
     let mut ep = Episode::with_oracle(file, cfg, oracle).map_err(|e| format!("{terrain}: {e}"))?;
     let quiet = c.quiet;
     ep.run(None, |cy| {
@@ -383,68 +316,178 @@ pub fn episode(args: &[String]) -> Result<(), String> {
         s.total_compute_s,
         s.distance_x
     );
-    if let Some(p) = out {
-        write_json_compact(&p, &rec)?;
+    if let Some(p) = &a.out {
+        write_json_compact(p, &rec)?;
         println!("record: {}", p.display());
     }
     Ok(())
 }
 
-pub fn eval(args: &[String]) -> Result<(), String> {
-    if args.iter().any(|a| a == "--help" || a == "-h") {
-        print!("{EVAL_USAGE}");
-        return Ok(());
-    }
-    let mut c = Common::default();
-    let (mut spec, mut cycles, mut limit, mut title) = (None, None, None, None);
-    let mut methods: Vec<String> = Vec::new();
-    let mut lookaheads: Vec<usize> = Vec::new();
-    let mut jobs = std::thread::available_parallelism().map_or(2, |n| n.get());
-    let mut out = PathBuf::from("eval-out");
-    let mut i = 0;
-    while i < args.len() {
-        if common_option(args, &mut i, &mut c)? {
-            i += 1;
-            continue;
+/// Episodes of every method on every terrain, in parallel; metrics.json, report.md (the paper's
+/// tables) and SVG plots in --out.
+///
+/// The planning options are those of `episode`; all but --deadline apply to lg-rhp only.
+#[derive(Args, Clone)]
+#[command(allow_negative_numbers = true)]
+pub struct EvalArgs {
+    /// A directory of terrain files, a glob (terrains/demo/*.json), a file, or a suite manifest
+    /// (its validation split; MANIFEST#train, #validation, #test (the sealed test: only once the
+    /// choices are frozen) or #all).
+    #[arg(long, value_name = "SPEC")]
+    pub terrains: String,
+    /// Methods, comma-separated or repeated: long:N (long horizon, N steps), long (once per
+    /// --lookahead), lg-rhp (with --oracle and --slack as for `episode`), or ground-truth (the
+    /// rollouts of `lgrhp dataset generate`: n = 4 with its warm starts, line search and retry;
+    /// --friction and --mu apply, it reports as long-n4) [default: long].
+    #[arg(long = "method", value_name = "M,...", value_delimiter = ',', value_parser = eval_method)]
+    pub methods: Vec<EvalMethod>,
+    /// Horizons of a plain `long` [default: 2].
+    #[arg(long = "lookahead", value_name = "N,...", value_delimiter = ',', value_parser = parse::non_negative)]
+    pub lookaheads: Vec<usize>,
+    /// Cycles per episode (default: the manifest's, else 30; 8 on large slopes).
+    #[arg(long, value_name = "C", value_parser = parse::non_negative)]
+    pub cycles: Option<usize>,
+    /// Only the first K terrains.
+    #[arg(long, value_name = "K", value_parser = parse::non_negative)]
+    pub limit: Option<usize>,
+    /// Worker threads (default: the machine's cores).
+    #[arg(long, value_name = "J", value_parser = parse::non_negative)]
+    pub jobs: Option<usize>,
+    /// Output directory.
+    #[arg(long, value_name = "DIR", default_value = "eval-out")]
+    pub out: PathBuf,
+    /// Report title.
+    #[arg(long, value_name = "T")]
+    pub title: Option<String>,
+    #[command(flatten, next_help_heading = "Planning options")]
+    pub common: Common,
+}
+
+impl EvalArgs {
+    /// The command line of these arguments: the options whose values are not the defaults.
+    pub fn command_line(&self) -> String {
+        fn list<T: std::fmt::Display>(v: &[T]) -> String {
+            v.iter().map(T::to_string).collect::<Vec<_>>().join(",")
         }
-        let a = args[i].as_str();
-        let mut val = || {
-            i += 1;
-            args.get(i)
-                .cloned()
-                .ok_or_else(|| format!("{a} needs a value"))
-        };
-        match a {
-            "--terrains" => spec = Some(val()?),
-            "--method" => methods.extend(val()?.split(',').map(str::to_string)),
-            "--lookahead" => {
-                for v in val()?.split(',') {
-                    lookaheads.push(parse_usize("--lookahead", v)?);
-                }
+        let (c, d) = (&self.common, Common::default());
+        let mut w = vec![
+            "lgrhp eval".to_string(),
+            format!("--terrains {}", self.terrains),
+        ];
+        let mut opt = |flag: &str, v: Option<String>| w.extend(v.map(|v| format!("--{flag} {v}")));
+        opt(
+            "method",
+            (!self.methods.is_empty()).then(|| list(&self.methods)),
+        );
+        opt(
+            "lookahead",
+            (!self.lookaheads.is_empty()).then(|| list(&self.lookaheads)),
+        );
+        opt("cycles", self.cycles.map(|v| v.to_string()));
+        opt("limit", self.limit.map(|v| v.to_string()));
+        opt("jobs", self.jobs.map(|v| v.to_string()));
+        opt("out", Some(self.out.display().to_string()));
+        opt("title", self.title.clone());
+        opt(
+            "budget-scale",
+            (c.budget_scale != d.budget_scale).then(|| c.budget_scale.to_string()),
+        );
+        opt("warm", c.warm.map(|v| v.as_str().to_string()));
+        opt(
+            "friction",
+            (c.friction != d.friction).then(|| c.friction.clone()),
+        );
+        opt("mu", c.mu.map(|v| v.to_string()));
+        opt("preset", (c.preset != d.preset).then(|| c.preset.clone()));
+        opt(
+            "settings",
+            c.settings.as_ref().map(|p| p.display().to_string()),
+        );
+        opt("oracle", c.oracle.clone());
+        opt("slack", c.slack.map(|v| v.to_string()));
+        opt("viability", c.viability.map(|v| v.to_string()));
+        opt("rescue", c.rescue.map(|v| v.to_string()));
+        for (flag, on) in [
+            ("no-fallback", c.no_fallback),
+            ("quiet", c.quiet),
+            ("authors", c.authors),
+            ("phase-limits", c.phase_limits),
+            ("no-phase-limits", c.no_phase_limits),
+            ("deadline", c.deadline),
+        ] {
+            if on {
+                w.push(format!("--{flag}"));
             }
-            "--cycles" => cycles = Some(parse_usize("--cycles", &val()?)?),
-            "--limit" => limit = Some(parse_usize("--limit", &val()?)?),
-            "--jobs" => jobs = parse_usize("--jobs", &val()?)?.max(1),
-            "--out" => out = PathBuf::from(val()?),
-            "--title" => title = Some(val()?),
-            s => return Err(format!("eval: unknown option {s} (see lgrhp eval --help)")),
         }
-        i += 1;
+        w.join(" ")
     }
-    let spec = spec.ok_or("eval needs --terrains DIR|GLOB|MANIFEST")?;
-    if methods.is_empty() {
-        methods.push("long".into());
+}
+
+/// A method of `eval --method`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum EvalMethod {
+    /// `long`: once per `--lookahead`.
+    Long,
+    /// `long:N`.
+    LongN(usize),
+    LgRhp,
+    GroundTruth,
+}
+
+impl std::fmt::Display for EvalMethod {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            EvalMethod::Long => f.write_str("long"),
+            EvalMethod::LongN(n) => write!(f, "long:{n}"),
+            EvalMethod::LgRhp => f.write_str("lg-rhp"),
+            EvalMethod::GroundTruth => f.write_str("ground-truth"),
+        }
     }
-    if lookaheads.is_empty() {
-        lookaheads.push(2);
+}
+
+/// `long`, `long:N`, `lg-rhp` or `ground-truth`.
+pub fn eval_method(m: &str) -> Result<EvalMethod, String> {
+    match m.split_once(':') {
+        _ if m == "long" => Ok(EvalMethod::Long),
+        _ if m == "lg-rhp" => Ok(EvalMethod::LgRhp),
+        _ if m == "ground-truth" => Ok(EvalMethod::GroundTruth),
+        Some(("long", n)) => n
+            .parse()
+            .map(EvalMethod::LongN)
+            .map_err(|_| format!("long:N: `{n}` is not a non-negative integer")),
+        _ => Err(format!(
+            "unknown method `{m}` (long, long:N, lg-rhp or ground-truth)"
+        )),
     }
-    let (parsed, oracle, ground_truth) = eval_methods(&methods, &lookaheads, &c)?;
-    let mut terrains = load_terrains(&spec).map_err(|e| e.to_string())?;
-    if let Some(k) = limit {
+}
+
+/// `lgrhp eval`; `command` is the command line the report records.
+pub fn eval(a: &EvalArgs, command: String) -> Result<(), String> {
+    let c = &a.common;
+    let settings = c.settings()?;
+    let spec = &a.terrains;
+    let methods: &[EvalMethod] = if a.methods.is_empty() {
+        &[EvalMethod::Long]
+    } else {
+        &a.methods
+    };
+    let lookaheads: &[usize] = if a.lookaheads.is_empty() {
+        &[2]
+    } else {
+        &a.lookaheads
+    };
+    let jobs = a
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()))
+        .max(1);
+    let out = &a.out;
+    let (parsed, oracle, ground_truth) = eval_methods(methods, lookaheads, c)?;
+    let mut terrains = load_terrains(spec).map_err(|e| e.to_string())?;
+    if let Some(k) = a.limit {
         terrains.truncate(k);
     }
     let manifest = {
-        let path = spec.split('#').next().unwrap_or(&spec);
+        let path = spec.split('#').next().unwrap_or(spec);
         if path.ends_with(".json") {
             Manifest::read(std::path::Path::new(path)).ok()
         } else {
@@ -455,13 +498,14 @@ pub fn eval(args: &[String]) -> Result<(), String> {
     let ground_truth_fails = manifest
         .and_then(|m| m.ground_truth_fails)
         .map_or_else(Vec::new, |g| g.seeds);
-    let cycles = cycles
+    let cycles = a
+        .cycles
         .or(manifest_cycles)
         .unwrap_or_else(|| terrains.first().map_or(30, |(_, t)| default_cycles(t)));
     let job = EvalJob {
         methods: parsed
             .into_iter()
-            .map(|m| config(m, cycles, &c))
+            .map(|m| config(m, cycles, c, &settings))
             .chain(ground_truth.then(|| {
                 // the data generator's configuration, with the planning friction of the options
                 let mut g = lgrhp_rhp::dataset::ground_truth_config(4, cycles);
@@ -492,15 +536,15 @@ pub fn eval(args: &[String]) -> Result<(), String> {
     let outcome = run_eval(&job)?;
     let names: Vec<String> = job.methods.iter().map(|m| m.method.name()).collect();
     let ctx = ReportContext {
-        title: title.unwrap_or_else(|| format!("lgrhp evaluation: {}", names.join(", "))),
-        command: std::iter::once("lgrhp eval".to_string())
-            .chain(args.iter().cloned())
-            .collect::<Vec<_>>()
-            .join(" "),
+        title: a
+            .title
+            .clone()
+            .unwrap_or_else(|| format!("lgrhp evaluation: {}", names.join(", "))),
+        command,
         terrains: format!("{spec} ({} terrains)", job.terrains.len()),
         provenance: crate::provenance::line(),
     };
-    let report = write_report(&out, &ctx, &outcome)?;
+    let report = write_report(out, &ctx, &outcome)?;
     print_eval_summary(&outcome.metrics);
     println!("report: {}", report.display());
     Ok(())
@@ -511,7 +555,7 @@ type EvalMethods = (Vec<Method>, Option<Arc<dyn Predictor>>, bool);
 
 /// The methods of `--method` (`long` once per `--lookahead`).
 fn eval_methods(
-    methods: &[String],
+    methods: &[EvalMethod],
     lookaheads: &[usize],
     c: &Common,
 ) -> Result<EvalMethods, String> {
@@ -519,28 +563,17 @@ fn eval_methods(
     let mut oracle = None;
     let mut ground_truth = false;
     for m in methods {
-        if m == "ground-truth" {
-            ground_truth = true;
-            continue;
-        }
-        if m == "lg-rhp" {
-            let (method, o) = lg_rhp(c)?;
-            parsed.push(method);
-            oracle = Some(o);
-            continue;
-        }
-        match m.split_once(':') {
-            None if m == "long" => {
+        match *m {
+            EvalMethod::GroundTruth => ground_truth = true,
+            EvalMethod::LgRhp => {
+                let (method, o) = lg_rhp(c)?;
+                parsed.push(method);
+                oracle = Some(o);
+            }
+            EvalMethod::Long => {
                 parsed.extend(lookaheads.iter().map(|&n| Method::Long { lookahead: n }))
             }
-            Some(("long", n)) => parsed.push(Method::Long {
-                lookahead: parse_usize("--method long:N", n)?,
-            }),
-            _ => {
-                return Err(format!(
-                    "--method: unknown method `{m}` (long, long:N, lg-rhp or ground-truth)"
-                ))
-            }
+            EvalMethod::LongN(n) => parsed.push(Method::Long { lookahead: n }),
         }
     }
     if ground_truth

@@ -3,57 +3,118 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
+use clap::Args;
 use lgrhp_rhp::eval::write_text;
 use lgrhp_rhp::metrics::MethodMetrics;
+use lgrhp_terrain::Split;
 
-pub const USAGE: &str = "\
-lgrhp tables --out DIR [OPTIONS]
-    Regenerates the paper's Tables I-VI as DIR/report.md (with plots): `lgrhp eval` of the CS1
-    and CS2 validation terrains (DIR/cs1, DIR/cs2, each a full evaluation report; --split test
-    for the sealed test once every choice is frozen), whole-body tracking of a sample of their
-    episodes in MuJoCo (DIR/<suite>/tracking, docs/tracking.md), the budget sweep,
-    Table VI from `lgrhp train incremental` directories, and optionally one oracle for both
-    terrain kinds against the two separate ones (DIR/cs1-both, DIR/cs2-both). The `lg-rhp` rows
-    are lgrhp's LG-RHP (`lgrhp eval --method lg-rhp`); the authors' LG-RHP as published
-    (`--authors`) is evaluated beside it (DIR/cs1-authors, DIR/cs2-authors). A suite whose
-    DIR/<suite>/metrics.json exists is reused (delete it, or pass --rerun, to run it again).
+use crate::parse;
+use crate::run_cmd::{eval_method, Common, EvalArgs, EvalMethod};
 
-OPTIONS:
-    --cs1 MANIFEST            moderate suite (default terrains/cs1/manifest.json; `none` skips it)
-    --cs2 MANIFEST            large-slope suite (default terrains/cs2/manifest.json; `none` skips)
-    --split S                 the manifests' split: validation (default), test (the sealed test:
-                              only once the choices are frozen), train or all
-    --track K                 track in MuJoCo the first K episodes of each CS1 method (their
-                              first --track-cycles cycles) and every CS2 episode planned online
-                              (default 10; 0: no tracking). Needs the viewer's Python
-                              (docs/viewer.md): --viewer-python PY, else $LGRHP_VIEWER_PYTHON,
-                              else target/viewer-venv/bin/python
-    --track-cycles C          CS1 cycles tracked per episode (default 10)
-    --viewer-python PY        the Python of the viewer's virtual environment
-    --cs1-methods M,...       default long:2,lg-rhp (long:2 is the paper's 1-step-PH baseline)
-    --cs2-methods M,...       default long:3,lg-rhp (long:3 is the paper's 2-step-PH baseline)
-    --oracle-cs1 DIR          LG-RHP's oracle on CS1 (default: the shipped default)
-    --oracle-cs2 DIR          LG-RHP's oracle on CS2 (default: the shipped default)
-    --oracle-both DIR         an oracle trained on both kinds, evaluated on both suites
-    --incremental-cs1 DIR     a `train incremental` output for Table VI (CS1)
-    --incremental-cs2 DIR     the same for CS2
-    --jobs J                  worker threads (default: the machine's cores)
-    --limit K                 only the first K terrains of each suite (a quick look)
-    --cycles C                cycles per episode (default: each suite's)
-    --viability TAU           also the authors' LG-RHP with terminal viability rows (beyond the
-                              authors, see `lgrhp episode --help`), as extra rows of every table
-                              (DIR/cs1-viability, DIR/cs2-viability): lgrhp's options one by one
-    --phase-limits            with --viability: that LG-RHP keeps the phase limits too
-    --rescue N                with --viability: one more LG-RHP variant, that one with the
-                              look-ahead and the long-nN rescue of dead ends (`lgrhp episode
-                              --help`), as extra rows (DIR/cs1-rescue, DIR/cs2-rescue)
-    --rescue-cs2 M            the rescue's horizon on CS2 (default: N); with M >= 3 the cycle
-                              after a rescue follows the rescue's second step
-    --deadline                with --viability: each of those LG-RHP variants once more with the
-                              anytime stop at the budget (`lgrhp episode --help`), as extra rows
-                              (DIR/<suite>-viability-deadline, DIR/<suite>-rescue-deadline)
-    --rerun                   run every evaluation again
-";
+/// The paper's Tables I-VI as DIR/report.md, with plots.
+///
+/// `lgrhp eval` of the CS1 and CS2 validation terrains (DIR/cs1, DIR/cs2, each a full evaluation
+/// report; --split test for the sealed test once every choice is frozen), whole-body tracking of
+/// a sample of their episodes in MuJoCo (DIR/<suite>/tracking, docs/tracking.md), the budget
+/// sweep, Table VI from `lgrhp train incremental` directories, and optionally one oracle for both
+/// terrain kinds against the two separate ones (DIR/cs1-both, DIR/cs2-both). The `lg-rhp` rows are
+/// lgrhp's LG-RHP (`lgrhp eval --method lg-rhp`); the authors' LG-RHP as published (`--authors`)
+/// is evaluated beside it (DIR/cs1-authors, DIR/cs2-authors). A suite whose
+/// DIR/<suite>/metrics.json exists is reused (delete it, or pass --rerun, to run it again).
+#[derive(Args)]
+#[command(arg_required_else_help = true)]
+pub struct TablesArgs {
+    /// Output directory.
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Moderate suite (default terrains/cs1/manifest.json; `none` skips it).
+    #[arg(long, value_name = "MANIFEST")]
+    cs1: Option<String>,
+    /// Large-slope suite (default terrains/cs2/manifest.json; `none` skips it).
+    #[arg(long, value_name = "MANIFEST")]
+    cs2: Option<String>,
+    /// The manifests' split: validation (default), test (the sealed test: only once the choices
+    /// are frozen), train or all.
+    #[arg(long, value_name = "S", value_parser = split)]
+    split: Option<Split>,
+    /// Track in MuJoCo the first K episodes of each CS1 method (their first --track-cycles
+    /// cycles) and every CS2 episode planned online (0: no tracking). Needs the viewer's Python
+    /// (docs/viewer.md): --viewer-python PY, else $LGRHP_VIEWER_PYTHON, else
+    /// target/viewer-venv/bin/python.
+    #[arg(long, value_name = "K", default_value_t = 10, value_parser = count)]
+    track: usize,
+    /// CS1 cycles tracked per episode.
+    #[arg(long, value_name = "C", default_value_t = 10, value_parser = count)]
+    track_cycles: usize,
+    /// The Python of the viewer's virtual environment.
+    #[arg(long, value_name = "PY")]
+    viewer_python: Option<PathBuf>,
+    /// CS1's methods (long:2 is the paper's 1-step-PH baseline).
+    #[arg(long, value_name = "M,...", value_delimiter = ',', default_value = "long:2,lg-rhp",
+          value_parser = eval_method)]
+    cs1_methods: Vec<EvalMethod>,
+    /// CS2's methods (long:3 is the paper's 2-step-PH baseline).
+    #[arg(long, value_name = "M,...", value_delimiter = ',', default_value = "long:3,lg-rhp",
+          value_parser = eval_method)]
+    cs2_methods: Vec<EvalMethod>,
+    /// LG-RHP's oracle on CS1 (default: the shipped default).
+    #[arg(long, value_name = "DIR")]
+    oracle_cs1: Option<String>,
+    /// LG-RHP's oracle on CS2 (default: the shipped default).
+    #[arg(long, value_name = "DIR")]
+    oracle_cs2: Option<String>,
+    /// An oracle trained on both kinds, evaluated on both suites.
+    #[arg(long, value_name = "DIR")]
+    oracle_both: Option<String>,
+    /// A `train incremental` output for Table VI (CS1).
+    #[arg(long, value_name = "DIR")]
+    incremental_cs1: Option<PathBuf>,
+    /// The same for CS2.
+    #[arg(long, value_name = "DIR")]
+    incremental_cs2: Option<PathBuf>,
+    /// Worker threads (default: the machine's cores).
+    #[arg(long, value_name = "J", value_parser = parse::non_negative)]
+    jobs: Option<usize>,
+    /// Only the first K terrains of each suite (a quick look).
+    #[arg(long, value_name = "K", value_parser = parse::non_negative)]
+    limit: Option<usize>,
+    /// Cycles per episode (default: each suite's).
+    #[arg(long, value_name = "C", value_parser = parse::non_negative)]
+    cycles: Option<usize>,
+    /// Also the authors' LG-RHP with terminal viability TAU (beyond the authors, see `lgrhp
+    /// episode --help`), as extra rows of every table (DIR/cs1-viability, DIR/cs2-viability):
+    /// lgrhp's options one by one.
+    #[arg(long, value_name = "TAU", value_parser = parse::viability)]
+    viability: Option<f64>,
+    /// With --viability: that LG-RHP keeps the phase limits too.
+    #[arg(long, requires = "viability")]
+    phase_limits: bool,
+    /// With --viability: one more LG-RHP variant, that one with the look-ahead and the long-nN
+    /// rescue of dead ends (`lgrhp episode --help`), as extra rows (DIR/cs1-rescue,
+    /// DIR/cs2-rescue).
+    #[arg(long, value_name = "N", requires = "viability", value_parser = parse::rescue)]
+    rescue: Option<usize>,
+    /// The rescue's horizon on CS2 (default: N); with M >= 3 the cycle after a rescue follows
+    /// the rescue's second step.
+    #[arg(long, value_name = "M", requires = "viability", value_parser = parse::rescue)]
+    rescue_cs2: Option<usize>,
+    /// With --viability: each of those LG-RHP variants once more with the anytime stop at the
+    /// budget (`lgrhp episode --help`), as extra rows (DIR/<suite>-viability-deadline,
+    /// DIR/<suite>-rescue-deadline).
+    #[arg(long, requires = "viability")]
+    deadline: bool,
+    /// Run every evaluation again.
+    #[arg(long)]
+    rerun: bool,
+}
+
+fn split(v: &str) -> Result<Split, String> {
+    v.parse()
+}
+
+fn count(v: &str) -> Result<usize, String> {
+    v.parse().map_err(|_| format!("`{v}` is not a count"))
+}
 
 /// The paper's figures: (table, method, columns).
 const PAPER_I: [(&str, [f64; 4]); 2] = [
@@ -75,132 +136,43 @@ const AUTHORS_ROW: &str = "lg-rhp, as published";
 struct Suite {
     name: &'static str,
     manifest: String,
-    methods: String,
+    methods: Vec<EvalMethod>,
     oracle: Option<String>,
 }
 
-/// The options of `lgrhp tables`.
+/// The options of `lgrhp tables`, with the suites resolved.
 struct Opts {
     root: PathBuf,
     cs1: Suite,
     cs2: Suite,
-    out: PathBuf,
-    both: Option<String>,
-    inc1: Option<PathBuf>,
-    inc2: Option<PathBuf>,
-    jobs: Option<String>,
-    limit: Option<String>,
-    cycles: Option<String>,
-    rerun: bool,
-    viability: Option<String>,
-    phase_limits: bool,
-    rescue: Option<String>,
-    rescue_cs2: Option<String>,
-    deadline: bool,
-    split: Option<String>,
-    track: usize,
-    track_cycles: usize,
-    viewer_py: Option<PathBuf>,
+    a: TablesArgs,
 }
 
 impl Opts {
-    fn parse(args: &[String]) -> Result<Opts, String> {
+    fn new(a: TablesArgs) -> Result<Opts, String> {
         let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-        let suite = |name, methods: &str| Suite {
-            name,
-            manifest: root
-                .join(format!("terrains/{name}/manifest.json"))
-                .display()
-                .to_string(),
-            methods: methods.into(),
-            oracle: None,
+        let suite = |name, manifest: &Option<String>, methods: &[EvalMethod], oracle| {
+            let mut manifest = manifest.clone().unwrap_or_else(|| {
+                root.join(format!("terrains/{name}/manifest.json"))
+                    .display()
+                    .to_string()
+            });
+            if let (Some(sp), false) = (a.split, manifest == "none") {
+                manifest = format!("{manifest}#{sp}");
+            }
+            Suite {
+                name,
+                manifest,
+                methods: methods.to_vec(),
+                oracle,
+            }
         };
-        let mut o = Opts {
-            cs1: suite("cs1", "long:2,lg-rhp"),
-            cs2: suite("cs2", "long:3,lg-rhp"),
-            root: root.clone(),
-            out: PathBuf::new(),
-            both: None,
-            inc1: None,
-            inc2: None,
-            jobs: None,
-            limit: None,
-            cycles: None,
-            rerun: false,
-            viability: None,
-            phase_limits: false,
-            rescue: None,
-            rescue_cs2: None,
-            deadline: false,
-            split: None,
-            track: 10,
-            track_cycles: 10,
-            viewer_py: None,
-        };
-        let mut out = None;
-        let mut i = 0;
-        while i < args.len() {
-            let a = args[i].as_str();
-            let mut val = || {
-                i += 1;
-                args.get(i)
-                    .cloned()
-                    .ok_or_else(|| format!("{a} needs a value"))
-            };
-            match a {
-                "--out" => out = Some(PathBuf::from(val()?)),
-                "--cs1" => o.cs1.manifest = val()?,
-                "--cs2" => o.cs2.manifest = val()?,
-                "--cs1-methods" => o.cs1.methods = val()?,
-                "--cs2-methods" => o.cs2.methods = val()?,
-                "--oracle-cs1" => o.cs1.oracle = Some(val()?),
-                "--oracle-cs2" => o.cs2.oracle = Some(val()?),
-                "--oracle-both" => o.both = Some(val()?),
-                "--incremental-cs1" => o.inc1 = Some(PathBuf::from(val()?)),
-                "--incremental-cs2" => o.inc2 = Some(PathBuf::from(val()?)),
-                "--jobs" => o.jobs = Some(val()?),
-                "--limit" => o.limit = Some(val()?),
-                "--cycles" => o.cycles = Some(val()?),
-                "--rerun" => o.rerun = true,
-                "--viability" => o.viability = Some(val()?),
-                "--phase-limits" => o.phase_limits = true,
-                "--rescue" => o.rescue = Some(val()?),
-                "--rescue-cs2" => o.rescue_cs2 = Some(val()?),
-                "--deadline" => o.deadline = true,
-                "--split" => o.split = Some(val()?),
-                "--track" => o.track = count("--track", &val()?)?,
-                "--track-cycles" => o.track_cycles = count("--track-cycles", &val()?)?,
-                "--viewer-python" => o.viewer_py = Some(PathBuf::from(val()?)),
-                s => {
-                    return Err(format!(
-                        "tables: unknown option {s} (see lgrhp tables --help)"
-                    ))
-                }
-            }
-            i += 1;
-        }
-        o.out = out.ok_or("tables needs --out DIR")?;
-        if let Some(sp) = &o.split {
-            sp.parse::<lgrhp_terrain::Split>()
-                .map_err(|e| format!("tables: --split: {e}"))?;
-            for m in [&mut o.cs1.manifest, &mut o.cs2.manifest] {
-                if m != "none" {
-                    *m = format!("{m}#{sp}");
-                }
-            }
-        }
-        if o.viability.is_none() {
-            if o.phase_limits {
-                return Err("tables: --phase-limits goes with --viability TAU".into());
-            }
-            if o.rescue.is_some() || o.rescue_cs2.is_some() {
-                return Err("tables: --rescue goes with --viability TAU".into());
-            }
-            if o.deadline {
-                return Err("tables: --deadline goes with --viability TAU".into());
-            }
-        }
-        for d in [&o.inc1, &o.inc2].into_iter().flatten() {
+        let cs1 = suite("cs1", &a.cs1, &a.cs1_methods, a.oracle_cs1.clone());
+        let cs2 = suite("cs2", &a.cs2, &a.cs2_methods, a.oracle_cs2.clone());
+        for d in [&a.incremental_cs1, &a.incremental_cs2]
+            .into_iter()
+            .flatten()
+        {
             if !d.join("incremental.json").exists() {
                 return Err(format!(
                     "{}: no incremental.json (an output directory of lgrhp train incremental)",
@@ -208,7 +180,7 @@ impl Opts {
                 ));
             }
         }
-        Ok(o)
+        Ok(Opts { root, cs1, cs2, a })
     }
 
     /// The `lgrhp eval` runs of the report: per suite its methods, the authors' LG-RHP beside
@@ -219,64 +191,82 @@ impl Opts {
             if s.manifest == "none" {
                 continue;
             }
-            let run = |name: String, methods: &str, extra: Vec<String>, rows_of| Run {
+            let common = Common {
+                oracle: s.oracle.clone(),
+                ..Common::default()
+            };
+            let run = |name: String, methods: &[EvalMethod], common: Common, rows_of| Run {
                 name,
                 manifest: s.manifest.clone(),
-                methods: methods.into(),
-                oracle: s.oracle.clone(),
-                extra,
+                methods: methods.to_vec(),
+                common,
                 rows_of,
             };
-            runs.push(run(s.name.into(), &s.methods, Vec::new(), None));
-            if s.methods.split(',').any(|m| m == "lg-rhp") {
+            runs.push(run(s.name.into(), &s.methods, common.clone(), None));
+            if s.methods.contains(&EvalMethod::LgRhp) {
                 // the authors' LG-RHP, as published, beside lgrhp's
+                let authors = Common {
+                    authors: true,
+                    ..common.clone()
+                };
                 runs.push(run(
                     format!("{}-authors", s.name),
-                    "lg-rhp",
-                    vec!["--authors".into()],
+                    &[EvalMethod::LgRhp],
+                    authors,
                     Some((s.name.to_string(), AUTHORS_ROW.into())),
                 ));
             }
-            if let Some(tau) = &self.viability {
-                runs.extend(self.variant_runs(s, tau));
+            if let Some(tau) = self.a.viability {
+                runs.extend(self.variant_runs(s, &common, tau));
             }
-            if let Some(b) = &self.both {
-                runs.push(Run {
+            if let Some(b) = &self.a.oracle_both {
+                let both = Common {
                     oracle: Some(b.clone()),
-                    ..run(format!("{}-both", s.name), "lg-rhp", Vec::new(), None)
-                });
+                    ..common
+                };
+                runs.push(run(
+                    format!("{}-both", s.name),
+                    &[EvalMethod::LgRhp],
+                    both,
+                    None,
+                ));
             }
         }
         runs
     }
 
     /// Variants of the authors' LG-RHP with viability τ, each naming what it adds.
-    fn variant_runs(&self, s: &Suite, tau: &str) -> Vec<Run> {
-        let mut extra = vec!["--authors".to_string(), "--viability".into(), tau.into()];
+    fn variant_runs(&self, s: &Suite, common: &Common, tau: f64) -> Vec<Run> {
+        let base = Common {
+            authors: true,
+            viability: Some(tau),
+            phase_limits: self.a.phase_limits,
+            ..common.clone()
+        };
         let mut label = format!("{AUTHORS_ROW} + viability {tau} s");
-        if self.phase_limits {
-            extra.push("--phase-limits".into());
+        if self.a.phase_limits {
             label.push_str(" + phase limits");
         }
-        let run = |name: &str, extra: Vec<String>, label: String| Run {
+        let run = |name: &str, common: Common, label: String| Run {
             name: format!("{}-{name}", s.name),
             manifest: s.manifest.clone(),
-            methods: "lg-rhp".into(),
-            oracle: s.oracle.clone(),
-            extra,
+            methods: vec![EvalMethod::LgRhp],
+            common,
             rows_of: Some((s.name.to_string(), label)),
         };
-        let mut runs = vec![run("viability", extra.clone(), label.clone())];
+        let mut runs = vec![run("viability", base.clone(), label.clone())];
         let k = match s.name {
-            "cs2" => self.rescue_cs2.as_ref().or(self.rescue.as_ref()),
-            _ => self.rescue.as_ref(),
+            "cs2" => self.a.rescue_cs2.or(self.a.rescue),
+            _ => self.a.rescue,
         };
         if let Some(k) = k {
-            let mut extra = extra.clone();
-            extra.extend(["--rescue".to_string(), k.clone()]);
-            runs.push(run("rescue", extra, format!("{label} + rescue n{k}")));
+            let rescue = Common {
+                rescue: Some(k),
+                ..base
+            };
+            runs.push(run("rescue", rescue, format!("{label} + rescue n{k}")));
         }
-        if self.deadline {
+        if self.a.deadline {
             // the same variants with the anytime stop at the budget
             let deadline: Vec<Run> = runs
                 .iter()
@@ -284,13 +274,10 @@ impl Opts {
                     name: format!("{}-deadline", r.name),
                     manifest: r.manifest.clone(),
                     methods: r.methods.clone(),
-                    oracle: r.oracle.clone(),
-                    extra: r
-                        .extra
-                        .iter()
-                        .cloned()
-                        .chain(["--deadline".into()])
-                        .collect(),
+                    common: Common {
+                        deadline: true,
+                        ..r.common.clone()
+                    },
                     rows_of: r
                         .rows_of
                         .as_ref()
@@ -304,31 +291,22 @@ impl Opts {
 
     /// The metrics of one run: evaluated now, or read back from an earlier run unless `--rerun`.
     fn metrics(&self, r: &Run) -> Result<Vec<MethodMetrics>, String> {
-        let dir = self.out.join(&r.name);
-        if self.rerun || !dir.join("metrics.json").exists() {
-            let mut a: Vec<String> = vec![
-                "--terrains".into(),
-                r.manifest.clone(),
-                "--method".into(),
-                r.methods.clone(),
-                "--out".into(),
-                dir.display().to_string(),
-                "--title".into(),
-                format!("lgrhp tables: {}", r.name),
-            ];
-            for (flag, v) in [
-                ("--oracle", &r.oracle),
-                ("--jobs", &self.jobs),
-                ("--limit", &self.limit),
-                ("--cycles", &self.cycles),
-            ] {
-                if let Some(v) = v {
-                    a.extend([flag.to_string(), v.clone()]);
-                }
-            }
-            a.extend(r.extra.iter().cloned());
-            eprintln!("tables: {}: lgrhp eval {}", r.name, a.join(" "));
-            crate::run_cmd::eval(&a)?;
+        let dir = self.a.out.join(&r.name);
+        if self.a.rerun || !dir.join("metrics.json").exists() {
+            let eval = EvalArgs {
+                terrains: r.manifest.clone(),
+                methods: r.methods.clone(),
+                lookaheads: Vec::new(),
+                cycles: self.a.cycles,
+                limit: self.a.limit,
+                jobs: self.a.jobs,
+                out: dir.clone(),
+                title: Some(format!("lgrhp tables: {}", r.name)),
+                common: r.common.clone(),
+            };
+            let command = eval.command_line();
+            eprintln!("tables: {}: {command}", r.name);
+            crate::run_cmd::eval(&eval, command)?;
         } else {
             eprintln!(
                 "tables: {}: reusing {}",
@@ -342,16 +320,12 @@ impl Opts {
     }
 }
 
-pub fn run(args: &[String]) -> Result<(), String> {
-    if args.is_empty() || args.iter().any(|a| a == "--help" || a == "-h") {
-        print!("{USAGE}");
-        return Ok(());
-    }
-    let o = Opts::parse(args)?;
-    let split_name = o.split.clone().unwrap_or_else(|| "validation".into());
+pub fn run(args: TablesArgs) -> Result<(), String> {
+    let o = Opts::new(args)?;
+    let split_name = o.a.split.unwrap_or(Split::Validation).to_string();
     // fail before hours of evaluation, not after
-    let python = if o.track > 0 {
-        Some(viewer_python(o.viewer_py.clone(), &o.root)?)
+    let python = if o.a.track > 0 {
+        Some(viewer_python(o.a.viewer_python.clone(), &o.root)?)
     } else {
         None
     };
@@ -373,22 +347,26 @@ pub fn run(args: &[String]) -> Result<(), String> {
             None => results.push((r.name.clone(), m)),
         }
     }
-    let out = &o.out;
+    let a = &o.a;
+    let out = &a.out;
     let evaluated: Vec<&str> = runs.iter().map(|r| r.name.as_str()).collect();
     let tracking = match &python {
-        Some(py) => track_suites(py, out, &evaluated, o.track, o.track_cycles, o.rerun)?,
+        Some(py) => track_suites(py, out, &evaluated, a.track, a.track_cycles, a.rerun)?,
         None => Vec::new(),
     };
     let mut md = report(
         &results,
-        o.inc1.as_deref(),
-        o.inc2.as_deref(),
-        &o.both,
+        a.incremental_cs1.as_deref(),
+        a.incremental_cs2.as_deref(),
+        &a.oracle_both,
         &split_name,
     )?;
     tracking_section(&mut md, &tracking);
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
-    for ((kind, _), dir) in PAPER_TABLE6.iter().zip([&o.inc1, &o.inc2]) {
+    for ((kind, _), dir) in PAPER_TABLE6
+        .iter()
+        .zip([&a.incremental_cs1, &a.incremental_cs2])
+    {
         if let Some(svg) = dir
             .as_ref()
             .map(|d| d.join("table6.svg"))
@@ -402,11 +380,6 @@ pub fn run(args: &[String]) -> Result<(), String> {
     write_text(&out.join("report.md"), &md)?;
     eprintln!("tables: {}", out.join("report.md").display());
     Ok(())
-}
-
-fn count(flag: &str, v: &str) -> Result<usize, String> {
-    v.parse()
-        .map_err(|_| format!("tables: {flag}: `{v}` is not a count"))
 }
 
 /// The viewer's Python: the one given, `$LGRHP_VIEWER_PYTHON`, or `target/viewer-venv/bin/python`;
@@ -562,10 +535,9 @@ fn table6_plot(kind: &str) -> String {
 struct Run {
     name: String,
     manifest: String,
-    methods: String,
-    oracle: Option<String>,
-    /// More `lgrhp eval` options.
-    extra: Vec<String>,
+    methods: Vec<EvalMethod>,
+    /// The oracle and LG-RHP variant.
+    common: Common,
     /// Rows of another suite's tables, under this method label, instead of a suite of its own.
     rows_of: Option<(String, String)>,
 }
