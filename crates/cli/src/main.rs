@@ -41,9 +41,7 @@ enum Command {
     Check(solve_cmd::CheckArgs),
     Episode(run_cmd::EpisodeArgs),
     Eval(run_cmd::EvalArgs),
-    /// Terrain files: generate, validate, stances, suite.
-    #[command(disable_help_flag = true)]
-    Terrain(Raw),
+    Terrain(terrain_cmd::TerrainArgs),
     /// Oracle training data from n = 4 rollouts: generate, merge.
     #[command(disable_help_flag = true)]
     Dataset(Raw),
@@ -199,7 +197,7 @@ fn main() -> ExitCode {
         Command::Check(a) => verdict(solve_cmd::check(&a)),
         Command::Episode(a) => status(run_cmd::episode(&a)),
         Command::Eval(a) => status(run_cmd::eval(&a, command_line())),
-        Command::Terrain(r) => status(terrain_cmd::run(&r.args)),
+        Command::Terrain(a) => status(terrain_cmd::run(a)),
         Command::Dataset(r) => status(data_cmd::run(&r.args)),
         Command::Train(r) => status(train_cmd::run(&r.args)),
         Command::Tables(a) => status(tables_cmd::run(a)),

@@ -1,7 +1,8 @@
 //! `lgrhp terrain`: generate terrain files, validate them, and write the terrains of a suite.
 
-use std::path::Path;
+use std::path::PathBuf;
 
+use clap::{Args, Subcommand};
 use lgrhp_ocp::robot::KinematicModel;
 use lgrhp_ocp::stance::{
     first_possible_slope_draw, terrain_stances, worst_stance, StepStance, MAX_SLOPE_DRAWS,
@@ -11,123 +12,127 @@ use lgrhp_terrain::suite::generate_file_with_draw;
 use lgrhp_terrain::suite::{resolve_spec, SpecItem};
 use lgrhp_terrain::{GeneratorKind, Manifest, Split};
 
-const USAGE: &str = "\
-lgrhp terrain: terrain files (format: schemas/terrain.schema.json, terrains/README.md)
+/// Terrain files: generate, validate, check their stances, write a suite's terrains.
+///
+/// The format: schemas/terrain.schema.json, terrains/README.md. Exit status: 0 on success, 2
+/// for bad input or an invalid terrain (one 'lgrhp: ...' line each).
+#[derive(Args)]
+pub struct TerrainArgs {
+    #[command(subcommand)]
+    command: Option<TerrainCmd>,
+}
 
-USAGE:
-    lgrhp terrain generate --kind moderate|large-slope|flat [--seed S] [--steps N]
-                           [--name NAME] [--description TEXT] [--out FILE] [--slope-draw D]
-        generate a terrain file (stdout without --out); --seed is needed but for flat;
-        --steps defaults to 40 (moderate, flat) or 12 (large-slope). large-slope takes the
-        seed's first slope draw whose every step has a double support (see stances below);
-        --slope-draw D forces draw D (0: the seed's first draw, crossable or not)
-    lgrhp terrain validate TERRAIN...
-        check terrain files; TERRAIN is a file, a directory, a glob ('dir/cs1-*.json') or a
-        manifest (its validation split, or MANIFEST#train|#validation|#test|#all); one line per terrain
-    lgrhp terrain stances TERRAIN... [--each]
-        can each step be taken at all? the largest-margin double support of every step (both
-        feet's CoM polytopes and height rows, reachability both ways, feet inside their patches;
-        an LP): one line per terrain with its least margin, or IMPOSSIBLE and the step with no
-        double support; --each prints every step. Exit 1 if some terrain has such a step
-    lgrhp terrain suite MANIFEST --out DIR [--split train|validation|test|all]
-        regenerate the terrains of a suite from their seeds into DIR (default split: all)
+#[derive(Subcommand)]
+enum TerrainCmd {
+    Generate(GenerateArgs),
+    Validate(SpecsArgs),
+    Stances(StancesArgs),
+    Suite(SuiteArgs),
+}
 
-Exit status: 0 on success, 2 for bad input or an invalid terrain (one 'lgrhp: ...' line each).
-";
+/// Generate a terrain file (stdout without --out).
+///
+/// large-slope takes the seed's first slope draw whose every step has a double support (see
+/// `terrain stances`); --slope-draw D forces draw D.
+#[derive(Args)]
+#[command(allow_negative_numbers = true)]
+struct GenerateArgs {
+    /// The generator.
+    #[arg(long, value_name = "moderate|large-slope|flat", value_parser = kind)]
+    kind: GeneratorKind,
+    /// The generator's seed; needed but for flat.
+    #[arg(long, value_name = "S", value_parser = seed)]
+    seed: Option<u64>,
+    /// Contact patches (default 40 moderate and flat, 12 large-slope).
+    #[arg(long, value_name = "N", value_parser = steps)]
+    steps: Option<usize>,
+    /// The terrain's name (default: from the kind and seed).
+    #[arg(long)]
+    name: Option<String>,
+    /// The terrain's description.
+    #[arg(long, value_name = "TEXT")]
+    description: Option<String>,
+    /// Write the terrain there.
+    #[arg(long, value_name = "FILE")]
+    out: Option<PathBuf>,
+    /// large-slope only: the slope draw to take (0: the seed's first draw, crossable or not).
+    #[arg(long, value_name = "D", value_parser = slope_draw)]
+    slope_draw: Option<usize>,
+}
 
-/// Runs `lgrhp terrain ARGS` (ARGS without the `terrain`). Diagnostics that are not the final error are
-/// printed on stderr here; the final error is returned as one line.
-pub fn run(args: &[String]) -> Result<(), String> {
-    match args.first().map(String::as_str) {
-        Some("generate") => generate(&args[1..]),
-        Some("validate") => validate(&args[1..]),
-        Some("suite") => suite(&args[1..]),
-        Some("stances") => stances(&args[1..]),
-        Some("-h") | Some("--help") | Some("help") => {
-            print!("{USAGE}");
-            Ok(())
-        }
+/// Check terrain files: one line per terrain.
+#[derive(Args)]
+struct SpecsArgs {
+    /// A file, a directory, a glob ('dir/cs1-*.json') or a manifest (its validation split, or
+    /// MANIFEST#train|#validation|#test|#all).
+    #[arg(value_name = "TERRAIN")]
+    specs: Vec<String>,
+}
+
+/// Can each step be taken at all? The largest-margin double support of every step.
+///
+/// Both feet's CoM polytopes and height rows, reachability both ways, feet inside their patches
+/// (an LP): one line per terrain with its least margin, or IMPOSSIBLE and the step with no double
+/// support. Exit 1 if some terrain has such a step.
+#[derive(Args)]
+struct StancesArgs {
+    #[command(flatten)]
+    terrains: SpecsArgs,
+    /// Print every step.
+    #[arg(long)]
+    each: bool,
+}
+
+/// Regenerate the terrains of a suite from their seeds into --out.
+#[derive(Args)]
+struct SuiteArgs {
+    /// The suite's manifest.
+    #[arg(value_name = "MANIFEST")]
+    manifest: PathBuf,
+    /// Output directory.
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// The split to write: train, validation, test or all.
+    #[arg(long, default_value = "all", value_parser = split)]
+    split: Split,
+}
+
+fn kind(v: &str) -> Result<GeneratorKind, String> {
+    v.parse()
+}
+
+fn split(v: &str) -> Result<Split, String> {
+    v.parse()
+}
+
+fn seed(v: &str) -> Result<u64, String> {
+    v.parse()
+        .map_err(|_| format!("needs a non-negative integer, got '{v}'"))
+}
+
+fn steps(v: &str) -> Result<usize, String> {
+    v.parse()
+        .map_err(|_| format!("needs a positive integer, got '{v}'"))
+}
+
+fn slope_draw(v: &str) -> Result<usize, String> {
+    v.parse()
+        .map_err(|_| format!("needs a non-negative integer, got '{v}'"))
+}
+
+/// Runs `lgrhp terrain ...`. Diagnostics that are not the final error are printed on stderr here;
+/// the final error is returned as one line.
+pub fn run(a: TerrainArgs) -> Result<(), String> {
+    match a.command {
+        Some(TerrainCmd::Generate(g)) => generate(&g),
+        Some(TerrainCmd::Validate(v)) => validate(&v),
+        Some(TerrainCmd::Stances(s)) => stances(&s),
+        Some(TerrainCmd::Suite(s)) => suite(&s),
         None => Err(
             "terrain needs a command: generate, validate, stances or suite (see lgrhp terrain --help)"
                 .to_string(),
         ),
-        Some(c) => Err(format!(
-            "unknown terrain command '{c}': expected generate, validate, stances or suite (see lgrhp terrain --help)"
-        )),
     }
-}
-
-/// Options `--NAME VALUE` and positional arguments, in order; `flags` are the options taking a value.
-struct Parsed {
-    options: Vec<(String, String)>,
-    positional: Vec<String>,
-    /// Options without a value that were given.
-    switches: Vec<String>,
-}
-
-fn parse(args: &[String], flags: &[&str], command: &str) -> Result<Parsed, String> {
-    parse_with_switches_and_flags(args, flags, &[], command)
-}
-
-fn parse_with_switches(
-    args: &[String],
-    switches: &[&str],
-    command: &str,
-) -> Result<Parsed, String> {
-    parse_with_switches_and_flags(args, &[], switches, command)
-}
-
-fn parse_with_switches_and_flags(
-    args: &[String],
-    flags: &[&str],
-    switch_names: &[&str],
-    command: &str,
-) -> Result<Parsed, String> {
-    let mut options = Vec::new();
-    let mut positional = Vec::new();
-    let mut switches = Vec::new();
-    let mut i = 0;
-    while i < args.len() {
-        let a = &args[i];
-        if switch_names.contains(&a.as_str()) {
-            switches.push(a.clone());
-            i += 1;
-        } else if flags.contains(&a.as_str()) {
-            let Some(v) = args.get(i + 1) else {
-                return Err(format!("{a} needs a value"));
-            };
-            if options.iter().any(|(k, _)| k == a) {
-                return Err(format!("{a} given twice"));
-            }
-            options.push((a.clone(), v.clone()));
-            i += 2;
-        } else if a.starts_with("--") {
-            return Err(format!(
-                "unknown option {a} for terrain {command} (see lgrhp terrain --help)"
-            ));
-        } else {
-            positional.push(a.clone());
-            i += 1;
-        }
-    }
-    Ok(Parsed {
-        options,
-        positional,
-        switches,
-    })
-}
-
-impl Parsed {
-    fn get(&self, name: &str) -> Option<&str> {
-        self.options
-            .iter()
-            .find(|(k, _)| k == name)
-            .map(|(_, v)| v.as_str())
-    }
-}
-
-fn wants_help(args: &[String]) -> bool {
-    args.iter().any(|a| a == "-h" || a == "--help")
 }
 
 /// An error as one line: `"cannot read PATH: ..."` errors (field `file`) name their file already.
@@ -155,54 +160,22 @@ fn summary(t: &Terrain) -> String {
     )
 }
 
-fn generate(args: &[String]) -> Result<(), String> {
-    if wants_help(args) {
-        print!("{USAGE}");
-        return Ok(());
-    }
-    let p = parse(
-        args,
-        &[
-            "--kind",
-            "--seed",
-            "--steps",
-            "--name",
-            "--description",
-            "--out",
-            "--slope-draw",
-        ],
-        "generate",
-    )?;
-    if let Some(extra) = p.positional.first() {
-        return Err(format!("terrain generate: unexpected argument '{extra}'"));
-    }
-    let kind: GeneratorKind = p
-        .get("--kind")
-        .ok_or("terrain generate needs --kind moderate|large-slope|flat")?
-        .parse()?;
-    let seed = match p.get("--seed") {
-        Some(s) => s
-            .parse::<u64>()
-            .map_err(|_| format!("--seed needs a non-negative integer, got '{s}'"))?,
+fn generate(a: &GenerateArgs) -> Result<(), String> {
+    let kind = a.kind;
+    let seed = match a.seed {
+        Some(s) => s,
         None if kind == GeneratorKind::Flat => 0,
         None => return Err(format!("terrain generate --kind {kind} needs --seed S")),
     };
-    let steps = match p.get("--steps") {
-        Some(s) => s
-            .parse::<usize>()
-            .map_err(|_| format!("--steps needs a positive integer, got '{s}'"))?,
-        None => kind.default_steps(),
-    };
+    let steps = a.steps.unwrap_or_else(|| kind.default_steps());
     if steps < kind.min_steps() {
         return Err(format!(
             "--steps {steps}: {kind} terrains need at least {} contact patches",
             kind.min_steps()
         ));
     }
-    let draw = match (p.get("--slope-draw"), kind) {
-        (Some(d), GeneratorKind::LargeSlope) => d
-            .parse::<usize>()
-            .map_err(|_| format!("--slope-draw needs a non-negative integer, got '{d}'"))?,
+    let draw = match (a.slope_draw, kind) {
+        (Some(d), GeneratorKind::LargeSlope) => d,
         (Some(_), _) => return Err(format!("--slope-draw: {kind} terrains have no large slope")),
         (None, GeneratorKind::LargeSlope) => {
             let d = first_possible_slope_draw(KinematicModel::talos(), seed, steps).ok_or_else(|| {
@@ -221,39 +194,32 @@ fn generate(args: &[String]) -> Result<(), String> {
         (None, _) => 0,
     };
     let mut file = generate_file_with_draw(kind, seed, steps, draw);
-    if let Some(name) = p.get("--name") {
-        file.name = name.to_string();
+    if let Some(name) = &a.name {
+        file.name = name.clone();
     }
-    if let Some(d) = p.get("--description") {
-        file.description = Some(d.to_string());
+    if let Some(d) = &a.description {
+        file.description = Some(d.clone());
     }
     let terrain = file
         .validate()
         .map_err(|e| format!("generated terrain: {e}"))?;
-    match p.get("--out") {
+    match &a.out {
         Some(out) => {
-            file.write(Path::new(out)).map_err(line)?;
-            eprintln!("lgrhp: wrote {out}: {}", summary(&terrain));
+            file.write(out).map_err(line)?;
+            eprintln!("lgrhp: wrote {}: {}", out.display(), summary(&terrain));
         }
         None => print_line(&file.to_json_pretty()),
     }
     Ok(())
 }
 
-fn validate(args: &[String]) -> Result<(), String> {
-    if wants_help(args) {
-        print!("{USAGE}");
-        return Ok(());
-    }
-    let p = parse(args, &[], "validate")?;
-    if p.positional.is_empty() {
+fn validate(a: &SpecsArgs) -> Result<(), String> {
+    if a.specs.is_empty() {
         return Err("terrain validate needs at least one terrain file".to_string());
     }
-    let errors = for_each_terrain(&p.positional, |source, file, errors| {
-        match file.validate() {
-            Ok(t) => print_line(&format!("{source}: ok: {}", summary(&t))),
-            Err(e) => errors.push(format!("{source}: {e}")),
-        }
+    let errors = for_each_terrain(&a.specs, |source, file, errors| match file.validate() {
+        Ok(t) => print_line(&format!("{source}: ok: {}", summary(&t))),
+        Err(e) => errors.push(format!("{source}: {e}")),
     });
     last_error(errors)
 }
@@ -317,20 +283,16 @@ fn last_error(mut errors: Vec<String>) -> Result<(), String> {
 
 /// `lgrhp terrain stances`: the largest-margin double support of every step ([`lgrhp_ocp::stance`]).
 /// Exit 0 when every terrain has room at every step, 1 when some step has none, 2 for bad input.
-fn stances(args: &[String]) -> Result<(), String> {
-    if wants_help(args) {
-        print!("{USAGE}");
-        return Ok(());
-    }
-    let p = parse_with_switches(args, &["--each"], "stances")?;
-    if p.positional.is_empty() {
+fn stances(a: &StancesArgs) -> Result<(), String> {
+    let specs = &a.terrains.specs;
+    if specs.is_empty() {
         return Err("terrain stances needs at least one terrain file".to_string());
     }
-    let each = p.switches.iter().any(|s| s == "--each");
+    let each = a.each;
     let model = KinematicModel::talos();
     let mut impossible = 0usize;
     let mut total = 0usize;
-    let errors = for_each_terrain(&p.positional, |source, file, errors| {
+    let errors = for_each_terrain(specs, |source, file, errors| {
         let t = match file.validate() {
             Ok(t) => t,
             Err(e) => return errors.push(format!("{source}: {e}")),
@@ -408,19 +370,10 @@ fn describe(s: &StepStance) -> String {
     )
 }
 
-fn suite(args: &[String]) -> Result<(), String> {
-    if wants_help(args) {
-        print!("{USAGE}");
-        return Ok(());
-    }
-    let p = parse(args, &["--out", "--split"], "suite")?;
-    let [manifest] = p.positional.as_slice() else {
-        return Err("terrain suite needs one MANIFEST (and --out DIR)".to_string());
-    };
-    let out = p.get("--out").ok_or("terrain suite needs --out DIR")?;
-    let split: Split = p.get("--split").unwrap_or("all").parse()?;
-    let m = Manifest::read(Path::new(manifest)).map_err(line)?;
-    let dir = Path::new(out);
+fn suite(a: &SuiteArgs) -> Result<(), String> {
+    let (split, out) = (a.split, a.out.display());
+    let m = Manifest::read(&a.manifest).map_err(line)?;
+    let dir = &a.out;
     std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {out}: {e}"))?;
     let seeds = m.seeds(split);
     for &seed in &seeds {

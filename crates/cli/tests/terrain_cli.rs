@@ -289,7 +289,7 @@ fn bad_arguments_exit_2() {
     assert_bad(
         "unknown command",
         &run(&["terrain", "make"]),
-        &["unknown terrain command 'make'"],
+        &["unrecognized subcommand 'make'", "lgrhp terrain --help"],
     );
     assert_bad(
         "no kind",
@@ -373,10 +373,15 @@ fn bad_arguments_exit_2() {
 #[test]
 fn help_mentions_terrain() {
     let out = run(&["--help"]);
-    assert!(text(&out.stdout).contains("lgrhp terrain"));
+    assert!(text(&out.stdout).contains("\n  terrain "));
     let out = run(&["terrain", "--help"]);
     assert_eq!(out.status.code(), Some(0));
-    assert!(text(&out.stdout).contains("terrain suite MANIFEST"));
+    assert!(text(&out.stdout).contains("\n  suite "));
+    let out = run(&["terrain", "suite", "--help"]);
+    assert_eq!(out.status.code(), Some(0));
+    assert!(
+        text(&out.stdout).contains("Usage: lgrhp terrain suite [OPTIONS] --out <DIR> <MANIFEST>")
+    );
 }
 
 /// `terrain stances` certifies impossible steps (exit 1), and `terrain generate --kind large-slope`
