@@ -2,6 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
+use clap::{Args, Subcommand};
 use lgrhp_oracle::Dataset;
 use lgrhp_rhp::dataset::ground_truth_config;
 use lgrhp_rhp::dataset::{collect_parts, run_dataset, DatasetJob, Part};
@@ -9,29 +10,88 @@ use lgrhp_rhp::eval::write_json;
 use lgrhp_terrain::file::TerrainFile;
 use lgrhp_terrain::suite::{generate_file_with_draw, GeneratorKind, Manifest, Split};
 
-pub const USAGE: &str = "\
-lgrhp dataset generate --terrains MANIFEST | --kind moderate|large-slope --episodes N [--seed S]
-                       --out DIR [--jobs J] [--shard i/N] [--cycles C] [--lookahead 4] [--quiet]
-                       [--friction pyramid|inscribed|cone] [--dry-run]
-    Rolls out the long-horizon planner (n = 4, the ground truth) on the manifest's TRAINING
-    terrains (or on N generated terrains with seeds S, S+1, ...), keeps the fully successful
-    episodes and writes one data point per cycle (85 inputs, 14 outputs):
-      DIR/data.safetensors   inputs [n,85], outputs [n,14], groups [n] (terrain seed)
-      DIR/manifest.json      configuration hash, seeds used and kept, counts, version
-      DIR/parts/SEED.json    one per terrain, written as soon as its episode ends (resume:
-                             run the same command again; finished terrains are skipped)
-    --shard i/N processes the terrains at positions i, i+N, ... of the seed-sorted list (a
-    cluster array job: see deploy/); `lgrhp dataset merge` of the N shards equals one run.
-    The shard index may also come from the environment: --shard env:N reads
-    JOB_COMPLETION_INDEX (Kubernetes Indexed Job) or SLURM_ARRAY_TASK_ID.
-    --friction F: the friction model of the rollouts (default pyramid, the authors' outer one;
-    `lgrhp episode --help`); the oracle learns the plans of that model.
-    --dry-run checks the command line, the terrains and the shard, prints the seeds this shard
-    would roll out and writes nothing (check a cluster job's command before submitting it).
+use crate::parse;
 
-lgrhp dataset merge --out DIR SHARD_DIR...
-    Merges the parts of several shard directories into one data set.
-";
+/// Oracle training data from long-horizon rollouts: generate, merge.
+#[derive(Args)]
+pub struct DatasetArgs {
+    #[command(subcommand)]
+    command: Option<DatasetCmd>,
+}
+
+#[derive(Subcommand)]
+enum DatasetCmd {
+    Generate(GenerateArgs),
+    Merge(MergeArgs),
+}
+
+/// Roll out the ground truth (the long-horizon planner, n = 4) and keep its data points.
+///
+/// On the manifest's TRAINING terrains (or on N generated terrains with seeds S, S+1, ...), keeps
+/// the fully successful episodes and writes one data point per cycle (85 inputs, 14 outputs):
+/// DIR/data.safetensors (inputs [n,85], outputs [n,14], groups [n]: the terrain seed),
+/// DIR/manifest.json (configuration hash, seeds used and kept, counts, version) and
+/// DIR/parts/SEED.json, one per terrain, written as soon as its episode ends (resume: run the same
+/// command again; finished terrains are skipped).
+#[derive(Args)]
+#[command(allow_negative_numbers = true)]
+struct GenerateArgs {
+    /// A suite manifest: its training split.
+    #[arg(long, value_name = "MANIFEST", conflicts_with_all = ["kind", "episodes"])]
+    terrains: Option<String>,
+    /// Generated terrains of this kind instead (moderate or large-slope; with --episodes).
+    #[arg(long, value_name = "KIND", requires = "episodes", value_parser = kind)]
+    kind: Option<GeneratorKind>,
+    /// How many generated terrains (with --kind).
+    #[arg(long, value_name = "N", value_parser = parse::integer)]
+    episodes: Option<usize>,
+    /// The first generated seed.
+    #[arg(long, value_name = "S", default_value_t = 0, value_parser = parse::seed)]
+    seed: u64,
+    /// Output directory.
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Parallel episodes.
+    #[arg(long, value_name = "J", default_value_t = 1, value_parser = parse::integer)]
+    jobs: usize,
+    /// Process the terrains at positions i, i+N, ... of the seed-sorted list (a cluster array
+    /// job: see deploy/); `lgrhp dataset merge` of the N shards equals one run. env:N reads the
+    /// index from JOB_COMPLETION_INDEX (Kubernetes Indexed Job) or SLURM_ARRAY_TASK_ID.
+    #[arg(long, value_name = "i/N", default_value = "0/1", value_parser = parse_shard)]
+    shard: (usize, usize),
+    /// Cycles per episode (default 30 moderate, 8 large-slope).
+    #[arg(long, value_name = "C", value_parser = parse::integer)]
+    cycles: Option<usize>,
+    /// The ground truth's horizon.
+    #[arg(long, value_name = "N", default_value_t = 4, value_parser = parse::integer)]
+    lookahead: usize,
+    /// No progress lines.
+    #[arg(long)]
+    quiet: bool,
+    /// The friction model of the rollouts: pyramid (the authors' outer one, the default),
+    /// inscribed or cone; the oracle learns the plans of that model.
+    #[arg(long, value_name = "MODEL", value_parser = parse::friction_name)]
+    friction: Option<String>,
+    /// Check the command line, the terrains and the shard, print the seeds this shard would roll
+    /// out and write nothing (check a cluster job's command before submitting it).
+    #[arg(long)]
+    dry_run: bool,
+}
+
+/// Merge the parts of several shard directories into one data set.
+#[derive(Args)]
+struct MergeArgs {
+    /// Output directory.
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// The shards' output directories.
+    #[arg(value_name = "SHARD_DIR")]
+    dirs: Vec<PathBuf>,
+}
+
+fn kind(v: &str) -> Result<GeneratorKind, String> {
+    v.parse()
+}
 
 fn parse_shard(v: &str) -> Result<(usize, usize), String> {
     let (i, n) = v
@@ -111,82 +171,27 @@ pub fn write_dataset(
     Ok(data)
 }
 
-pub fn run(args: &[String]) -> Result<(), String> {
-    match args.first().map(String::as_str) {
-        Some("generate") => generate(&args[1..]),
-        Some("merge") => merge(&args[1..]),
-        Some("--help" | "-h") | None => {
-            print!("{USAGE}");
-            Ok(())
-        }
-        Some(s) => Err(format!(
-            "dataset: unknown subcommand `{s}` (generate or merge)"
-        )),
+pub fn run(a: DatasetArgs) -> Result<(), String> {
+    match a.command {
+        Some(DatasetCmd::Generate(g)) => generate(&g),
+        Some(DatasetCmd::Merge(m)) => merge(&m),
+        None => Err("dataset needs a command: generate or merge (see lgrhp dataset --help)".into()),
     }
 }
 
-fn generate(args: &[String]) -> Result<(), String> {
-    if args.iter().any(|a| a == "--help" || a == "-h") {
-        print!("{USAGE}");
-        return Ok(());
-    }
-    let (mut manifest, mut kind, mut episodes, mut seed, mut out) = (None, None, None, 0u64, None);
-    let (mut jobs, mut shard, mut cycles, mut lookahead, mut quiet) =
-        (1usize, (0, 1), None, 4, false);
-    let mut dry_run = false;
-    let mut friction = None;
-    let mut i = 0;
-    while i < args.len() {
-        let a = args[i].as_str();
-        let mut val = || {
-            i += 1;
-            args.get(i)
-                .cloned()
-                .ok_or_else(|| format!("{a} needs a value"))
-        };
-        let int = |v: String| {
-            v.parse::<usize>()
-                .map_err(|_| format!("{a}: `{v}` is not an integer"))
-        };
-        match a {
-            "--terrains" => manifest = Some(val()?),
-            "--kind" => kind = Some(val()?),
-            "--episodes" => episodes = Some(int(val()?)?),
-            "--seed" => seed = int(val()?)? as u64,
-            "--out" => out = Some(PathBuf::from(val()?)),
-            "--jobs" => jobs = int(val()?)?,
-            "--shard" => shard = parse_shard(&val()?)?,
-            "--cycles" => cycles = Some(int(val()?)?),
-            "--lookahead" => lookahead = int(val()?)?,
-            "--quiet" => quiet = true,
-            "--dry-run" => dry_run = true,
-            "--friction" => {
-                let f = val()?;
-                f.parse::<lgrhp_ocp::spec::FrictionModel>()
-                    .map_err(|e| format!("--friction: {e}"))?;
-                friction = Some(f);
-            }
-            s => {
-                return Err(format!(
-                    "dataset generate: unknown option {s} (see lgrhp dataset --help)"
-                ))
-            }
-        }
-        i += 1;
-    }
-    let out = out.ok_or("dataset generate needs --out DIR")?;
-    let (terrains, source, default_cycles) = match (&manifest, &kind, episodes) {
+fn generate(a: &GenerateArgs) -> Result<(), String> {
+    let (shard, seed) = (a.shard, a.seed);
+    let (terrains, source, default_cycles) = match (&a.terrains, a.kind, a.episodes) {
         (Some(m), _, None) => {
             let (ts, source, kind) = training_terrains(m)?;
             (ts, source, default_cycles_for(kind))
         }
-        (None, Some(k), Some(n)) => {
-            let kind: GeneratorKind = k.parse().map_err(|e: String| format!("--kind: {e}"))?;
+        (None, Some(kind), Some(n)) => {
             let seeds: Vec<u64> = (seed..seed + n as u64).collect();
             refuse_shipped_test_seeds(kind, &seeds)?;
             (
                 generated_terrains(kind, &seeds),
-                format!("generated {k} seeds {seed}..{}", seed + n as u64),
+                format!("generated {kind} seeds {seed}..{}", seed + n as u64),
                 default_cycles_for(kind),
             )
         }
@@ -196,11 +201,12 @@ fn generate(args: &[String]) -> Result<(), String> {
             )
         }
     };
-    let mut config = ground_truth_config(lookahead, cycles.unwrap_or(default_cycles));
-    if let Some(f) = friction {
-        config.friction = f;
+    let mut config = ground_truth_config(a.lookahead, a.cycles.unwrap_or(default_cycles));
+    if let Some(f) = &a.friction {
+        config.friction = f.clone();
     }
-    if dry_run {
+    let out = &a.out;
+    if a.dry_run {
         let all = terrains.len();
         let mine: Vec<String> = lgrhp_rhp::dataset::shard_terrains(terrains, shard)
             .iter()
@@ -223,25 +229,22 @@ fn generate(args: &[String]) -> Result<(), String> {
     let job = DatasetJob {
         terrains,
         config: config.clone(),
-        jobs,
+        jobs: a.jobs,
         out_dir: out.clone(),
         shard,
-        quiet,
+        quiet: a.quiet,
         cancel: None,
     };
     let started = std::time::Instant::now();
     let parts = run_dataset(&job)?;
     let data = write_dataset(
-        &out,
+        out,
         &parts,
         serde_json::json!({
             "source": source,
             "shard": format!("{}/{}", shard.0, shard.1),
             "config": config,
-            "command": std::iter::once("lgrhp dataset generate".to_string())
-                .chain(args.iter().cloned())
-                .collect::<Vec<_>>()
-                .join(" "),
+            "command": crate::command_line(),
             "commit": crate::provenance::COMMIT,
             "date": crate::provenance::utc(crate::provenance::now()),
             "machine": crate::provenance::machine(),
@@ -351,31 +354,17 @@ pub fn default_cycles_for(kind: GeneratorKind) -> usize {
     }
 }
 
-fn merge(args: &[String]) -> Result<(), String> {
-    let mut out = None;
-    let mut dirs = Vec::new();
-    let mut i = 0;
-    while i < args.len() {
-        match args[i].as_str() {
-            "--out" => {
-                i += 1;
-                out = Some(PathBuf::from(args.get(i).ok_or("--out needs a value")?));
-            }
-            s if s.starts_with("--") => return Err(format!("dataset merge: unknown option {s}")),
-            s => dirs.push(PathBuf::from(s)),
-        }
-        i += 1;
-    }
-    let out = out.ok_or("dataset merge needs --out DIR")?;
+fn merge(a: &MergeArgs) -> Result<(), String> {
+    let (out, dirs) = (&a.out, &a.dirs);
     if dirs.is_empty() {
         return Err("dataset merge needs at least one shard directory".into());
     }
-    let parts = collect_parts(&dirs)?;
+    let parts = collect_parts(dirs)?;
     for p in &parts {
-        write_json(&lgrhp_rhp::dataset::part_path(&out, p.seed), p)?;
+        write_json(&lgrhp_rhp::dataset::part_path(out, p.seed), p)?;
     }
     let names: Vec<String> = dirs.iter().map(|d| d.display().to_string()).collect();
-    let data = write_dataset(&out, &parts, serde_json::json!({"merged_from": names}))?;
+    let data = write_dataset(out, &parts, serde_json::json!({"merged_from": names}))?;
     eprintln!(
         "dataset merge: {} points from {} parts -> {}",
         data.len(),

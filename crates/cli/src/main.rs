@@ -42,9 +42,7 @@ enum Command {
     Episode(run_cmd::EpisodeArgs),
     Eval(run_cmd::EvalArgs),
     Terrain(terrain_cmd::TerrainArgs),
-    /// Oracle training data from n = 4 rollouts: generate, merge.
-    #[command(disable_help_flag = true)]
-    Dataset(Raw),
+    Dataset(data_cmd::DatasetArgs),
     /// Train an oracle with candle; `train incremental`: Table VI.
     #[command(disable_help_flag = true)]
     Train(Raw),
@@ -198,7 +196,7 @@ fn main() -> ExitCode {
         Command::Episode(a) => status(run_cmd::episode(&a)),
         Command::Eval(a) => status(run_cmd::eval(&a, command_line())),
         Command::Terrain(a) => status(terrain_cmd::run(a)),
-        Command::Dataset(r) => status(data_cmd::run(&r.args)),
+        Command::Dataset(a) => status(data_cmd::run(a)),
         Command::Train(r) => status(train_cmd::run(&r.args)),
         Command::Tables(a) => status(tables_cmd::run(a)),
         Command::Bench(r) => verdict(bench_cmd::run(&r.args)),
