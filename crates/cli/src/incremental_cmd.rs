@@ -15,48 +15,103 @@ use lgrhp_rhp::{Ensemble, EpisodeConfig, Method, Predictor};
 use lgrhp_terrain::file::TerrainFile;
 use lgrhp_terrain::suite::GeneratorKind;
 
+use clap::Args;
+
 use crate::data_cmd::{default_cycles_for, training_terrains};
-use crate::train_cmd::{load_datasets, train_and_save, train_option};
+use crate::parse;
+use crate::train_cmd::{load_datasets, train_and_save, TrainOpts};
 
-pub const USAGE: &str = "\
-lgrhp train incremental --data DIR... --terrains MANIFEST --out DIR [OPTIONS]
-    The incremental training scheme (formulation §6, the paper's Table VI). Iteration i = 1..K:
-      1. train oracle O_i on the initial data (DIR..., ground-truth rollouts written by
-         `lgrhp dataset generate`) and the recoveries of iterations 1..i-1;
-      2. run LG-RHP with O_i on the training terrains that have a ground-truth rollout, and
-         report its episodic success (every cycle converged);
-      3. (i < K) from each failed episode take the states N cycles before the failure (N in
-         --before), re-plan from them with the ground truth (n = 4, --recovery-cycles cycles),
-         keep the recoveries in which every cycle converged, trimmed where they rejoin the
-         ground truth (85-feature distance <= --threshold), and add their points.
-    OUT/iter-<i>/oracle is O_i; OUT/iter-<i>/rollouts holds the LG-RHP records;
-    OUT/iter-<i>/recoveries the recoveries and their data set; OUT/table6.md, OUT/table6.svg and
-    OUT/incremental.json the summary. Every step is resumable: run the same command again.
+/// The incremental training scheme (formulation §6, the paper's Table VI).
+///
+/// Iteration i = 1..K: (1) train oracle O_i on the initial data (DIR..., ground-truth rollouts
+/// written by `lgrhp dataset generate`) and the recoveries of iterations 1..i-1; (2) run LG-RHP
+/// with O_i on the training terrains that have a ground-truth rollout, and report its episodic
+/// success (every cycle converged); (3) (i < K) from each failed episode take the states N cycles
+/// before the failure (N in --before), re-plan from them with the ground truth (n = 4,
+/// --recovery-cycles cycles), keep the recoveries in which every cycle converged, trimmed where
+/// they rejoin the ground truth (85-feature distance <= --threshold), and add their points.
+///
+/// OUT/iter-<i>/oracle is O_i; OUT/iter-<i>/rollouts holds the LG-RHP records;
+/// OUT/iter-<i>/recoveries the recoveries and their data set; OUT/table6.md, OUT/table6.svg and
+/// OUT/incremental.json the summary. Every step is resumable: run the same command again.
+#[derive(Args)]
+#[command(arg_required_else_help = true)]
+pub struct IncrementalArgs {
+    /// The initial data: ground-truth rollout directories.
+    #[arg(long, value_name = "DIR", num_args = 1.., required = true)]
+    data: Vec<PathBuf>,
+    /// The suite manifest (its training split).
+    #[arg(long = "terrains", value_name = "MANIFEST")]
+    manifest: String,
+    /// Output directory.
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Iterations.
+    #[arg(long, value_name = "K", default_value_t = 4, value_parser = at_least_1)]
+    iterations: usize,
+    /// Parallel episodes.
+    #[arg(long, value_name = "J", default_value_t = 2, value_parser = parse::non_negative)]
+    jobs: usize,
+    /// Cycles before the failure (default 1,2 on moderate, 1,2,3 on large slopes).
+    #[arg(long, value_name = "N,...", value_delimiter = ',', value_parser = cycles_before)]
+    before: Option<Vec<usize>>,
+    /// Earliest cycle a recovery may start from (default 1 moderate, 2 large).
+    #[arg(long, value_name = "S", value_parser = parse::non_negative)]
+    start_index: Option<usize>,
+    /// Cycles of each recovery (default 10 moderate, 8 large).
+    #[arg(long, value_name = "R", value_parser = at_least_1)]
+    recovery_cycles: Option<usize>,
+    /// Rejoin threshold on the feature distance.
+    #[arg(long, value_name = "D", default_value_t = REJOIN_THRESHOLD, value_parser = parse::positive)]
+    threshold: f64,
+    /// LG-RHP episode length (default 30 moderate, 8 large).
+    #[arg(long, value_name = "C", value_parser = parse::non_negative)]
+    cycles: Option<usize>,
+    /// LG-RHP timing slack (default by terrain, as for `episode`).
+    #[arg(long, value_name = "E", value_parser = parse::positive)]
+    slack: Option<f64>,
+    /// Plan every recovery cycle (the authors'); by default a recovery stops where it rejoins the
+    /// ground truth, since the cycles after that are trimmed away anyway.
+    #[arg(long)]
+    full_recoveries: bool,
+    /// Train M oracles per iteration on the same points, seeds S..S+M-1 (S = --seed), and use
+    /// their ensemble (predictions averaged) as O_i for the rollouts and the table (1: one oracle,
+    /// the authors'); members 2..M are OUT/iter-<i>/oracle-<m>.
+    #[arg(long, value_name = "M", default_value_t = 1, value_parser = members)]
+    members: usize,
+    /// With --members M > 1, also run LG-RHP with each member alone and report their episodic
+    /// success beside the ensemble's (the seed's spread); M more rollout sets per iteration.
+    #[arg(long)]
+    score_members: bool,
+    /// No progress lines.
+    #[arg(long)]
+    quiet: bool,
+    #[command(flatten, next_help_heading = "Training options (as for `lgrhp train`)")]
+    train: TrainOpts,
+}
 
-OPTIONS:
-    --iterations K          iterations (default 4)
-    --jobs J                parallel episodes (default 2)
-    --before 1,2            cycles before the failure (default 1,2 on moderate, 1,2,3 on
-                            large slopes)
-    --start-index S         earliest cycle a recovery may start from (default 1 moderate, 2 large)
-    --recovery-cycles R     cycles of each recovery (default 10 moderate, 8 large)
-    --threshold D           rejoin threshold on the feature distance (default 0.06)
-    --cycles C              LG-RHP episode length (default 30 moderate, 8 large)
-    --slack E               LG-RHP timing slack (default by terrain, as for `episode`)
-    --full-recoveries       plan every recovery cycle (the authors'); by default a recovery
-                            stops where it rejoins the ground truth, since the cycles after
-                            that are trimmed away anyway
-    --members M             train M oracles per iteration on the same points, seeds S..S+M-1
-                            (S = --seed), and use their ensemble (predictions averaged) as O_i
-                            for the rollouts and the table (default 1: one oracle, the
-                            authors'); members 2..M are OUT/iter-<i>/oracle-<m>
-    --score-members         with --members M > 1, also run LG-RHP with each member alone and
-                            report their episodic success beside the ensemble's (the seed's
-                            spread); M more rollout sets per iteration
-    --quiet                 no progress lines
-    and the options of `lgrhp train` (--epochs, --patience, --lr, --batch, --validation,
-    --seed, --no-standardise, --hidden, --mixture)
-";
+fn at_least_1(v: &str) -> Result<usize, String> {
+    match parse::non_negative(v)? {
+        0 => Err("at least 1".into()),
+        n => Ok(n),
+    }
+}
+
+fn cycles_before(v: &str) -> Result<usize, String> {
+    match v.trim().parse::<usize>() {
+        Ok(n) if n >= 1 => Ok(n),
+        _ => Err("a list of cycle counts >= 1, e.g. 1,2".into()),
+    }
+}
+
+fn members(v: &str) -> Result<usize, String> {
+    match parse::non_negative(v)? {
+        n if (1..=MAX_MEMBERS).contains(&n) => Ok(n),
+        n => Err(format!(
+            "between 1 and {MAX_MEMBERS} oracles per iteration, got {n}"
+        )),
+    }
+}
 
 struct Options {
     data: Vec<PathBuf>,
@@ -77,113 +132,28 @@ struct Options {
     train: TrainConfig,
 }
 
-fn parse(args: &[String]) -> Result<Options, String> {
-    let (mut data, mut manifest, mut out) = (Vec::new(), None, None);
-    let mut o = Options {
-        data: Vec::new(),
-        manifest: String::new(),
-        out: PathBuf::new(),
-        iterations: 4,
-        jobs: 2,
-        before: None,
-        start_index: None,
-        recovery_cycles: None,
-        threshold: REJOIN_THRESHOLD,
-        cycles: None,
-        slack: None,
-        full_recoveries: false,
-        members: 1,
-        score_members: false,
-        quiet: false,
-        train: TrainConfig::default(),
-    };
-    let mut i = 0;
-    while i < args.len() {
-        let a = args[i].clone();
-        let val = |i: &mut usize| -> Result<String, String> {
-            *i += 1;
-            args.get(*i)
-                .cloned()
-                .ok_or_else(|| format!("{a} needs a value"))
-        };
-        let int = |v: String| -> Result<usize, String> {
-            v.parse::<usize>()
-                .map_err(|_| format!("{a}: `{v}` is not a non-negative integer"))
-        };
-        let num = |v: String| -> Result<f64, String> {
-            v.parse::<f64>()
-                .ok()
-                .filter(|x| x.is_finite() && *x > 0.0)
-                .ok_or_else(|| format!("{a}: `{v}` is not a positive number"))
-        };
-        match a.as_str() {
-            "--data" => {
-                data.push(PathBuf::from(val(&mut i)?));
-                while args.get(i + 1).is_some_and(|v| !v.starts_with("--")) {
-                    i += 1;
-                    data.push(PathBuf::from(&args[i]));
-                }
-            }
-            "--terrains" => manifest = Some(val(&mut i)?),
-            "--out" => out = Some(PathBuf::from(val(&mut i)?)),
-            "--iterations" => o.iterations = int(val(&mut i)?)?,
-            "--jobs" => o.jobs = int(val(&mut i)?)?.max(1),
-            "--before" => {
-                o.before = Some(
-                    val(&mut i)?
-                        .split(',')
-                        .map(|w| int(w.trim().to_string()))
-                        .collect::<Result<_, _>>()?,
-                )
-            }
-            "--start-index" => o.start_index = Some(int(val(&mut i)?)?),
-            "--recovery-cycles" => o.recovery_cycles = Some(int(val(&mut i)?)?),
-            "--threshold" => o.threshold = num(val(&mut i)?)?,
-            "--cycles" => o.cycles = Some(int(val(&mut i)?)?),
-            "--slack" => o.slack = Some(num(val(&mut i)?)?),
-            "--full-recoveries" => o.full_recoveries = true,
-            "--members" => o.members = int(val(&mut i)?)?,
-            "--score-members" => o.score_members = true,
-            "--quiet" => o.quiet = true,
-            s => {
-                if !train_option(args, &mut i, &mut o.train)? {
-                    return Err(format!(
-                        "train incremental: unknown option {s} (see lgrhp train incremental --help)"
-                    ));
-                }
-            }
-        }
-        i += 1;
-    }
-    o.data = data;
-    o.manifest =
-        manifest.ok_or("train incremental needs --terrains MANIFEST (its training split)")?;
-    o.out = out.ok_or("train incremental needs --out DIR")?;
-    if o.data.is_empty() {
-        return Err("train incremental needs --data DIR... (ground-truth rollouts)".into());
-    }
-    if o.iterations == 0 {
-        return Err("--iterations: at least 1".into());
-    }
-    if o.before
-        .as_ref()
-        .is_some_and(|b| b.is_empty() || b.contains(&0))
-    {
-        return Err("--before: a list of cycle counts >= 1, e.g. 1,2".into());
-    }
-    if o.recovery_cycles == Some(0) {
-        return Err("--recovery-cycles: at least 1".into());
-    }
-    if !(1..=MAX_MEMBERS).contains(&o.members) {
-        return Err(format!(
-            "--members: between 1 and {MAX_MEMBERS} oracles per iteration, got {}",
-            o.members
-        ));
-    }
-    if o.score_members && o.members < 2 {
+fn options(a: IncrementalArgs) -> Result<Options, String> {
+    if a.score_members && a.members < 2 {
         return Err("--score-members needs --members M with M >= 2".into());
     }
-    Ok(o)
+    Ok(Options {
+        train: a.train.config(),
+        data: a.data,
+        manifest: a.manifest,
+        out: a.out,
+        iterations: a.iterations,
+        jobs: a.jobs.max(1),
+        before: a.before,
+        start_index: a.start_index,
+        recovery_cycles: a.recovery_cycles,
+        threshold: a.threshold,
+        cycles: a.cycles,
+        slack: a.slack,
+        full_recoveries: a.full_recoveries,
+        members: a.members,
+        score_members: a.score_members,
+        quiet: a.quiet,
+    })
 }
 
 /// Upper bound of `--members` (each member is a training run and, scored, a rollout set).
@@ -223,12 +193,8 @@ struct IterationRow {
     new_points: Option<usize>,
 }
 
-pub fn run(args: &[String]) -> Result<(), String> {
-    if args.is_empty() || args.iter().any(|a| a == "--help" || a == "-h") {
-        print!("{USAGE}");
-        return Ok(());
-    }
-    let o = parse(args)?;
+pub fn run(args: IncrementalArgs) -> Result<(), String> {
+    let o = options(args)?;
     o.train.validate().map_err(|e| e.to_string())?;
     let (terrains, source, kind) = training_terrains(&o.manifest)?;
     let large = kind == GeneratorKind::LargeSlope;

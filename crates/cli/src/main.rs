@@ -43,9 +43,7 @@ enum Command {
     Eval(run_cmd::EvalArgs),
     Terrain(terrain_cmd::TerrainArgs),
     Dataset(data_cmd::DatasetArgs),
-    /// Train an oracle with candle; `train incremental`: Table VI.
-    #[command(disable_help_flag = true)]
-    Train(Raw),
+    Train(train_cmd::TrainArgs),
     Tables(tables_cmd::TablesArgs),
     /// What the data generator's n = 4 cycles cost: bench ground-truth.
     #[command(disable_help_flag = true)]
@@ -197,7 +195,7 @@ fn main() -> ExitCode {
         Command::Eval(a) => status(run_cmd::eval(&a, command_line())),
         Command::Terrain(a) => status(terrain_cmd::run(a)),
         Command::Dataset(a) => status(data_cmd::run(a)),
-        Command::Train(r) => status(train_cmd::run(&r.args)),
+        Command::Train(a) => status(train_cmd::run(a)),
         Command::Tables(a) => status(tables_cmd::run(a)),
         Command::Bench(r) => verdict(bench_cmd::run(&r.args)),
         Command::Serve(r) => status(serve_cmd::run(&r.args)),

@@ -3,80 +3,145 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
+use clap::{Args, Subcommand};
 use lgrhp_oracle::{train, Dataset, TrainConfig};
 
-pub const USAGE: &str = "\
-lgrhp train --data DIR... --out MODEL_DIR [OPTIONS]
-    Trains the oracle (MLP, 4 hidden layers x 256 ReLU, MSE, Adam) on the data sets written by
-    `lgrhp dataset generate` (DIR/data.safetensors), with a validation split by terrain and early
-    stopping on the validation loss. MODEL_DIR receives model.safetensors, config.json,
-    normalisation.json, training_curve.csv, training_curve.svg and manifest.json.
+use crate::parse;
 
-OPTIONS:
-    --epochs N            most epochs (default 400)
-    --patience N          stop after N epochs without a better validation loss (default 30)
-    --lr X                Adam learning rate (default 1e-3)
-    --batch N             batch size (default 256)
-    --validation F        fraction of the terrains held out for validation (default 0.2)
-    --seed S              initialisation, shuffling and split (default 0); same seed, same model
-    --no-standardise      train on raw inputs and outputs (the authors' choice)
-    --hidden 256,256,...  hidden layer widths (default 256,256,256,256)
-    --mixture K           a mixture-density head of K Gaussians, trained on their negative
-                          log-likelihood and predicting the mean of the most probable one
-                          (default 0: the plain head on the MSE). For targets with several
-                          modes, which the MSE averages: see docs/oracle.md
-    --mixture-sigma S     σ of every component, standardised units (default 0.3), or `learned`
-    --quiet               no progress line
+/// Train the oracle (MLP, 4 hidden layers x 256 ReLU, MSE, Adam) on data sets of `lgrhp dataset
+/// generate`.
+///
+/// A validation split by terrain and early stopping on the validation loss. MODEL_DIR receives
+/// model.safetensors, config.json, normalisation.json, training_curve.csv, training_curve.svg and
+/// manifest.json. `lgrhp train incremental`: the incremental training of Table VI.
+#[derive(Args)]
+#[command(
+    args_conflicts_with_subcommands = true,
+    subcommand_negates_reqs = true,
+    arg_required_else_help = true
+)]
+pub struct TrainArgs {
+    #[command(subcommand)]
+    command: Option<TrainCmd>,
+    /// Data set directories (DIR/data.safetensors).
+    #[arg(long, value_name = "DIR", num_args = 1.., required = true)]
+    data: Vec<PathBuf>,
+    /// The model directory to write.
+    #[arg(long, value_name = "MODEL_DIR", required = true)]
+    out: Option<PathBuf>,
+    /// No progress line.
+    #[arg(long)]
+    quiet: bool,
+    #[command(flatten, next_help_heading = "Training options")]
+    train: TrainOpts,
+}
 
-lgrhp train incremental --help
-    Incremental training (the paper's Table VI): recoveries from LG-RHP's failures.
-";
+#[derive(Subcommand)]
+enum TrainCmd {
+    Incremental(crate::incremental_cmd::IncrementalArgs),
+}
 
-pub fn run(args: &[String]) -> Result<(), String> {
-    if args.first().map(String::as_str) == Some("incremental") {
-        return crate::incremental_cmd::run(&args[1..]);
-    }
-    if args.is_empty() || args.iter().any(|a| a == "--help" || a == "-h") {
-        print!("{USAGE}");
-        return Ok(());
-    }
-    let mut cfg = TrainConfig::default();
-    let (mut data_dirs, mut out, mut quiet) = (Vec::<PathBuf>::new(), None, false);
-    let mut i = 0;
-    while i < args.len() {
-        match args[i].as_str() {
-            "--data" => {
-                i += 1;
-                data_dirs.push(PathBuf::from(args.get(i).ok_or("--data needs a value")?));
-                // further plain arguments are more data directories
-                while args.get(i + 1).is_some_and(|v| !v.starts_with("--")) {
-                    i += 1;
-                    data_dirs.push(PathBuf::from(&args[i]));
-                }
-            }
-            "--out" => {
-                i += 1;
-                out = Some(PathBuf::from(args.get(i).ok_or("--out needs a value")?));
-            }
-            "--quiet" => quiet = true,
-            s => {
-                if !train_option(args, &mut i, &mut cfg)? {
-                    return Err(format!(
-                        "train: unknown option {s} (see lgrhp train --help)"
-                    ));
-                }
-            }
+/// The options of one training run (`train` and `train incremental`); the defaults are
+/// [`TrainConfig::default`]'s.
+#[derive(Args)]
+pub struct TrainOpts {
+    /// Most epochs.
+    #[arg(long, value_name = "N", default_value_t = TrainConfig::default().max_epochs, value_parser = parse::integer)]
+    epochs: usize,
+    /// Stop after N epochs without a better validation loss.
+    #[arg(long, value_name = "N", default_value_t = TrainConfig::default().patience, value_parser = parse::integer)]
+    patience: usize,
+    /// Adam learning rate.
+    #[arg(long, value_name = "X", default_value_t = TrainConfig::default().learning_rate, value_parser = parse::number)]
+    lr: f64,
+    /// Batch size.
+    #[arg(long, value_name = "N", default_value_t = TrainConfig::default().batch_size, value_parser = parse::integer)]
+    batch: usize,
+    /// Fraction of the terrains held out for validation.
+    #[arg(long, value_name = "F", default_value_t = TrainConfig::default().validation_fraction, value_parser = parse::number)]
+    validation: f64,
+    /// Initialisation, shuffling and split; same seed, same model.
+    #[arg(long, value_name = "S", default_value_t = TrainConfig::default().seed, value_parser = parse::seed)]
+    seed: u64,
+    /// Train on raw inputs and outputs (the authors' choice).
+    #[arg(long)]
+    no_standardise: bool,
+    /// Hidden layer widths.
+    #[arg(long, value_name = "W,...", default_value_t = Widths(TrainConfig::default().hidden), value_parser = widths)]
+    hidden: Widths,
+    /// A mixture-density head of K Gaussians, trained on their negative log-likelihood and
+    /// predicting the mean of the most probable one (0: the plain head on the MSE). For targets
+    /// with several modes, which the MSE averages: see docs/oracle.md.
+    #[arg(long, value_name = "K", default_value_t = TrainConfig::default().mixture_components, value_parser = parse::integer)]
+    mixture: usize,
+    /// σ of every mixture component, in standardised units, or `learned`.
+    #[arg(long, value_name = "S", default_value_t = Sigma(TrainConfig::default().mixture_sigma), value_parser = sigma)]
+    mixture_sigma: Sigma,
+}
+
+impl TrainOpts {
+    pub fn config(&self) -> TrainConfig {
+        TrainConfig {
+            hidden: self.hidden.0.clone(),
+            learning_rate: self.lr,
+            batch_size: self.batch,
+            max_epochs: self.epochs,
+            patience: self.patience,
+            validation_fraction: self.validation,
+            standardise: !self.no_standardise,
+            seed: self.seed,
+            mixture_components: self.mixture,
+            mixture_sigma: self.mixture_sigma.0,
         }
-        i += 1;
     }
-    let out = out.ok_or("train needs --out MODEL_DIR")?;
-    if data_dirs.is_empty() {
-        return Err(
-            "train needs --data DIR (a directory written by lgrhp dataset generate)".into(),
-        );
+}
+
+/// `--mixture-sigma`: a number, or `learned` (None).
+#[derive(Clone, Copy)]
+struct Sigma(Option<f64>);
+
+impl std::fmt::Display for Sigma {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.0 {
+            Some(s) => write!(f, "{s}"),
+            None => f.write_str("learned"),
+        }
     }
-    let (data, sources) = load_datasets(&data_dirs)?;
-    let report = train_and_save(&data, sources, &cfg, &out, quiet)?;
+}
+
+fn sigma(v: &str) -> Result<Sigma, String> {
+    match v {
+        "learned" => Ok(Sigma(None)),
+        _ => parse::number(v).map(|s| Sigma(Some(s))),
+    }
+}
+
+/// `--hidden`: comma-separated layer widths.
+#[derive(Clone)]
+struct Widths(Vec<usize>);
+
+impl std::fmt::Display for Widths {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let w: Vec<String> = self.0.iter().map(usize::to_string).collect();
+        f.write_str(&w.join(","))
+    }
+}
+
+fn widths(v: &str) -> Result<Widths, String> {
+    v.split(',')
+        .map(|w| parse::integer(w.trim()))
+        .collect::<Result<_, _>>()
+        .map(Widths)
+}
+
+pub fn run(a: TrainArgs) -> Result<(), String> {
+    if let Some(TrainCmd::Incremental(i)) = a.command {
+        return crate::incremental_cmd::run(i);
+    }
+    let cfg = a.train.config();
+    let out = a.out.ok_or("train needs --out MODEL_DIR")?;
+    let (data, sources) = load_datasets(&a.data)?;
+    let report = train_and_save(&data, sources, &cfg, &out, a.quiet)?;
     eprintln!(
         "train: best validation loss {:.4e} at epoch {} ({} train / {} validation rows) -> {}",
         report.best_val_loss,
@@ -86,52 +151,6 @@ pub fn run(args: &[String]) -> Result<(), String> {
         out.display()
     );
     Ok(())
-}
-
-/// Parses the training option at `args[*i]` into `cfg` (advancing `i` past its value);
-/// `Ok(false)` if it is not a training option.
-pub fn train_option(args: &[String], i: &mut usize, cfg: &mut TrainConfig) -> Result<bool, String> {
-    let a = args[*i].as_str();
-    let mut val = || {
-        *i += 1;
-        args.get(*i)
-            .cloned()
-            .ok_or_else(|| format!("{a} needs a value"))
-    };
-    let num = |v: String| {
-        v.parse::<f64>()
-            .map_err(|_| format!("{a}: `{v}` is not a number"))
-    };
-    let int = |v: String| {
-        v.parse::<usize>()
-            .map_err(|_| format!("{a}: `{v}` is not an integer"))
-    };
-    match a {
-        "--epochs" => cfg.max_epochs = int(val()?)?,
-        "--patience" => cfg.patience = int(val()?)?,
-        "--lr" => cfg.learning_rate = num(val()?)?,
-        "--batch" => cfg.batch_size = int(val()?)?,
-        "--validation" => cfg.validation_fraction = num(val()?)?,
-        "--seed" => cfg.seed = int(val()?)? as u64,
-        "--no-standardise" => cfg.standardise = false,
-        "--mixture" => cfg.mixture_components = int(val()?)?,
-        "--mixture-sigma" => {
-            let v = val()?;
-            cfg.mixture_sigma = if v == "learned" { None } else { Some(num(v)?) }
-        }
-        "--hidden" => {
-            cfg.hidden = val()?
-                .split(',')
-                .map(|w| {
-                    w.trim()
-                        .parse::<usize>()
-                        .map_err(|_| format!("--hidden: `{w}` is not an integer"))
-                })
-                .collect::<Result<_, _>>()?
-        }
-        _ => return Ok(false),
-    }
-    Ok(true)
 }
 
 /// The data sets of several directories (`DIR/data.safetensors`) concatenated, and a
