@@ -3,64 +3,99 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use clap::{Args, Subcommand};
 use lgrhp_rhp::bench::{run_ground_truth, BenchCycle, BenchSummary, BenchTerrain};
 use lgrhp_rhp::eval::write_json;
+use lgrhp_rhp::WarmStart;
 use lgrhp_terrain::suite::{Manifest, Split};
 
-const USAGE: &str = "\
-lgrhp bench ground-truth [--cs1 N] [--cs2 N] [--cs1-cycles C] [--cs2-cycles C]
-                         [--lookahead N] [--warm W] [--settings FILE]
-                         [--terrains-dir DIR] [--out DIR] [--quiet]
+/// Benchmarks: ground-truth.
+#[derive(Args)]
+pub struct BenchArgs {
+    #[command(subcommand)]
+    command: Option<BenchCmd>,
+}
 
-Rolls out the ground-truth planner with `lgrhp dataset generate`'s exact configuration (long
-horizon, warm start from two cycles back, cold fallback, the `data` preset with the nonmonotone
-line search of the ground truth) on the first N
-training terrains of terrains/cs1 and terrains/cs2, one after the other on one thread, and
-prints what the cycles cost: cycles/s, median / p90 / max cycle time, SQP and interior-point
-iterations, the near-optimal share, cold fallbacks and plans failing the checker.
+#[derive(Subcommand)]
+enum BenchCmd {
+    GroundTruth(GroundTruthArgs),
+}
 
-OPTIONS:
-    --cs1 N             CS1 (moderate) training terrains (default 4)
-    --cs2 N             CS2 (large-slope) training terrains (default 4)
-    --cs1-cycles C      cycles per CS1 terrain (default 12)
-    --cs2-cycles C      cycles per CS2 terrain (default 8)
-    --lookahead N       horizon of the ground truth (default 4)
-    --warm two-back|shift|cold
-                        warm start (default: the generator's, two-back)
-    --settings FILE     solver settings JSON over the ground truth's (fields of SqpSettings)
-    --terrains-dir DIR  where cs1/ and cs2/ are (default terrains)
-    --out DIR           write summary.json, cycles.json and the episode records there
-                        (check them with python3 tools/check_records.py DIR/records)
-    --quiet             no line per cycle
+/// What the data generator's n = 4 cycles cost.
+///
+/// Rolls out the ground-truth planner with `lgrhp dataset generate`'s exact configuration (long
+/// horizon, warm start from two cycles back, cold fallback, the `data` preset with the
+/// nonmonotone line search of the ground truth) on the first N training terrains of terrains/cs1
+/// and terrains/cs2, one after the other on one thread, and prints what the cycles cost:
+/// cycles/s, median / p90 / max cycle time, SQP and interior-point iterations, the near-optimal
+/// share, cold fallbacks and plans failing the checker.
+///
+/// Exit status: 0 when every cycle produced a plan that passes the checker, 1 otherwise, 2 for
+/// bad input.
+#[derive(Args)]
+#[command(allow_negative_numbers = true)]
+struct GroundTruthArgs {
+    /// CS1 (moderate) training terrains.
+    #[arg(long, value_name = "N", default_value_t = 4, value_parser = terrain_count)]
+    cs1: usize,
+    /// CS2 (large-slope) training terrains.
+    #[arg(long, value_name = "N", default_value_t = 4, value_parser = terrain_count)]
+    cs2: usize,
+    /// Cycles per CS1 terrain.
+    #[arg(long, value_name = "C", default_value_t = 12, value_parser = cycles)]
+    cs1_cycles: usize,
+    /// Cycles per CS2 terrain.
+    #[arg(long, value_name = "C", default_value_t = 8, value_parser = cycles)]
+    cs2_cycles: usize,
+    /// Horizon of the ground truth.
+    #[arg(long, value_name = "N", default_value_t = 4, value_parser = lookahead)]
+    lookahead: usize,
+    /// Warm start: two-back, shift or cold (default: the generator's, two-back).
+    #[arg(long, value_name = "WARM", value_parser = crate::parse::warm)]
+    warm: Option<WarmStart>,
+    /// Solver settings JSON over the ground truth's (fields of SqpSettings).
+    #[arg(long, value_name = "FILE")]
+    settings: Option<PathBuf>,
+    /// Where cs1/ and cs2/ are.
+    #[arg(long, value_name = "DIR", default_value = "terrains")]
+    terrains_dir: PathBuf,
+    /// Write summary.json, cycles.json and the episode records there (check them with python3
+    /// tools/check_records.py DIR/records).
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// No line per cycle.
+    #[arg(long)]
+    quiet: bool,
+}
 
-Exit status: 0 when every cycle produced a plan that passes the checker, 1 otherwise, 2 for
-bad input.
-";
-
-pub fn run(args: &[String]) -> Result<bool, String> {
-    match args.first().map(String::as_str) {
-        Some("ground-truth") => ground_truth(&args[1..]),
-        Some("--help" | "-h") | None => {
-            print!("{USAGE}");
-            Ok(true)
-        }
-        Some(s) => Err(format!("bench: unknown bench `{s}` (ground-truth)")),
+pub fn run(a: BenchArgs) -> Result<bool, String> {
+    match a.command {
+        Some(BenchCmd::GroundTruth(g)) => ground_truth(&g),
+        None => Err("bench needs a command: ground-truth (see lgrhp bench --help)".into()),
     }
 }
 
-fn count(flag: &str, v: Option<&String>, max: usize) -> Result<usize, String> {
-    let v = v.ok_or_else(|| format!("{flag} needs a value"))?;
+fn count(v: &str, max: usize) -> Result<usize, String> {
     match v.parse::<usize>() {
         Ok(n) if n <= max => Ok(n),
-        _ => Err(format!("{flag}: `{v}` is not a whole number in 0..={max}")),
+        _ => Err(format!("`{v}` is not a whole number in 0..={max}")),
     }
 }
 
-fn cycles(flag: &str, v: Option<&String>) -> Result<usize, String> {
-    match count(flag, v, 200)? {
-        0 => Err(format!(
-            "{flag}: 0 cycles; an episode plans at least 1 (1..=200)"
-        )),
+fn terrain_count(v: &str) -> Result<usize, String> {
+    count(v, 1000)
+}
+
+fn lookahead(v: &str) -> Result<usize, String> {
+    match count(v, 8)? {
+        0 => Err("0 steps; the ground truth plans at least 1".into()),
+        n => Ok(n),
+    }
+}
+
+fn cycles(v: &str) -> Result<usize, String> {
+    match count(v, 200)? {
+        0 => Err("0 cycles; an episode plans at least 1 (1..=200)".into()),
         n => Ok(n),
     }
 }
@@ -137,54 +172,23 @@ fn print_table(rows: &[(&str, Option<BenchSummary>)]) {
     }
 }
 
-fn ground_truth(args: &[String]) -> Result<bool, String> {
-    if args.iter().any(|a| a == "--help" || a == "-h") {
-        print!("{USAGE}");
-        return Ok(true);
-    }
-    let (mut cs1, mut cs2, mut cs1_cycles, mut cs2_cycles, mut lookahead) = (4, 4, 12, 8, 4);
-    let mut dir = PathBuf::from("terrains");
-    let mut out: Option<PathBuf> = None;
-    let mut quiet = false;
-    let mut warm = None;
-    let mut settings: Option<serde_json::Map<String, serde_json::Value>> = None;
-    let mut i = 0;
-    while i < args.len() {
-        let v = args.get(i + 1);
-        match args[i].as_str() {
-            "--cs1" => cs1 = count("--cs1", v, 1000)?,
-            "--cs2" => cs2 = count("--cs2", v, 1000)?,
-            "--cs1-cycles" => cs1_cycles = cycles("--cs1-cycles", v)?,
-            "--cs2-cycles" => cs2_cycles = cycles("--cs2-cycles", v)?,
-            "--lookahead" => lookahead = count("--lookahead", v, 8)?,
-            "--warm" => {
-                let w = v.ok_or("--warm needs a value")?;
-                warm = Some(w.parse().map_err(|e| format!("--warm: {e}"))?);
-            }
-            "--settings" => {
-                let path = v.ok_or("--settings needs a value")?;
-                let text = std::fs::read_to_string(path)
-                    .map_err(|e| format!("--settings: cannot read {path}: {e}"))?;
-                settings = Some(serde_json::from_str(&text).map_err(|e| {
-                    format!("--settings: {path}: not a JSON object of solver settings: {e}")
-                })?);
-            }
-            "--terrains-dir" => dir = PathBuf::from(v.ok_or("--terrains-dir needs a value")?),
-            "--out" => out = Some(PathBuf::from(v.ok_or("--out needs a value")?)),
-            "--quiet" => {
-                quiet = true;
-                i += 1;
-                continue;
-            }
-            s => return Err(format!("bench ground-truth: unknown argument `{s}`")),
+fn ground_truth(a: &GroundTruthArgs) -> Result<bool, String> {
+    let (lookahead, warm, quiet, dir) = (a.lookahead, a.warm, a.quiet, &a.terrains_dir);
+    let settings: Option<serde_json::Map<String, serde_json::Value>> = match &a.settings {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| format!("--settings: cannot read {}: {e}", path.display()))?;
+            Some(serde_json::from_str(&text).map_err(|e| {
+                format!(
+                    "--settings: {}: not a JSON object of solver settings: {e}",
+                    path.display()
+                )
+            })?)
         }
-        i += 2;
-    }
-    if lookahead == 0 {
-        return Err("--lookahead: 0 steps; the ground truth plans at least 1".into());
-    }
-    let mut ts = terrains(&dir, "cs1", cs1, cs1_cycles)?;
-    ts.extend(terrains(&dir, "cs2", cs2, cs2_cycles)?);
+        None => None,
+    };
+    let mut ts = terrains(dir, "cs1", a.cs1, a.cs1_cycles)?;
+    ts.extend(terrains(dir, "cs2", a.cs2, a.cs2_cycles)?);
     if ts.is_empty() {
         return Err("bench ground-truth: no terrains (--cs1 0 --cs2 0)".into());
     }
@@ -233,7 +237,7 @@ fn ground_truth(args: &[String]) -> Result<bool, String> {
         );
     }
     println!("wall time {wall:.1} s");
-    if let Some(out) = &out {
+    if let Some(out) = &a.out {
         std::fs::create_dir_all(out.join("records"))
             .map_err(|e| format!("{}: {e}", out.display()))?;
         let summary: serde_json::Map<String, serde_json::Value> = rows

@@ -45,9 +45,7 @@ enum Command {
     Dataset(data_cmd::DatasetArgs),
     Train(train_cmd::TrainArgs),
     Tables(tables_cmd::TablesArgs),
-    /// What the data generator's n = 4 cycles cost: bench ground-truth.
-    #[command(disable_help_flag = true)]
-    Bench(Raw),
+    Bench(bench_cmd::BenchArgs),
     /// The interactive planner: web UI, REST, WebSocket.
     #[command(disable_help_flag = true)]
     Serve(Raw),
@@ -197,7 +195,7 @@ fn main() -> ExitCode {
         Command::Dataset(a) => status(data_cmd::run(a)),
         Command::Train(a) => status(train_cmd::run(a)),
         Command::Tables(a) => status(tables_cmd::run(a)),
-        Command::Bench(r) => verdict(bench_cmd::run(&r.args)),
+        Command::Bench(a) => verdict(bench_cmd::run(a)),
         Command::Serve(r) => status(serve_cmd::run(&r.args)),
     }
 }

@@ -13,7 +13,7 @@ use serde_json::Value;
 #[test]
 fn bad_arguments_exit_2_naming_the_problem() {
     for (args, says) in [
-        (&["bench", "nope"][..], "unknown bench `nope`"),
+        (&["bench", "nope"][..], "unrecognized subcommand 'nope'"),
         (
             &["bench", "ground-truth", "--cs1", "x"],
             "--cs1: `x` is not a whole number",
@@ -36,7 +36,7 @@ fn bad_arguments_exit_2_naming_the_problem() {
         ),
         (
             &["bench", "ground-truth", "--frobnicate"],
-            "unknown argument `--frobnicate`",
+            "unexpected argument '--frobnicate'",
         ),
     ] {
         let o = run(args);
