@@ -46,16 +46,7 @@ enum Command {
     Train(train_cmd::TrainArgs),
     Tables(tables_cmd::TablesArgs),
     Bench(bench_cmd::BenchArgs),
-    /// The interactive planner: web UI, REST, WebSocket.
-    #[command(disable_help_flag = true)]
-    Serve(Raw),
-}
-
-/// The arguments of a command not yet on clap, for its own parser.
-#[derive(clap::Args)]
-struct Raw {
-    #[arg(trailing_var_arg = true, allow_hyphen_values = true, num_args = 0..)]
-    args: Vec<String>,
+    Serve(serve_cmd::ServeArgs),
 }
 
 fn fail(msg: impl std::fmt::Display) -> ExitCode {
@@ -196,6 +187,6 @@ fn main() -> ExitCode {
         Command::Train(a) => status(train_cmd::run(a)),
         Command::Tables(a) => status(tables_cmd::run(a)),
         Command::Bench(a) => verdict(bench_cmd::run(a)),
-        Command::Serve(r) => status(serve_cmd::run(&r.args)),
+        Command::Serve(a) => status(serve_cmd::run(a)),
     }
 }
