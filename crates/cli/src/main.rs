@@ -25,6 +25,8 @@ mod train_cmd;
     name = "lgrhp",
     version,
     arg_required_else_help = true,
+    // a repeated option: the last one counts, as the hand-written parsers had it
+    args_override_self = true,
     after_help = "Each command has its own help: lgrhp COMMAND --help.\n\n\
                   Exit status: 0 on success; 1 when `check` finds a violated plan, \
                   `terrain stances` an impossible step or `bench` a cycle without a passing plan; \

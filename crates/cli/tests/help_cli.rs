@@ -207,3 +207,25 @@ fn unknown_options_and_out_of_range_values_exit_2_naming_them() {
     assert_usage_error(&["frobnicate"], &["frobnicate"]);
     assert_usage_error(&["dataset"], &["generate or merge"]);
 }
+
+/// A repeated option: the last value counts; a list option (`--method`) accumulates.
+#[test]
+fn repeated_options() {
+    assert_usage_error(
+        &["solve", "-", "--mu", "0.5", "--mu", "2"],
+        &["--mu", "`2`"],
+    );
+    // both flags' methods reach eval (it refuses ground-truth beside long:4 before any episode)
+    assert_usage_error(
+        &[
+            "eval",
+            "--terrains",
+            "none",
+            "--method",
+            "long:4",
+            "--method",
+            "ground-truth",
+        ],
+        &["long-n4"],
+    );
+}
