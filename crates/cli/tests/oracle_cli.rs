@@ -481,7 +481,8 @@ fn incremental_training_with_an_ensemble_per_iteration() {
         (vec!["--members", "0"], "--members"),
         (vec!["--score-members"], "--score-members"),
     ] {
-        let mut a: Vec<&str> = args[..9].to_vec();
+        // the command up to `--iterations 1`, without --members and --score-members
+        let mut a: Vec<&str> = args[..10].to_vec();
         a.extend(bad);
         let o = run(&a);
         assert_eq!(o.status.code(), Some(2), "{a:?}");
