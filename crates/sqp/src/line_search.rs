@@ -7,7 +7,7 @@ use crate::active_set::{solve_active_qp, ACTIVE_SET_NEAR_FEASIBLE, ACTIVE_SET_RO
 use crate::convergence::kkt;
 use crate::qp_step::{solve_qp, QpContext, QpRequest, QpResult, QpStep};
 use crate::solver::Solver;
-use crate::structure::{bound_violation, violations, Structure};
+use crate::structure::{bound_violation, inf_norm, violations, Structure};
 use crate::{Cone, Evaluation, Nlp};
 
 /// Where the line search ended.
@@ -143,14 +143,14 @@ impl<P: Nlp> Solver<'_, P> {
     }
 
     /// Whether this full step continues a crawl: the iterate feasible, its dual residual within
-    /// 10 × `tol_dual`, the step nearly the last full step ([`crate::solver::is_crawl`]).
+    /// 10 × `tol_dual`, the step nearly the last full step ([`is_crawl`]).
     fn crawling(&self, step: &QpStep) -> bool {
         let settings = self.settings;
         settings.crawl_expansion > 1.0
             && !step.elastic
             && self.kres.primal <= settings.tol_primal
             && self.kres.dual <= 10.0 * settings.tol_dual
-            && crate::solver::is_crawl(&self.s.last_full_step, &step.dx)
+            && is_crawl(&self.s.last_full_step, &step.dx)
     }
 
     /// A crawl's step taken `crawl_expansion` times (then its square root) instead of once, if
@@ -169,10 +169,8 @@ impl<P: Nlp> Solver<'_, P> {
                 0.0
             }
         };
-        let theta1 = {
-            let (phi, _) = merit(p, &self.st, penalty, xt, &mut self.trial, &mut self.viol);
-            theta(phi, self.trial.objective)
-        };
+        // `trial` still holds the accepted full step's evaluation
+        let theta1 = theta(phi1, self.trial.objective);
         for factor in [settings.crawl_expansion, settings.crawl_expansion.sqrt()] {
             let xe: Vec<f64> = (0..xt.len())
                 .map(|j| (self.s.x[j] + factor * step.dx[j]).clamp(lo[j], hi[j]))
@@ -359,4 +357,20 @@ impl<P: Nlp> Solver<'_, P> {
         }
         false
     }
+}
+
+/// Two consecutive full steps at feasible points that are nearly the same (cosine ≥ 0.9, the
+/// second at least 0.8 of the first, ∞-norm): the iterates crawl along a direction the model
+/// holds by the proximal term alone, each step the gradient over the proximal weight.
+fn is_crawl(prev: &[f64], dx: &[f64]) -> bool {
+    if prev.len() != dx.len() || dx.is_empty() {
+        return false;
+    }
+    let dot: f64 = prev.iter().zip(dx).map(|(a, b)| a * b).sum();
+    let (n0, n1) = (
+        prev.iter().map(|v| v * v).sum::<f64>().sqrt(),
+        dx.iter().map(|v| v * v).sum::<f64>().sqrt(),
+    );
+    let (i0, i1) = (inf_norm(prev), inf_norm(dx));
+    n0 > 0.0 && n1 > 0.0 && dot >= 0.9 * n0 * n1 && i1 >= 0.8 * i0
 }

@@ -507,7 +507,7 @@ impl<'a, P: Nlp> Solver<'a, P> {
         self.trace_step(&step);
         let ls = self.line_search(&step, theta, qp_tol);
         self.s.iterations += 1;
-        self.update_safeguards(&step, &ls, ls.alpha, ls.accepted);
+        self.update_safeguards(&step, &ls);
         self.record(&step, step_norm, ls.alpha, ls.accepted, step_in_trust);
         if !ls.accepted {
             if !step.elastic && self.kres.primal > settings.tol_primal && !self.s.elastic_mode {
@@ -679,9 +679,9 @@ impl<'a, P: Nlp> Solver<'a, P> {
     }
 
     /// The adaptive proximal term and the trust region after the line search.
-    fn update_safeguards(&mut self, step: &QpStep, ls: &LineSearch, alpha: f64, accepted: bool) {
+    fn update_safeguards(&mut self, step: &QpStep, ls: &LineSearch) {
         let settings = self.settings;
-        let xt = &ls.xt;
+        let (xt, alpha, accepted) = (&ls.xt, ls.alpha, ls.accepted);
         if accepted && alpha >= 1.0 {
             self.s.last_full_step.clone_from(&step.dx);
         } else {
@@ -899,20 +899,4 @@ impl<'a, P: Nlp> Solver<'a, P> {
             state,
         }
     }
-}
-
-/// Two consecutive full steps at feasible points that are nearly the same (cosine ≥ 0.9, the
-/// second at least 0.8 of the first, ∞-norm): the iterates crawl along a direction the model
-/// holds by the proximal term alone, each step the gradient over the proximal weight.
-pub(crate) fn is_crawl(prev: &[f64], dx: &[f64]) -> bool {
-    if prev.len() != dx.len() || dx.is_empty() {
-        return false;
-    }
-    let dot: f64 = prev.iter().zip(dx).map(|(a, b)| a * b).sum();
-    let (n0, n1) = (
-        prev.iter().map(|v| v * v).sum::<f64>().sqrt(),
-        dx.iter().map(|v| v * v).sum::<f64>().sqrt(),
-    );
-    let (i0, i1) = (inf_norm(prev), inf_norm(dx));
-    n0 > 0.0 && n1 > 0.0 && dot >= 0.9 * n0 * n1 && i1 >= 0.8 * i0
 }
